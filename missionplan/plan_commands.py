@@ -1,0 +1,425 @@
+"""The ``plan``, ``export``, ``upload``, ``validate`` and ``view`` commands.
+
+Application layer: the only module (with :mod:`missionplan.cli`) that wires the
+planning stages, ``geo`` and ``exporters`` together.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .cli import COMMANDS, _fmt_table, _load_site, _stage_progress
+from .errors import PlanFileError, PlannerError
+from .io import write_json_atomic, write_npz_atomic
+from .planfile import FORMAT, FORMAT_VERSION, OptimiserOutcome, clean_for_json, polyline_length_m, read_plan
+
+log = logging.getLogger(__name__)
+
+__all__ = ["run_plan", "optimise", "build_plan_dict", "mission_for_plan"]
+
+
+class _StopFlag:
+    """Set by Ctrl-C while the optimiser runs: it stops cleanly and the best plan so far is written."""
+
+    def __init__(self) -> None:
+        self.stop = False
+
+    def __call__(self) -> bool:
+        return self.stop
+
+
+def _progress_bar(total: int, quiet: bool, label: str):  # type: ignore[no-untyped-def]
+    if quiet:
+        return None, (lambda: None)
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc=label, unit="gen", file=sys.stderr, dynamic_ncols=True, leave=True)
+    return bar, bar.close
+
+
+def optimise(prep, quiet: bool = True, should_stop: Callable[[], bool] | None = None) -> OptimiserOutcome:  # type: ignore[no-untyped-def]
+    """Run the site's path optimiser on the prepared problem."""
+    site = prep.site
+    seeds = np.random.SeedSequence(site.seed).spawn(2)
+    rng = np.random.default_rng(seeds[0])
+    method = site.optimizer.method
+    if method == "ga":
+        from .ga.engine import GeneticPlanner
+
+        cfg = site.optimizer.ga
+        bar, close = _progress_bar(cfg.generations, quiet, "GA")
+
+        def cb(gen: int, best_length_m: float, best_coverage: float) -> None:
+            if bar is not None:
+                bar.set_postfix_str(f"best {best_length_m:.1f} m, coverage {best_coverage * 100:.2f}%")
+                bar.update(1)
+
+        try:
+            res = GeneticPlanner(cfg).run(prep.problem, rng, callback=cb, should_stop=should_stop)
+        finally:
+            close()
+        hist = {k: [float(x) for x in np.asarray(v)] for k, v in res.history.items()}
+        hist.setdefault("generation", list(range(len(next(iter(hist.values()), [])))))
+        return OptimiserOutcome("ga", np.asarray(res.best_path, np.int32), hist, bool(res.interrupted),
+                                {"generations_run": int(res.generations_run)})
+    from .solver.engine import solve_cover_tour
+
+    cfg = site.optimizer.cover_tour
+    last = {"stage": None}
+
+    def cb2(stage: str, fraction: float, best_length_m: float) -> None:
+        if quiet:
+            return
+        if stage != last["stage"]:
+            if last["stage"] is not None:
+                sys.stderr.write("\n")
+            last["stage"] = stage
+        sys.stderr.write(f"\r{stage:<24s} {fraction * 100:5.1f}%  best {best_length_m:8.1f} m")
+        sys.stderr.flush()
+
+    res = solve_cover_tour(prep.problem, cfg, rng, callback=cb2, should_stop=should_stop)
+    if not quiet:
+        sys.stderr.write("\n")
+    history = {"step": [str(s) for s, _ in res.history], "best_length_m": [float(x) for _, x in res.history]}
+    lb = res.lower_bound
+    extras = {"n_viewpoints_chosen": int(res.n_viewpoints), "lower_bound": clean_for_json(lb),
+              "timings_s": clean_for_json(res.timings)}
+    return OptimiserOutcome("cover_tour", np.asarray(res.path, np.int32), history,
+                            bool(getattr(res, "interrupted", False)), extras)
+
+
+def _transit(prep, path: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
+    """Outbound (takeoff point -> path[0]) and return (path[-1] -> takeoff point) safe polylines, (k, 3) metres."""
+    from .graph import shortest_path_nodes
+
+    pts = prep.problem.points_m
+    climb = np.asarray(prep.space.climb_m, float)
+    t = prep.problem.takeoff_node
+    out_nodes = shortest_path_nodes(prep.problem, t, int(path[0]))
+    ret_nodes = shortest_path_nodes(prep.problem, int(path[-1]), t)
+    outbound = np.concatenate([climb[:-1], pts[out_nodes]], axis=0)
+    ret = np.concatenate([pts[ret_nodes], climb[::-1][1:]], axis=0)
+    return outbound, ret
+
+
+def build_plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+    """Everything docs/outputs.md lists, local frame and WGS84."""
+    from .coverage import coverage_by_points, coverage_by_poses
+    from .poses import greedy_poses
+
+    site, problem, s = prep.site, prep.problem, prep.structure
+    path = np.asarray(outcome.path, np.int32)
+    t0 = time.perf_counter()
+    poses = greedy_poses(problem, path, site.camera)
+    timings["poses"] = time.perf_counter() - t0
+    outbound, ret = _transit(prep, path)
+    pts = problem.points_m[path]
+    cov, view_count = coverage_by_points(problem, path)
+    cov_poses, pose_count = coverage_by_poses(problem, poses)
+    yaw_north, pitch_geo = frame.direction_to_yaw_pitch(np.asarray(poses.direction, float)) if len(poses.node) else (np.zeros(0), np.zeros(0))
+    wgs_path = frame.to_wgs84(pts) if len(pts) else np.zeros((0, 3))
+    wgs_poses = frame.to_wgs84(np.asarray(poses.position_m, float)) if len(poses.node) else np.zeros((0, 3))
+    pose_list = []
+    for k in range(len(poses.node)):
+        faces = poses.faces_indices[poses.faces_indptr[k]: poses.faces_indptr[k + 1]]
+        pose_list.append({
+            "path_index": int(poses.path_index[k]), "node": int(poses.node[k]),
+            "local_m": poses.position_m[k], "wgs84": wgs_poses[k],
+            "direction": poses.direction[k], "pitch_deg": float(poses.pitch_deg[k]),
+            "yaw_local_deg": float(poses.yaw_local_deg[k]), "yaw_north_deg": float(yaw_north[k]),
+            "faces": faces,
+        })
+    vis = prep.visibility
+    achievable = float(vis.achievable_coverage)
+    never = np.flatnonzero(vis.view_count == 0)
+    lengths = {"inspection": polyline_length_m(pts), "outbound": polyline_length_m(outbound),
+               "return": polyline_length_m(ret)}
+    lengths["total"] = lengths["inspection"] + lengths["outbound"] + lengths["return"]
+    takeoff_wgs = frame.to_wgs84(prep.takeoff_m[None, :])[0]
+    anchor = frame.anchor
+    plan = {
+        "format": FORMAT, "format_version": FORMAT_VERSION,
+        "package_version": __import__("missionplan").__version__,
+        "site_name": site.name,
+        "site_file": str(site.source_path) if site.source_path else None,
+        "interrupted": bool(outcome.interrupted),
+        "seed": int(site.seed),
+        "method": outcome.method,
+        "settings": site.to_dict(),
+        "anchor": {"lat_deg": anchor.lat_deg, "lon_deg": anchor.lon_deg, "alt_amsl_m": anchor.alt_amsl_m,
+                   "heading_deg": anchor.heading_deg},
+        "takeoff": {"local_m": prep.takeoff_m, "lat_deg": takeoff_wgs[0], "lon_deg": takeoff_wgs[1],
+                    "alt_amsl_m": takeoff_wgs[2]},
+        "no_fly_zones": site.to_dict()["no_fly_zones"],
+        "path": {"nodes": path, "local_m": pts, "wgs84": wgs_path},
+        "transit": {"outbound_local_m": outbound, "return_local_m": ret,
+                    "outbound_wgs84": frame.to_wgs84(outbound), "return_wgs84": frame.to_wgs84(ret)},
+        "poses": pose_list,
+        "lengths_m": lengths,
+        "coverage": {
+            "target": site.coverage.target, "target_mode": site.coverage.mode,
+            "target_absolute": problem.coverage_target,
+            "achieved": cov, "achieved_by_poses": cov_poses, "achievable": achievable,
+            "total_area_m2": s.total_area_m2,
+            "never_visible_area_m2": float(s.face_area_m2[never].sum()),
+            "unreachable_area_m2_by_reason": dict(vis.unreachable_area_m2_by_reason),
+        },
+        "faces": {"count": s.n_faces, "area_m2": s.face_area_m2, "weight": s.face_weight,
+                  "view_count": view_count, "pose_count": pose_count, "never_visible": never},
+        "history": outcome.history,
+        "optimiser": outcome.extras,
+        "timings_s": dict(timings),
+        "summary": {"n_viewpoints": int(len(np.unique(path))), "n_path_points": int(len(path)),
+                    "n_poses": int(len(pose_list))},
+    }
+    return clean_for_json(plan)
+
+
+def _frame_for(site):  # type: ignore[no-untyped-def]
+    from geo import GeoAnchor, LocalFrame
+
+    g = site.geo
+    return LocalFrame.from_anchor(GeoAnchor(lat_deg=g.lat_deg, lon_deg=g.lon_deg, alt_amsl_m=g.alt_amsl_m,
+                                            heading_deg=g.heading_deg))
+
+
+def _checker_for(prep):  # type: ignore[no-untyped-def]
+    from .safety import SafetyChecker
+
+    return SafetyChecker.from_structure(prep.structure, prep.site.no_fly_zones, prep.site.grid.safety_distance_m)
+
+
+def mission_for_plan(plan: dict[str, Any], site, checker, frame, firmware: str | None = None):  # type: ignore[no-untyped-def]
+    """Build the mission of a plan and validate it; raise on any problem (nothing is written)."""
+    import dataclasses
+
+    from exporters.build import build_mission
+    from exporters.errors import ValidationError
+    from exporters.validate import validate_mission
+
+    cfg = site.mission if firmware is None else dataclasses.replace(site.mission, firmware=firmware)
+    mission = build_mission(plan, frame, cfg, checker=checker)
+    report = validate_mission(mission, frame, checker, cfg, np.asarray(plan["takeoff"]["local_m"], float),
+                              min_z_m=site.model.ground_z_m + site.grid.min_height_m)
+    if not report.ok:
+        lines = "\n".join(f"  item {p.index}: {p.reason}" for p in report.problems[:50])
+        raise ValidationError(f"the mission failed validation, nothing was written:\n{lines}")
+    return mission, report, cfg
+
+
+def run_plan(args: argparse.Namespace) -> int:
+    site = _load_site(args, {
+        "optimizer.method": getattr(args, "method", None), "coverage.target": getattr(args, "coverage", None),
+        "optimizer.ga.population": getattr(args, "population", None),
+        "optimizer.ga.generations": getattr(args, "generations", None),
+        "optimizer.ga.ier": getattr(args, "ier", None), "optimizer.ga.ger": getattr(args, "ger", None),
+        "optimizer.ga.tournament": getattr(args, "tournament", None),
+        "mission.firmware": getattr(args, "firmware", None),
+    })
+    from .pipeline import prepare
+
+    t_all = time.perf_counter()
+    frame = _frame_for(site)  # refuses an anchor off the globe before any work
+    prep = prepare(site, progress=_stage_progress(args.quiet), refuse_unreachable=True)
+    timings = dict(prep.clock.seconds)
+    flag = _StopFlag()
+
+    def on_sigint(signum, frame_):  # type: ignore[no-untyped-def]
+        if flag.stop:
+            raise KeyboardInterrupt
+        flag.stop = True
+        sys.stderr.write("\nCtrl-C: stopping the optimiser, writing the best plan so far (Ctrl-C again to abort)\n")
+
+    old = signal.signal(signal.SIGINT, on_sigint)
+    t0 = time.perf_counter()
+    try:
+        outcome = optimise(prep, quiet=args.quiet, should_stop=flag)
+    finally:
+        signal.signal(signal.SIGINT, old)
+    timings["optimise"] = time.perf_counter() - t0
+    plan = build_plan_dict(prep, outcome, frame, timings)
+    out_dir = site.output_dir()
+    mission = report = mcfg = None
+    if not args.no_export:
+        checker = _checker_for(prep)
+        mission, report, mcfg = mission_for_plan(plan, site, checker, frame)
+        from exporters.validate import estimated_flight_time_s, min_rtl_alt_m
+
+        plan["summary"]["estimated_flight_time_s"] = float(estimated_flight_time_s(mission, mcfg))
+        plan["summary"]["min_rtl_alt_m"] = float(min_rtl_alt_m(prep.structure.top_z_m - prep.takeoff_m[2],
+                                                              site.grid.safety_distance_m))
+        plan["summary"]["mission_items"] = len(mission)
+    timings["total"] = time.perf_counter() - t_all
+    plan["timings_s"] = clean_for_json(timings)
+    written = [write_json_atomic(out_dir / "plan.json", plan)]
+    s = prep.structure
+    obst_v = np.asarray(s.obstacles.vertices, float) if s.obstacles is not None else np.zeros((0, 3))
+    obst_f = np.asarray(s.obstacles.faces, np.int32) if s.obstacles is not None else np.zeros((0, 3), np.int32)
+    written.append(write_npz_atomic(out_dir / "scene.npz", target_vertices_m=np.asarray(s.target.vertices, float),
+                                    target_faces=np.asarray(s.target.faces, np.int32), obstacle_vertices_m=obst_v,
+                                    obstacle_faces=obst_f, face_weight=np.asarray(s.face_weight, np.int32)))
+    if mission is not None:
+        written += _write_mission_files(mission, out_dir, site.output.formats, plan)
+    if site.output.report and not args.no_report:
+        written += _write_report(out_dir)
+    _print_plan_summary(plan, written, mcfg)
+    return 0
+
+
+def _write_mission_files(mission, out_dir: Path, formats, plan) -> list[Path]:  # type: ignore[no-untyped-def]
+    from exporters import export
+
+    paths = []
+    for fmt in formats:
+        ext = {"plan": "mission.plan", "waypoints": "mission.waypoints"}[fmt]
+        paths.append(Path(export(mission, out_dir / ext, file_type=fmt, no_fly_zones=plan.get("no_fly_zones"),
+                                 anchor=plan["anchor"])))
+    return paths
+
+
+def _write_report(out_dir: Path) -> list[Path]:
+    from .report import write_plots, write_report
+
+    pngs = write_plots(out_dir)
+    html = write_report(out_dir)
+    return [*pngs, html]
+
+
+def _print_plan_summary(plan: dict[str, Any], written: list[Path], mcfg) -> None:  # type: ignore[no-untyped-def]
+    c, L, sm = plan["coverage"], plan["lengths_m"], plan["summary"]
+    rows = [
+        ("site", plan["site_name"]),
+        ("method", f"{plan['method']} (seed {plan['seed']})" + ("  INTERRUPTED: best so far" if plan["interrupted"] else "")),
+        ("coverage achieved", f"{c['achieved'] * 100:.2f} % by path points, {c['achieved_by_poses'] * 100:.2f} % by poses"),
+        ("coverage target", f"{c['target_absolute'] * 100:.2f} % absolute ({c['target_mode']} {c['target'] * 100:.1f} %)"),
+        ("coverage achievable", f"{c['achievable'] * 100:.2f} %  (never visible: {c['never_visible_area_m2']:.2f} m2)"),
+        ("inspection path", f"{L['inspection']:.1f} m"),
+        ("total mission", f"{L['total']:.1f} m (outbound {L['outbound']:.1f} m, return {L['return']:.1f} m)"),
+        ("viewpoints / poses", f"{sm['n_viewpoints']} / {sm['n_poses']}"),
+    ]
+    if "estimated_flight_time_s" in sm:
+        rows.append(("estimated flight", f"{sm['estimated_flight_time_s'] / 60:.1f} min ({sm['mission_items']} mission items)"))
+        rows.append(("min RTL altitude", f"{sm['min_rtl_alt_m']:.1f} m above home (the mission itself never uses RTL)"))
+    for k, v in plan["timings_s"].items():
+        rows.append((f"time {k}", f"{v:.2f} s"))
+    for p in written:
+        rows.append(("written", str(p)))
+    print(_fmt_table(rows))
+    if mcfg is not None:
+        from exporters.validate import summary_notes
+
+        notes = summary_notes(mcfg)
+        if notes:
+            print("\nThe mission assumes these autopilot settings:")
+            for n in notes:
+                print(f"  - {n}")
+
+
+def _site_from_plan(plan: dict[str, Any]):  # type: ignore[no-untyped-def]
+    from .site import SiteConfig
+
+    settings = dict(plan["settings"])
+    base = Path(plan["site_file"]).parent if plan.get("site_file") else Path.cwd()
+    try:
+        return SiteConfig.from_dict(settings, base_dir=base, source_path=Path(plan["site_file"]) if plan.get("site_file") else None)
+    except PlannerError as exc:
+        raise PlanFileError(f"the settings stored in plan.json are not valid for this version: {exc}") from None
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from .pipeline import prepare_structure_only
+
+    out_dir = Path(args.dir)
+    plan = read_plan(out_dir)
+    site = _site_from_plan(plan)
+    frame = _frame_for(site)
+    structure = prepare_structure_only(site)
+    from .safety import SafetyChecker
+
+    checker = SafetyChecker.from_structure(structure, site.no_fly_zones, site.grid.safety_distance_m)
+    mission, report, mcfg = mission_for_plan(plan, site, checker, frame, firmware=args.firmware)
+    formats = ("plan", "waypoints") if args.format == "all" else (args.format,)
+    paths = _write_mission_files(mission, out_dir, formats, plan)
+    from exporters.validate import estimated_flight_time_s
+
+    for p in paths:
+        print(f"wrote {p}")
+    print(f"{len(mission)} items, firmware {mcfg.firmware}, estimated flight time {estimated_flight_time_s(mission, mcfg) / 60:.1f} min")
+    return 0
+
+
+def cmd_upload(args: argparse.Namespace) -> int:
+    from .pipeline import prepare_structure_only
+    from .safety import SafetyChecker
+
+    plan = read_plan(Path(args.dir))
+    site = _site_from_plan(plan)
+    frame = _frame_for(site)
+    structure = prepare_structure_only(site)
+    checker = SafetyChecker.from_structure(structure, site.no_fly_zones, site.grid.safety_distance_m)
+    mission, report, mcfg = mission_for_plan(plan, site, checker, frame, firmware=args.firmware)
+    if args.dry_run:
+        print(f"dry run: {len(mission)} items for {mcfg.firmware} validated; nothing was sent")
+        return 0
+    if not args.connect:
+        from exporters.errors import ExportError
+
+        raise ExportError("upload needs --connect URL (e.g. udpin://0.0.0.0:14550), or --dry-run to only validate")
+    from exporters.mavsdk_upload import UploadError, upload_mission
+
+    try:
+        rep = upload_mission(mission, args.connect, timeout_s=args.timeout)
+    except UploadError as exc:
+        print(f"error: upload failed: {exc}", file=sys.stderr)
+        return 2
+    print(f"uploaded {rep.n_items} items to {args.connect}; read back and compared: "
+          f"{'identical' if rep.verified else 'DIFFERENT'} ({rep.seconds:.1f} s)")
+    return 0 if rep.verified else 2
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from exporters.readers import read_mission_file
+    from exporters.validate import validate_mission
+
+    from .pipeline import prepare_structure_only
+    from .safety import SafetyChecker
+
+    site = _load_site(args, {"mission.firmware": getattr(args, "firmware", None)})
+    frame = _frame_for(site)
+    structure = prepare_structure_only(site)
+    checker = SafetyChecker.from_structure(structure, site.no_fly_zones, site.grid.safety_distance_m)
+    mission = read_mission_file(Path(args.mission))
+    from .pipeline import default_takeoff_m
+
+    takeoff = np.asarray(site.takeoff.position_m, float) if site.takeoff.position_m else default_takeoff_m(structure)
+    report = validate_mission(mission, frame, checker, site.mission, takeoff,
+                              min_z_m=site.model.ground_z_m + site.grid.min_height_m)
+    if report.ok:
+        print(f"{args.mission}: {len(mission)} items, no problem found")
+        return 0
+    print(f"{args.mission}: {len(report.problems)} problem(s):")
+    for p in report.problems:
+        print(f"  item {p.index}: {p.reason}")
+    return 1
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    out_dir = Path(args.dir)
+    read_plan(out_dir)
+    for p in _write_report(out_dir):
+        print(f"wrote {p}")
+    return 0
+
+
+COMMANDS.update({"plan": run_plan, "export": cmd_export, "upload": cmd_upload, "validate": cmd_validate,
+                 "view": cmd_view})
