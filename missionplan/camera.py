@@ -1,0 +1,292 @@
+"""Camera model for the greedy poses: field of view, gimbal pitch limits, view tests.
+
+Two field-of-view models:
+
+* ``'cone'`` (the paper's): a vector is in view when its angle to the camera
+  axis is at most ``fov_deg / 2`` (``fov_deg`` is the FULL cone angle).
+* ``'rect'``: a pinhole camera with a rectangular image and no roll. The
+  camera's right axis is horizontal, perpendicular to the viewing direction and
+  to local +z. A vector is in view when it lies in front of the camera
+  (positive forward component) and both its horizontal image angle
+  ``atan(right / forward)`` and its vertical image angle ``atan(up / forward)``
+  are at most half of ``fov_h_deg`` and ``fov_v_deg``.
+
+Angles are degrees in the public API; a tolerance of ``ANGLE_TOL_DEG``
+(1e-9 deg) makes the "at most" comparisons robust to rounding, so a vector
+exactly on the FOV boundary is in view.
+
+Conventions (local frame, metres, right-handed, z up)
+-----------------------------------------------------
+* pitch_deg: elevation of the direction above the horizontal plane, + up,
+  - down, in [-90, 90].
+* yaw_local_deg: ``atan2(dy, dx)``, counter-clockwise from local +x, in
+  (-180, 180]. A vertical direction (zero horizontal part) has yaw 0 by
+  definition.
+* Right axis of the ``'rect'`` camera for direction ``d`` with yaw ``psi``:
+  ``(sin psi, -cos psi, 0)``; up axis = right x d. For a non-vertical ``d``
+  this is the normalised ``d x z``; for a vertical ``d`` it follows from the
+  yaw-0 convention, i.e. the image's up edge points to local +x when looking
+  straight down (-x when looking straight up), which is the limit of a camera
+  at yaw 0 pitched towards the vertical.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from missionplan.errors import ConfigError
+
+__all__ = [
+    "ANGLE_TOL_DEG",
+    "CameraConfig",
+    "camera_axes",
+    "direction_pitch_yaw",
+    "half_vertical_fov_deg",
+    "in_view",
+]
+
+logger = logging.getLogger(__name__)
+
+#: Tolerance (degrees) of every "angle at most X" test in this module.
+ANGLE_TOL_DEG = 1e-9
+
+#: Horizontal-part norm below which a unit direction counts as vertical.
+_VERTICAL_EPS = 1e-12
+
+CameraModel = Literal["cone", "rect"]
+_MODELS = ("cone", "rect")
+
+
+def _check_real(key: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ConfigError(f"camera.{key} must be a number of degrees, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class CameraConfig:
+    """The ``[camera]`` table of the site file.
+
+    Parameters
+    ----------
+    model : {'cone', 'rect'}
+        Field-of-view model (case-insensitive). ``'cone'`` is the paper's.
+    fov_deg : float
+        Full cone angle of the ``'cone'`` model, degrees, in (0, 180].
+        Default 90, the paper's baseline (Table 2).
+    fov_h_deg, fov_v_deg : float
+        Full horizontal / vertical angles of the ``'rect'`` model, degrees,
+        in (0, 180]. Defaults 84 x 62 are the project brief's "typical wide
+        inspection camera". Note on their source: with a pinhole model they
+        describe a 3:2 image (tan 31 deg / tan 42 deg = 0.667), not 4:3 (a 4:3
+        image 84 deg wide is 68 deg tall). Camera makers usually quote the
+        DIAGONAL angle: a 24 mm-equivalent lens sold as "84 deg" is
+        73.7 x 53.1 deg on 3:2. Set these from your own camera:
+        ``fov = 2 * atan(sensor_size_mm / (2 * focal_length_mm))``.
+    pitch_min_deg, pitch_max_deg : float
+        Gimbal pitch limits (+ up), degrees, in [-90, 90], min <= max.
+        Defaults -90 / 90: any direction, as in the paper. ArduPilot's mount
+        default is -90 / +20 (MNT1_PITCH_MAX), which forbids upward shots.
+
+    Raises
+    ------
+    ConfigError
+        A value is not a number or is out of range; the message names
+        ``camera.<key>``, the value and the allowed range.
+    """
+
+    model: CameraModel = "cone"
+    fov_deg: float = 90.0
+    fov_h_deg: float = 84.0
+    fov_v_deg: float = 62.0
+    pitch_min_deg: float = -90.0
+    pitch_max_deg: float = 90.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.model, str) or self.model.lower() not in _MODELS:
+            raise ConfigError(f"camera.model must be one of {_MODELS}, got {self.model!r}")
+        object.__setattr__(self, "model", self.model.lower())
+        for key in ("fov_deg", "fov_h_deg", "fov_v_deg"):
+            value = _check_real(key, getattr(self, key))
+            if not 0.0 < value <= 180.0:
+                raise ConfigError(
+                    f"camera.{key} = {value!r} is out of range: a full field-of-view angle "
+                    "must be in (0, 180] degrees"
+                )
+            object.__setattr__(self, key, value)
+        for key in ("pitch_min_deg", "pitch_max_deg"):
+            value = _check_real(key, getattr(self, key))
+            if not -90.0 <= value <= 90.0:
+                raise ConfigError(
+                    f"camera.{key} = {value!r} is out of range: a gimbal pitch limit must be "
+                    "in [-90, 90] degrees (+ up)"
+                )
+            object.__setattr__(self, key, value)
+        if self.pitch_min_deg > self.pitch_max_deg:
+            raise ConfigError(
+                f"camera.pitch_min_deg = {self.pitch_min_deg!r} is above camera.pitch_max_deg = "
+                f"{self.pitch_max_deg!r}: the minimum pitch must be <= the maximum"
+            )
+
+
+def half_vertical_fov_deg(camera: CameraConfig) -> float:
+    """Half of the camera's vertical field of view, degrees.
+
+    ``fov_deg / 2`` for ``'cone'``, ``fov_v_deg / 2`` for ``'rect'``. A face
+    whose elevation from a viewpoint is more than this above ``pitch_max_deg``
+    (or below ``pitch_min_deg``) is outside every pose that keeps within the
+    gimbal limits: exactly so for the cone, and for the rect camera along its
+    image's centre column (points off that column appear further from the
+    image centre vertically when the camera is level).
+
+    Parameters
+    ----------
+    camera : CameraConfig
+
+    Returns
+    -------
+    float
+        Degrees, in (0, 90].
+    """
+    if camera.model == "cone":
+        return 0.5 * camera.fov_deg
+    return 0.5 * camera.fov_v_deg
+
+
+def _as_vectors(name: str, a: object) -> NDArray[np.float64]:
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"{name} must be an (n, 3) array, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or infinite values")
+    return arr
+
+
+def direction_pitch_yaw(directions: object) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Gimbal pitch and local yaw of viewing directions.
+
+    Parameters
+    ----------
+    directions : (n, 3) float64
+        Direction vectors in the local frame (any non-zero length).
+
+    Returns
+    -------
+    pitch_deg : (n,) float64
+        Elevation above the horizontal, + up, in [-90, 90].
+    yaw_local_deg : (n,) float64
+        ``atan2(dy, dx)`` in degrees, counter-clockwise from local +x, in
+        (-180, 180]; 0 for a vertical direction (by definition, see module notes).
+
+    Raises
+    ------
+    ValueError
+        Wrong shape, non-finite values or a zero vector.
+    """
+    d = _as_vectors("directions", directions)
+    horiz = np.hypot(d[:, 0], d[:, 1])
+    norm = np.hypot(horiz, d[:, 2])
+    if np.any(norm == 0.0):
+        raise ValueError("directions contains a zero vector, which has no pitch or yaw")
+    pitch_deg = np.degrees(np.arctan2(d[:, 2], horiz))
+    vertical = horiz <= _VERTICAL_EPS * norm
+    yaw_local_deg = np.where(vertical, 0.0, np.degrees(np.arctan2(d[:, 1], d[:, 0])))
+    # atan2 returns -180 for (-0.0, negative x); keep the documented (-180, 180].
+    yaw_local_deg = np.where(yaw_local_deg <= -180.0, 180.0, yaw_local_deg)
+    return pitch_deg, yaw_local_deg + 0.0
+
+
+def camera_axes(pose_dir: object) -> NDArray[np.float64]:
+    """Forward, right and up unit axes of a camera without roll.
+
+    Parameters
+    ----------
+    pose_dir : (3,) float64
+        Viewing direction (any non-zero length), local frame.
+
+    Returns
+    -------
+    (3, 3) float64
+        Rows: forward (unit ``pose_dir``), right (horizontal,
+        ``(sin yaw, -cos yaw, 0)``), up (``right x forward``).
+    """
+    f = np.asarray(pose_dir, dtype=np.float64).reshape(-1)
+    if f.shape != (3,) or not np.all(np.isfinite(f)):
+        raise ValueError(f"pose_dir must be a finite (3,) vector, got {pose_dir!r}")
+    norm = float(np.linalg.norm(f))
+    if norm == 0.0:
+        raise ValueError("pose_dir is a zero vector")
+    f = f / norm
+    horiz = math.hypot(f[0], f[1])
+    if horiz <= _VERTICAL_EPS:
+        right = np.array([0.0, -1.0, 0.0])  # yaw 0 by convention
+    else:
+        right = np.array([f[1] / horiz, -f[0] / horiz, 0.0])
+    up = np.cross(right, f)
+    return np.stack([f, right, up])
+
+
+def _view_matrix(
+    camera: CameraConfig, dirs: NDArray[np.float64], vectors: NDArray[np.float64]
+) -> NDArray[np.bool_]:
+    """``in_view`` for many directions at once: (c, 3) x (m, 3) -> (c, m) bool.
+
+    ``dirs`` rows must be non-zero; no checks (internal, used by the greedy poses).
+    """
+    norm = np.linalg.norm(dirs, axis=1)
+    f = dirs / norm[:, None]
+    horiz = np.hypot(f[:, 0], f[:, 1])
+    vertical = horiz <= _VERTICAL_EPS
+    safe = np.where(vertical, 1.0, horiz)
+    right = np.stack(
+        [np.where(vertical, 0.0, f[:, 1] / safe), np.where(vertical, -1.0, -f[:, 0] / safe), np.zeros(len(f))],
+        axis=1,
+    )
+    up = np.cross(right, f)
+    fwd = f @ vectors.T
+    rc = right @ vectors.T
+    uc = up @ vectors.T
+    nonzero = np.any(vectors != 0.0, axis=1)[None, :]
+    if camera.model == "cone":
+        angle_deg = np.degrees(np.arctan2(np.hypot(rc, uc), fwd))
+        return nonzero & (angle_deg <= 0.5 * camera.fov_deg + ANGLE_TOL_DEG)
+    h_deg = np.degrees(np.arctan2(np.abs(rc), fwd))
+    v_deg = np.degrees(np.arctan2(np.abs(uc), fwd))
+    return (
+        (fwd > 0.0)
+        & (h_deg <= 0.5 * camera.fov_h_deg + ANGLE_TOL_DEG)
+        & (v_deg <= 0.5 * camera.fov_v_deg + ANGLE_TOL_DEG)
+    )
+
+
+def in_view(camera: CameraConfig, pose_dir: object, vectors: object) -> NDArray[np.bool_]:
+    """Which vectors from the camera lie inside its field of view.
+
+    Parameters
+    ----------
+    camera : CameraConfig
+    pose_dir : (3,) float64
+        Camera axis direction (any non-zero length), local frame.
+    vectors : (m, 3) float64
+        Vectors from the camera position to the points tested, metres.
+
+    Returns
+    -------
+    (m,) bool
+        ``'cone'``: angle to ``pose_dir`` <= ``fov_deg / 2``.
+        ``'rect'``: forward component > 0 and horizontal and vertical image
+        angles <= half of ``fov_h_deg`` / ``fov_v_deg``.
+        A zero vector is never in view. Empty input gives an empty array.
+    """
+    axes = camera_axes(pose_dir)  # validates pose_dir
+    v = np.asarray(vectors, dtype=np.float64)
+    if v.size == 0:
+        return np.zeros(0, dtype=bool)
+    v = _as_vectors("vectors", v)
+    return _view_matrix(camera, axes[:1], v)[0]
