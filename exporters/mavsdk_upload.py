@@ -186,18 +186,18 @@ def parse_connect_url(url: str) -> ConnectTarget:
     if m:
         port = int(m["port"])
         if not 1 <= port <= 65535:
-            raise UploadError(f"connection URL {url!r}: port {port} is outside 1..65535",
+            raise UploadError(f"connection URL {url!r}: port {port} is outside 1..65535; {_URL_HELP}",
                               result="INVALID_URL", origin="parse_connect_url()")
         host = m["host"]
         if re.fullmatch(r"[\d.]+", host) and not _is_ipv4(host):
-            raise UploadError(f"connection URL {url!r}: {host!r} is not a valid IPv4 address",
+            raise UploadError(f"connection URL {url!r}: {host!r} is not a valid IPv4 address; {_URL_HELP}",
                               result="INVALID_URL", origin="parse_connect_url()")
         return ConnectTarget(url=url, scheme=m["scheme"], host=host, port=port)  # type: ignore[arg-type]
     m = _SERIAL_RE.match(url)
     if m:
         baud = int(m["baud"])
         if baud <= 0:
-            raise UploadError(f"connection URL {url!r}: baud rate must be positive",
+            raise UploadError(f"connection URL {url!r}: baud rate must be positive; {_URL_HELP}",
                               result="INVALID_URL", origin="parse_connect_url()")
         return ConnectTarget(url=url, scheme=m["scheme"], device=m["device"], baud=baud)  # type: ignore[arg-type]
     raise UploadError(f"malformed connection URL {url!r}; {_URL_HELP}",

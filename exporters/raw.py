@@ -47,6 +47,9 @@ __all__ = [
     "to_raw_items",
     "from_raw_items",
     "compare_missions",
+    "home_row",
+    "RAW_FIELDS",
+    "COMPARED_FIELDS",
     "POSITIONAL_FRAMES",
     "MISSION_FRAME",
 ]
