@@ -1,0 +1,150 @@
+"""``[mission]`` settings: firmware, gimbal, speeds, holds, limits, altitude mode.
+
+Speeds (defaults, justified): ``cruise_speed_m_s = 3.0`` on the transit legs
+(takeoff -> path, path -> landing) and ``hover_speed_m_s = 2.0`` along the
+inspection path.  Inspection legs are 1-grid-interval steps (about 1 m) that
+run a safety distance (0.5 m by default) from the surface: at 2 m/s the
+stopping distance with ArduPilot's default WPNAV_ACCEL (2.5 m/s^2) is
+v^2 / 2a = 0.8 m and most 1 m legs never reach the speed anyway; transit legs
+are longer and usually farther from the structure, so 3 m/s (1.8 m stopping
+distance) trades little safety for time.  Both are well below the firmware
+defaults (ArduPilot WPNAV_SPEED 10 m/s, PX4 MPC_XY_CRUISE 5 m/s).  Photos are
+taken while stopped, so speed causes no motion blur.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+from exporters.errors import ExportConfigError
+
+__all__ = ["MissionConfig"]
+
+Firmware = Literal["ardupilot", "px4"]
+Gimbal = Literal["tilt", "pan_tilt"]
+AltMode = Literal["relative", "amsl"]
+
+
+def _bad(key: str, value: object, allowed: str) -> ExportConfigError:
+    return ExportConfigError(f"mission.{key} = {value!r} is out of range: allowed {allowed}")
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class MissionConfig:
+    """How a plan becomes MAVLink mission items (TOML table ``[mission]``).
+
+    Attributes
+    ----------
+    firmware : {'ardupilot', 'px4'}
+        Firmware profile (exporters.profiles).  ArduPilot Copter 4.x was flown in
+        SITL; the PX4 profile is designed from the notes and was not flown.
+    gimbal : {'tilt', 'pan_tilt'}
+        Gimbal type.  Tilt-only is the common case; the per-pose sequence turns
+        the vehicle for the yaw, so it works for both (ardupilot_sitl.md section 1).
+    cruise_speed_m_s : float
+        Ground speed on the transit legs, (0, 20] m/s.
+    hover_speed_m_s : float
+        Ground speed along the inspection path (QGC's multirotor "hoverSpeed"), (0, 20] m/s.
+    takeoff_alt_m : float or None
+        NAV_TAKEOFF climb height above the takeoff point.  None: the top of the
+        plan's checked vertical climb.  A lower value adds a waypoint at the climb
+        top; a higher one is refused (it would leave the checked climb).
+    settle_s : float
+        CONDITION_DELAY between pointing and the photo (gimbal settle), [0, 30] s.
+    hold_s : float or None
+        Hold at the viewpoint per pose.  None: sized per pose from the expected
+        heading change, ``0.5 + |dheading| / yaw_rate_deg_s + settle_s + 1``.
+    yaw_rate_deg_s : float
+        Vehicle turn rate assumed for the hold sizing, (0, 360] deg/s (ArduPilot
+        ATC_SLEW_YAW default 60 deg/s).
+    merge_collinear : bool
+        Drop pose-less connector points on straight runs (the merged legs are
+        re-checked).
+    max_items : int or None
+        Mission capacity; None = the firmware profile's (ArduPilot ~700, PX4 500).
+    split : bool
+        Over capacity: split into several missions (each a complete flight) if
+        True, else refuse.
+    min_height_m : float
+        Lowest waypoint altitude above the takeoff point, [0, 500] m.
+    pitch_min_deg, pitch_max_deg : float
+        Gimbal mechanical pitch range, degrees, within [-90, 90]; poses outside
+        are refused.  The default +90 top accepts every planned pose: set it to
+        your gimbal's real limit (and ArduPilot MNT1_PITCH_MAX to match).
+    alt_mode : {'relative', 'amsl'}
+        Altitudes relative to home (frame 3, default) or AMSL (frame 0).
+    camera_id : int
+        IMAGE_START_CAPTURE p1 target camera (0 = all), [0, 255].
+    """
+
+    firmware: Firmware = "ardupilot"
+    gimbal: Gimbal = "tilt"
+    cruise_speed_m_s: float = 3.0
+    hover_speed_m_s: float = 2.0
+    takeoff_alt_m: float | None = None
+    settle_s: float = 1.5
+    hold_s: float | None = None
+    yaw_rate_deg_s: float = 60.0
+    merge_collinear: bool = True
+    max_items: int | None = None
+    split: bool = False
+    min_height_m: float = 2.0
+    pitch_min_deg: float = -90.0
+    pitch_max_deg: float = 90.0
+    alt_mode: AltMode = "relative"
+    camera_id: int = 0
+
+    def __post_init__(self) -> None:
+        for key, choices in (("firmware", ("ardupilot", "px4")), ("gimbal", ("tilt", "pan_tilt")),
+                             ("alt_mode", ("relative", "amsl"))):
+            value = getattr(self, key)
+            norm = value.lower() if isinstance(value, str) else value
+            if norm not in choices:
+                raise _bad(key, value, " | ".join(repr(c) for c in choices))
+            object.__setattr__(self, key, norm)
+        for key, lo, hi, lo_open in (("cruise_speed_m_s", 0.0, 20.0, True), ("hover_speed_m_s", 0.0, 20.0, True),
+                                     ("settle_s", 0.0, 30.0, False), ("yaw_rate_deg_s", 0.0, 360.0, True),
+                                     ("min_height_m", 0.0, 500.0, False), ("pitch_min_deg", -90.0, 90.0, False),
+                                     ("pitch_max_deg", -90.0, 90.0, False)):
+            self._check_range(key, getattr(self, key), lo, hi, lo_open)
+        if self.takeoff_alt_m is not None:
+            self._check_range("takeoff_alt_m", self.takeoff_alt_m, 0.5, 500.0, False)
+        if self.hold_s is not None:
+            self._check_range("hold_s", self.hold_s, 0.0, 120.0, False)
+        if self.pitch_min_deg > self.pitch_max_deg:
+            raise _bad("pitch_min_deg", self.pitch_min_deg, f"<= mission.pitch_max_deg ({self.pitch_max_deg})")
+        if self.max_items is not None and (isinstance(self.max_items, bool) or not isinstance(self.max_items, int)
+                                           or not 10 <= self.max_items <= 65534):
+            raise _bad("max_items", self.max_items, "an integer in [10, 65534] or unset")
+        if isinstance(self.camera_id, bool) or not isinstance(self.camera_id, int) or not 0 <= self.camera_id <= 255:
+            raise _bad("camera_id", self.camera_id, "an integer in [0, 255]")
+        for key in ("merge_collinear", "split"):
+            if not isinstance(getattr(self, key), bool):
+                raise _bad(key, getattr(self, key), "true | false")
+
+    @staticmethod
+    def _check_range(key: str, value: object, lo: float, hi: float, lo_open: bool) -> None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise _bad(key, value, f"a number in {'(' if lo_open else '['}{lo}, {hi}]")
+        if (value <= lo if lo_open else value < lo) or value > hi:
+            raise _bad(key, value, f"{'(' if lo_open else '['}{lo}, {hi}]")
+
+    def hold_for_turn_s(self, heading_change_deg: float) -> float:
+        """Viewpoint hold for a pose: ``hold_s`` if set, else the measured sizing rule.
+
+        Parameters
+        ----------
+        heading_change_deg : float
+            Expected vehicle turn at the viewpoint, degrees (sign ignored, wrapped to [0, 180]).
+
+        Returns
+        -------
+        float
+            Hold in seconds, rounded up to 0.1 s.
+        """
+        if self.hold_s is not None:
+            return float(self.hold_s)
+        turn = abs((heading_change_deg + 180.0) % 360.0 - 180.0)
+        return math.ceil((0.5 + turn / self.yaw_rate_deg_s + self.settle_s + 1.0) * 10.0 - 1e-9) / 10.0

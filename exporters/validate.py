@@ -1,0 +1,371 @@
+"""Check a mission before it is written: safety of every leg, firmware rules, start / end.
+
+``checker`` is duck-typed (missionplan.safety.SafetyChecker has these names)::
+
+    checker.segment_clearance_m(a_m (n, 3), b_m (n, 3)) -> (n,) float   # min distance to any mesh
+    checker.segments_hit_zones(a_m, b_m) -> (n,) bool                   # leg enters a no-fly zone
+    checker.points_in_zones(p_m (n, 3)) -> (n,) bool
+    checker.safety_distance_m : float
+
+Flown geometry assumed: NAV_TAKEOFF climbs vertically at the takeoff point;
+waypoints are joined by straight legs; NAV_LAND flies level to its position and
+descends vertically.  The lowest ``safety_distance_m`` of the takeoff climb
+and of the final descent are not checked for clearance (the ground is there by
+definition); they are still checked for no-fly zones.
+
+Positions are re-read from the items' lat/lon/alt (so a hand-edited file is
+checked as it is), with ``tolerance_m`` (1 cm) for the int32 1e-7 deg storage
+of MISSION_ITEM_INT and the 8-decimal files.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from exporters.config import MissionConfig
+from exporters.errors import MissionValidationError
+from exporters.mission import Mission, MissionItem
+from exporters.profiles import CMD, FRAME, NAV_COMMANDS, POSITIONAL_COMMANDS, get_profile
+from geo import GeoAnchor, LocalFrame
+
+__all__ = ["ValidationReport", "validate_mission", "require_valid", "estimated_flight_time_s", "min_rtl_alt_m",
+           "summary_notes", "WHOLE_MISSION"]
+
+log = logging.getLogger(__name__)
+
+#: item index used for problems of the mission as a whole (home position).
+WHOLE_MISSION = -1
+_END_TOL_M = 0.5
+
+# ArduPilot Copter defaults used by the time estimate
+_WPNAV_ACCEL_M_S2 = 2.5      # WPNAV_ACCEL 250 cm/s/s
+_SPEED_UP_M_S = 2.5          # WPNAV_SPEED_UP 250 cm/s
+_SPEED_DN_M_S = 1.5          # WPNAV_SPEED_DN 150 cm/s
+_LAND_SPEED_M_S = 0.5        # LAND_SPEED 50 cm/s below LAND_ALT_LOW
+_LAND_ALT_LOW_M = 10.0       # LAND_ALT_LOW 1000 cm
+
+
+@dataclass(frozen=True, slots=True)
+class ValidationReport:
+    """Result of :func:`validate_mission`.
+
+    Attributes
+    ----------
+    ok : bool
+        No problem found.
+    problems : tuple of (int, str)
+        ``(item index, reason)``; index = seq in ``mission.items`` (0-based), or
+        :data:`WHOLE_MISSION` (-1) for the home position.
+    """
+
+    ok: bool
+    problems: tuple[tuple[int, str], ...]
+
+    def __str__(self) -> str:
+        if self.ok:
+            return "mission OK"
+        return "\n".join(f"item {i}: {r}" if i >= 0 else f"mission: {r}" for i, r in self.problems)
+
+
+def _position_local(mission: Mission, frame: LocalFrame, items: Sequence[tuple[int, MissionItem]]) -> NDArray[np.float64]:
+    q = np.array([[it.x_lat_deg, it.y_lon_deg,
+                   it.z_alt_m + (mission.home.alt_amsl_m if it.frame == FRAME.GLOBAL_RELATIVE_ALT else 0.0)]
+                  for _, it in items], dtype=np.float64).reshape(-1, 3)
+    return frame.from_wgs84(q)
+
+
+def validate_mission(mission: Mission, frame: LocalFrame, checker: Any, cfg: MissionConfig,
+                     takeoff_local_m: ArrayLike, *, tolerance_m: float = 0.01) -> ValidationReport:
+    """Check everything the exporter promises before a file is written.
+
+    Checks: firmware profile (commands, frames, NaN, inf), lat/lon ranges, capacity,
+    home at the takeoff point, first NAV item a NAV_TAKEOFF at the takeoff point,
+    last item a NAV_LAND there (within 0.5 m horizontally), no RTL, waypoint
+    altitudes >= ``cfg.min_height_m`` above the takeoff point, gimbal pitch within
+    ``cfg.pitch_min_deg .. pitch_max_deg``, and every leg between consecutive
+    positions (takeoff climb and landing too) keeps ``checker.safety_distance_m``
+    (minus ``tolerance_m``) and enters no no-fly zone.
+
+    Parameters
+    ----------
+    mission : Mission
+    frame : geo.LocalFrame
+        The plan's local frame (the checker works in it).
+    checker : object
+        See the module docstring.
+    cfg : MissionConfig
+    takeoff_local_m : (3,) float64, local metres
+        The takeoff ground point.
+    tolerance_m : float
+        Allowed clearance shortfall from coordinate rounding (default 1 cm).
+
+    Returns
+    -------
+    ValidationReport
+    """
+    profile = get_profile(mission.firmware)
+    takeoff = np.asarray(takeoff_local_m, dtype=np.float64).reshape(3)
+    problems: list[tuple[int, str]] = []
+    items = list(mission.enumerated())
+
+    # -- per item: firmware rules, ranges, pitch
+    for seq, it in items:
+        problems += [(seq, r) for r in profile.check_item(it)]
+        if it.command in POSITIONAL_COMMANDS and it.frame != FRAME.MISSION:
+            if not (math.isfinite(it.x_lat_deg) and -90.0 <= it.x_lat_deg <= 90.0):
+                problems.append((seq, f"latitude {it.x_lat_deg} is outside [-90, 90]"))
+            if not (math.isfinite(it.y_lon_deg) and -180.0 <= it.y_lon_deg <= 180.0):
+                problems.append((seq, f"longitude {it.y_lon_deg} is outside [-180, 180]"))
+            if not math.isfinite(it.z_alt_m):
+                problems.append((seq, f"altitude {it.z_alt_m} is not finite"))
+        if it.command == CMD.NAV_RETURN_TO_LAUNCH:
+            problems.append((seq, "RTL flies a straight line that ignores the structure; end with the checked "
+                                  "return leg and NAV_LAND instead"))
+        if it.command == CMD.DO_GIMBAL_MANAGER_PITCHYAW and math.isfinite(it.param1):
+            if not cfg.pitch_min_deg <= it.param1 <= cfg.pitch_max_deg:
+                problems.append((seq, f"gimbal pitch {it.param1:.2f} deg is outside the gimbal range "
+                                      f"[{cfg.pitch_min_deg}, {cfg.pitch_max_deg}]"))
+            if not -180.0 <= it.param2 <= 180.0:
+                problems.append((seq, f"gimbal yaw {it.param2} deg is outside [-180, 180]"))
+        if it.command == CMD.CONDITION_YAW and math.isfinite(it.param1) and not 0.0 <= it.param1 <= 360.0:
+            problems.append((seq, f"CONDITION_YAW angle {it.param1} is outside [0, 360]"))
+
+    # -- capacity
+    cap = profile.max_mission_items(cfg)
+    if len(items) > cap:
+        problems.append((cap, f"item {cap} and later exceed the {mission.firmware} capacity of {cap} mission items "
+                              f"({len(items)} items): split the mission or raise mission.max_items"))
+
+    # -- home
+    try:
+        home_local = frame.from_wgs84([[mission.home.lat_deg, mission.home.lon_deg, mission.home.alt_amsl_m]])[0]
+        if np.linalg.norm(home_local - takeoff) > _END_TOL_M:
+            problems.append((WHOLE_MISSION, f"planned home is {np.linalg.norm(home_local - takeoff):.2f} m from the "
+                                            "takeoff point"))
+    except ValueError as exc:
+        problems.append((WHOLE_MISSION, f"planned home cannot be located: {exc}"))
+
+    # -- navigation positions
+    nav = [(seq, it) for seq, it in items if it.command in NAV_COMMANDS and it.frame != FRAME.MISSION
+           and all(math.isfinite(v) for v in (it.x_lat_deg, it.y_lon_deg, it.z_alt_m))
+           and abs(it.x_lat_deg) <= 90.0]
+    if not nav:
+        problems.append((0, "the mission has no takeoff, waypoint or landing"))
+        return _report(problems)
+    pos = _position_local(mission, frame, nav)
+    first_nav = next(seq for seq, it in items if it.command in NAV_COMMANDS or it.command == CMD.NAV_RETURN_TO_LAUNCH)
+    if nav[0][1].command != CMD.NAV_TAKEOFF or nav[0][0] != first_nav:
+        problems.append((first_nav, "the mission must start with NAV_TAKEOFF at the takeoff point"))
+    elif math.hypot(*(pos[0, :2] - takeoff[:2])) > _END_TOL_M:
+        problems.append((nav[0][0], f"the takeoff is {math.hypot(*(pos[0, :2] - takeoff[:2])):.2f} m from the "
+                                    "takeoff point (max 0.5 m)"))
+    last = len(items) - 1
+    if items[-1][1].command != CMD.NAV_LAND or nav[-1][0] != last:
+        problems.append((last, "the mission must end with NAV_LAND at the takeoff point"))
+    elif math.hypot(*(pos[-1, :2] - takeoff[:2])) > _END_TOL_M:
+        problems.append((last, f"the landing is {math.hypot(*(pos[-1, :2] - takeoff[:2])):.2f} m from the "
+                               "takeoff point (max 0.5 m)"))
+
+    # -- the flown polyline: (a, b, item index of the leg's end, clearance checked?)
+    safety = float(checker.safety_distance_m)
+    a_list, b_list, who, clear_check = [], [], [], []
+    cur = takeoff.copy()
+    for k, (seq, it) in enumerate(nav):
+        p = pos[k]
+        if it.command == CMD.NAV_TAKEOFF:
+            top = np.array([cur[0], cur[1], p[2]])
+            low = np.array([cur[0], cur[1], min(cur[2] + safety, top[2])])
+            a_list += [cur, low]; b_list += [low, top]; who += [seq, seq]; clear_check += [False, True]
+            cur = top
+        elif it.command == CMD.NAV_LAND:
+            above = np.array([p[0], p[1], cur[2]])
+            ground = np.array([p[0], p[1], takeoff[2]])
+            low = np.array([p[0], p[1], min(ground[2] + safety, above[2])])
+            a_list += [cur, above, low]; b_list += [above, low, ground]; who += [seq] * 3
+            clear_check += [True, True, False]
+            cur = ground
+        else:
+            if p[2] - takeoff[2] < cfg.min_height_m - 1e-6:
+                problems.append((seq, f"waypoint is {p[2] - takeoff[2]:.2f} m above the takeoff point, below "
+                                      f"mission.min_height_m = {cfg.min_height_m}"))
+            a_list.append(cur); b_list.append(p); who.append(seq); clear_check.append(True)
+            cur = p
+    A, B = np.array(a_list), np.array(b_list)
+    clear = np.asarray(checker.segment_clearance_m(A, B), dtype=np.float64)
+    hit = np.asarray(checker.segments_hit_zones(A, B), dtype=bool)
+    reported: set[tuple[int, str]] = set()
+    for j in range(len(A)):
+        seq = who[j]
+        if clear_check[j] and clear[j] < safety - tolerance_m and (seq, "clear") not in reported:
+            reported.add((seq, "clear"))
+            problems.append((seq, f"the leg to item {seq} ({items[seq][1].label or 'no label'}) comes "
+                                  f"{clear[j]:.3f} m from the structure, closer than the safety distance {safety} m"))
+        if hit[j] and (seq, "zone") not in reported:
+            reported.add((seq, "zone"))
+            problems.append((seq, f"the leg to item {seq} ({items[seq][1].label or 'no label'}) enters a no-fly zone"))
+    if np.asarray(checker.points_in_zones(takeoff[None]), dtype=bool)[0]:
+        problems.append((nav[0][0], "the takeoff point is inside a no-fly zone"))
+    return _report(problems)
+
+
+def _report(problems: list[tuple[int, str]]) -> ValidationReport:
+    for i, r in problems:
+        log.warning("mission item %d: %s", i, r)
+    return ValidationReport(ok=not problems, problems=tuple(problems))
+
+
+def require_valid(report: ValidationReport) -> None:
+    """Raise :class:`MissionValidationError` listing the problems unless ``report.ok``."""
+    if not report.ok:
+        raise MissionValidationError(f"the mission failed validation, nothing was written:\n{report}",
+                                     report.problems)
+
+
+def _leg_time_s(d_m: float, v_m_s: float, a_m_s2: float = _WPNAV_ACCEL_M_S2) -> float:
+    """Rest-to-rest time over ``d_m`` with a trapezoidal speed profile."""
+    if d_m <= 0.0:
+        return 0.0
+    if d_m < v_m_s * v_m_s / a_m_s2:
+        return 2.0 * math.sqrt(d_m / a_m_s2)
+    return d_m / v_m_s + v_m_s / a_m_s2
+
+
+def estimated_flight_time_s(mission: Mission, cfg: MissionConfig, *, frame: LocalFrame | None = None) -> float:
+    """Estimated flight time: legs, holds, turns and delays, climb and landing.
+
+    Every waypoint is treated as a stop (trapezoidal profile with ArduPilot's
+    default WPNAV_ACCEL 2.5 m/s^2) at the speed set by the latest DO_CHANGE_SPEED
+    (else ``cfg.cruise_speed_m_s``); vertical legs at WPNAV_SPEED_UP 2.5 / _DN
+    1.5 m/s, the last 10 m of the landing at LAND_SPEED 0.5 m/s.  DO / CONDITION
+    items after a NAV item run while the next NAV item flies or holds (research
+    notes section 7), so that NAV item takes max(its own time, the chain's delays
+    and turns at ``cfg.yaw_rate_deg_s``).
+
+    Parameters
+    ----------
+    mission : Mission
+    cfg : MissionConfig
+    frame : geo.LocalFrame, optional
+        Any frame near the mission; default: one anchored at the mission's home.
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
+    if frame is None:
+        h = mission.home
+        frame = LocalFrame.from_anchor(GeoAnchor(lat_deg=h.lat_deg, lon_deg=h.lon_deg, alt_amsl_m=h.alt_amsl_m))
+    home_local = frame.from_wgs84([[mission.home.lat_deg, mission.home.lon_deg, mission.home.alt_amsl_m]])[0]
+    speed = cfg.cruise_speed_m_s
+    cur = home_local
+    heading = None
+    chain_s = 0.0
+    total = 0.0
+    for seq, it in mission.enumerated():
+        if it.command == CMD.DO_CHANGE_SPEED and it.param2 > 0:
+            speed = it.param2
+        elif it.command == CMD.CONDITION_DELAY:
+            chain_s += max(0.0, it.param1)
+        elif it.command == CMD.CONDITION_YAW:
+            if heading is not None:
+                chain_s += abs((it.param1 - heading + 180.0) % 360.0 - 180.0) / cfg.yaw_rate_deg_s
+            heading = it.param1
+        elif it.command in NAV_COMMANDS:
+            amsl = it.z_alt_m + (mission.home.alt_amsl_m if it.frame == FRAME.GLOBAL_RELATIVE_ALT else 0.0)
+            p = frame.from_wgs84([[it.x_lat_deg, it.y_lon_deg, amsl]])[0]
+            if it.command == CMD.NAV_TAKEOFF:
+                t = (p[2] - cur[2]) / _SPEED_UP_M_S
+                p = np.array([cur[0], cur[1], p[2]])
+            elif it.command == CMD.NAV_LAND:
+                horiz = float(np.hypot(*(p[:2] - cur[:2])))
+                drop = max(0.0, cur[2] - home_local[2])
+                fast = max(0.0, drop - _LAND_ALT_LOW_M)
+                t = _leg_time_s(horiz, speed) + fast / _SPEED_DN_M_S + (drop - fast) / _LAND_SPEED_M_S
+                p = np.array([p[0], p[1], home_local[2]])
+            else:
+                d = p - cur
+                horiz = float(np.hypot(d[0], d[1]))
+                vert_v = _SPEED_UP_M_S if d[2] > 0 else _SPEED_DN_M_S
+                t = max(_leg_time_s(horiz, speed), _leg_time_s(abs(float(d[2])), vert_v)) + max(0.0, it.param1)
+            total += max(t, chain_s)
+            chain_s = 0.0
+            cur = p
+    return float(total + chain_s)
+
+
+def min_rtl_alt_m(structure_top_z_m: float, takeoff_local_m: ArrayLike, *, margin_m: float = 2.0) -> float:
+    """Minimum RTL altitude above home that clears the structure on a straight return.
+
+    Parameters
+    ----------
+    structure_top_z_m : float
+        Highest point of the structure and obstacles, local z, metres.
+    takeoff_local_m : (3,) float64
+        The takeoff / home ground point, local metres.
+    margin_m : float
+        Clearance above the top (use at least the safety distance; the default 2 m
+        also covers barometric altitude drift).
+
+    Returns
+    -------
+    float
+        Metres above home, rounded up to 0.1 m (ArduPilot RTL_ALT is in cm: x 100).
+    """
+    z0 = float(np.asarray(takeoff_local_m, dtype=np.float64).reshape(3)[2])
+    return math.ceil((float(structure_top_z_m) - z0 + float(margin_m)) * 10.0 - 1e-9) / 10.0
+
+
+def summary_notes(cfg: MissionConfig, *, max_pitch_deg: float | None = None, min_pitch_deg: float | None = None,
+                  rtl_alt_m: float | None = None) -> list[str]:
+    """Autopilot settings the mission assumes, one line each (for the user / the report).
+
+    Parameters
+    ----------
+    cfg : MissionConfig
+    max_pitch_deg, min_pitch_deg : float, optional
+        Extreme gimbal pitches in the mission (default: the configured range).
+    rtl_alt_m : float, optional
+        From :func:`min_rtl_alt_m`.
+    """
+    top = cfg.pitch_max_deg if max_pitch_deg is None else max_pitch_deg
+    low = cfg.pitch_min_deg if min_pitch_deg is None else min_pitch_deg
+    notes: list[str] = []
+    if cfg.firmware == "ardupilot":
+        notes += [
+            f"MNT1_PITCH_MAX must be >= {math.ceil(top)} (the firmware default +20 silently clamps upward shots)",
+            f"MNT1_PITCH_MIN must be <= {math.floor(low)} (-90 for nadir shots)",
+            "a mount must be configured (MNT1_TYPE) and a camera (CAM1_TYPE) such that IMAGE_START_CAPTURE "
+            "(camera id 0 = all) triggers it; check with one test shot",
+            "WP_YAW_BEHAVIOR: the default (2) is fine; CONDITION_YAW sets each pose's heading",
+            "ATC_SLEW_YAW default (6000 cdeg/s) is assumed by the hold sizing "
+            f"({cfg.yaw_rate_deg_s:g} deg/s, mission.yaw_rate_deg_s)",
+        ]
+        if cfg.gimbal == "pan_tilt":
+            notes.append("pan-tilt gimbal: MNT1_YAW_MIN/MAX may be limited; the vehicle turns to each pose anyway")
+        else:
+            notes.append("tilt-only gimbal: the camera yaw comes from the vehicle heading (CONDITION_YAW)")
+        if rtl_alt_m is not None:
+            notes.append(f"RTL_ALT must be >= {math.ceil(rtl_alt_m * 100):d} cm ({rtl_alt_m:.1f} m) so an RTL clears "
+                         "the structure; set RTL_CONE_SLOPE 0 so RTL does not lower it near home")
+        notes.append("altitudes are relative to the home set at arming: arm at the planned takeoff point"
+                     if cfg.alt_mode == "relative" else "altitudes are AMSL (frame 0): check the GPS altitude datum")
+    else:
+        notes += [
+            "PX4 profile: designed from the MAVLink notes, NOT flown in a simulator; fly it in SITL first",
+            "the gimbal must be driven by PX4's gimbal manager (MNT_MODE_IN / MNT_MODE_OUT set) for "
+            "DO_GIMBAL_MANAGER_PITCHYAW, and its pitch range must cover "
+            f"[{math.floor(low)}, {math.ceil(top)}] deg",
+            "a camera must be configured so IMAGE_START_CAPTURE triggers it",
+            "the vehicle heading comes from NAV_WAYPOINT yaw (param 4); MIS_YAW_TMT / MIS_YAW_ERR decide how long "
+            "PX4 waits for it",
+        ]
+        if rtl_alt_m is not None:
+            notes.append(f"RTL_RETURN_ALT must be >= {rtl_alt_m:.1f} m so an RTL clears the structure")
+    return notes
