@@ -282,6 +282,12 @@ class _GainState:
 
 
 def _greedy_lazy(state: _GainState) -> list[int]:
+    """Lazy greedy: candidate ids in the order they are chosen (mutates ``state``).
+
+    Heap keys are ``(-area, -count, candidate)``; a popped key is recomputed and
+    taken only when it still beats the best stored (upper-bound) key, so the
+    picks equal those of :func:`_greedy_eager_ref`.
+    """
     cand = state.cand
     n_cand = cand.cand_face.shape[0]
     heap: list[tuple[float, int, int]] = []
