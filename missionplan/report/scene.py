@@ -1,0 +1,495 @@
+"""Read an output folder (``plan.json`` + ``scene.npz``, see docs/outputs.md) for the report.
+
+:func:`load_output` checks the folder against the contract and returns a frozen
+:class:`OutputFolder` of read-only arrays; the pure functions below derive what
+the pictures show (distance along the path, coverage along the path, each
+viewpoint's own and exclusive coverage, the estimated flight time). Nothing
+here draws; :mod:`missionplan.report.plots` and :mod:`missionplan.report.html` do.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import PlanFileError
+from ..problem import readonly
+
+__all__ = [
+    "OutputFolder",
+    "FlightTime",
+    "load_output",
+    "path_distance_m",
+    "cumulative_coverage",
+    "viewpoint_coverage",
+    "estimated_flight_time",
+    "PLAN_FORMAT",
+    "PLAN_FORMAT_VERSION",
+]
+
+log = logging.getLogger(__name__)
+
+PLAN_FORMAT = "missionplan.plan"
+PLAN_FORMAT_VERSION = 1
+
+#: keys of ``settings.mission`` read (in this order) as the hold time per photo, seconds
+HOLD_KEYS_S = ("photo_hold_s", "hold_s", "settle_time_s", "settle_s", "capture_hold_s")
+
+_SCENE_KEYS = (
+    "target_vertices_m",
+    "target_faces",
+    "obstacle_vertices_m",
+    "obstacle_faces",
+    "face_weight",
+)
+
+
+@dataclass(frozen=True, eq=False)
+class OutputFolder:
+    """One planner output folder, checked and as read-only arrays (local frame, metres, z up).
+
+    Attributes
+    ----------
+    out_dir : Path
+        The folder read.
+    plan : dict
+        ``plan.json`` as parsed (treat as read-only).
+    target_vertices_m : (v, 3) float64
+    target_faces : (f, 3) int32
+    obstacle_vertices_m : (u, 3) float64
+        Obstacles, ground included; may be empty.
+    obstacle_faces : (g, 3) int32
+    face_weight : (f,) int32
+        Distinct path points required per face (2 in focused zones).
+    face_area_m2 : (f,) float64
+    view_count : (f,) int64
+        Distinct path points that see each face.
+    pose_count : (f,) int64
+        Poses that see each face.
+    never_visible : (k,) int64
+        Faces no free grid point sees.
+    path_m : (n, 3) float64
+        Inspection path points in order.
+    outbound_m : (a, 3) float64
+        Transit leg from the takeoff ground point to ``path_m[0]`` (may be empty).
+    return_m : (b, 3) float64
+        Transit leg from ``path_m[-1]`` back to the takeoff ground point (may be empty).
+    takeoff_m : (3,) float64
+    pose_path_index : (p,) int64
+        Index into ``path_m`` of each pose (poses ordered along the path).
+    pose_position_m : (p, 3) float64
+    pose_direction : (p, 3) float64
+        Unit camera direction, local frame.
+    pose_pitch_deg : (p,) float64
+        Gimbal pitch, + up.
+    pose_yaw_north_deg : (p,) float64
+        Compass yaw, clockwise from north.
+    pose_yaw_local_deg : (p,) float64
+        atan2(dy, dx) in the local frame.
+    pose_face_indptr : (p + 1,) int64
+        CSR row pointers: faces seen by pose ``q`` are
+        ``pose_face_indices[pose_face_indptr[q]:pose_face_indptr[q + 1]]``.
+    pose_face_indices : (nnz,) int64
+    """
+
+    out_dir: Path
+    plan: dict[str, Any]
+    target_vertices_m: NDArray[np.float64]
+    target_faces: NDArray[np.int32]
+    obstacle_vertices_m: NDArray[np.float64]
+    obstacle_faces: NDArray[np.int32]
+    face_weight: NDArray[np.int32]
+    face_area_m2: NDArray[np.float64]
+    view_count: NDArray[np.int64]
+    pose_count: NDArray[np.int64]
+    never_visible: NDArray[np.int64]
+    path_m: NDArray[np.float64]
+    outbound_m: NDArray[np.float64]
+    return_m: NDArray[np.float64]
+    takeoff_m: NDArray[np.float64]
+    pose_path_index: NDArray[np.int64]
+    pose_position_m: NDArray[np.float64]
+    pose_direction: NDArray[np.float64]
+    pose_pitch_deg: NDArray[np.float64]
+    pose_yaw_north_deg: NDArray[np.float64]
+    pose_yaw_local_deg: NDArray[np.float64]
+    pose_face_indptr: NDArray[np.int64]
+    pose_face_indices: NDArray[np.int64]
+
+    @property
+    def n_faces(self) -> int:
+        """Number of target faces."""
+        return int(len(self.target_faces))
+
+    @property
+    def n_poses(self) -> int:
+        """Number of camera poses."""
+        return int(len(self.pose_path_index))
+
+    @property
+    def site_name(self) -> str:
+        """The site's human-readable name (``plan.json`` ``site_name``)."""
+        return str(self.plan.get("site_name") or "unnamed site")
+
+    def history(self) -> dict[str, NDArray[np.float64]]:
+        """Optimiser history as float64 arrays (``None`` entries become NaN); empty arrays when absent."""
+        return history_arrays(self.plan.get("history") or {})
+
+
+def history_arrays(history: dict[str, Any]) -> dict[str, NDArray[np.float64]]:
+    """Turn a ``plan.json`` ``history`` table into equal-length float64 arrays.
+
+    Parameters
+    ----------
+    history : dict
+        ``{"generation": [...], "best_length_m": [...], "best_coverage": [...], "best_fitness": [...]}``;
+        missing keys give NaN columns, ``None`` entries give NaN.
+
+    Returns
+    -------
+    dict of str to (g,) float64
+        The same keys; all of the length of ``generation``. ``generation`` defaults
+        to ``0..g-1`` when only the other columns are present.
+
+    Raises
+    ------
+    PlanFileError
+        When the columns have different lengths.
+    """
+    keys = ("generation", "best_length_m", "best_coverage", "best_fitness")
+    cols = {k: _float_array(history.get(k), f"history.{k}") for k in keys if history.get(k) is not None}
+    lengths = {len(v) for v in cols.values()}
+    if len(lengths) > 1:
+        raise PlanFileError(
+            f"plan.json history columns have different lengths {sorted(lengths)}; "
+            "every column must have one entry per generation"
+        )
+    g = lengths.pop() if lengths else 0
+    if "generation" not in cols:
+        cols["generation"] = np.arange(g, dtype=np.float64)
+    for k in keys:
+        cols.setdefault(k, np.full(g, np.nan))
+    return cols
+
+
+def _float_array(values: Any, name: str) -> NDArray[np.float64]:
+    try:
+        return np.asarray([math.nan if v is None else float(v) for v in values], dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise PlanFileError(f"plan.json {name} must be a list of numbers: {exc}") from exc
+
+
+def _points(values: Any, name: str) -> NDArray[np.float64]:
+    if values is None:
+        return readonly(np.zeros((0, 3)))
+    try:
+        a = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise PlanFileError(f"plan.json {name} must be a list of [x, y, z] points: {exc}") from exc
+    if a.size == 0:
+        a = np.zeros((0, 3))
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise PlanFileError(f"plan.json {name} must be a list of [x, y, z] points, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise PlanFileError(f"plan.json {name} has non-finite coordinates")
+    return readonly(a)
+
+
+def _per_face(faces: dict[str, Any], key: str, f: int, dtype: type, default: Any = None) -> np.ndarray:
+    values = faces.get(key, default)
+    if values is None:
+        raise PlanFileError(f"plan.json faces.{key} is missing (docs/outputs.md requires it)")
+    a = np.asarray(values, dtype=dtype)
+    if a.shape != (f,):
+        raise PlanFileError(
+            f"plan.json faces.{key} has {a.shape[0] if a.ndim else 'no'} entries but scene.npz "
+            f"target_faces has {f} faces; plan.json and scene.npz come from different runs"
+        )
+    return a
+
+
+def load_output(out_dir: Path | str) -> OutputFolder:
+    """Read and check ``plan.json`` and ``scene.npz`` of a planner output folder.
+
+    Parameters
+    ----------
+    out_dir : Path or str
+        Folder written by ``missionplan plan ... --out DIR``.
+
+    Returns
+    -------
+    OutputFolder
+        Read-only arrays of the scene, path, poses and per-face counts.
+
+    Raises
+    ------
+    PlanFileError
+        When a file is missing or unreadable, ``plan.json`` is not format
+        ``missionplan.plan`` version 1, or the per-face arrays disagree with the mesh.
+    """
+    out = Path(out_dir)
+    plan_path = out / "plan.json"
+    scene_path = out / "scene.npz"
+    if not plan_path.is_file():
+        raise PlanFileError(f"{plan_path} not found: run `missionplan plan SITE.toml --out {out}` first")
+    if not scene_path.is_file():
+        raise PlanFileError(f"{scene_path} not found: the report needs scene.npz next to plan.json")
+    try:
+        plan = json.loads(plan_path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise PlanFileError(f"{plan_path} is not readable JSON: {exc}") from exc
+    if not isinstance(plan, dict) or plan.get("format") != PLAN_FORMAT:
+        raise PlanFileError(f"{plan_path} is not a missionplan plan (format must be {PLAN_FORMAT!r})")
+    if plan.get("format_version") != PLAN_FORMAT_VERSION:
+        raise PlanFileError(
+            f"{plan_path} has format_version {plan.get('format_version')!r}; this report reads "
+            f"version {PLAN_FORMAT_VERSION}: re-run the planner with this package version"
+        )
+    try:
+        with np.load(scene_path, allow_pickle=False) as npz:
+            missing = [k for k in _SCENE_KEYS if k not in npz.files]
+            if missing:
+                raise PlanFileError(f"{scene_path} lacks arrays {missing} (docs/outputs.md lists them)")
+            scene = {k: np.array(npz[k]) for k in _SCENE_KEYS}
+    except PlanFileError:
+        raise
+    except Exception as exc:  # zipfile / numpy format errors have no common base class
+        raise PlanFileError(f"{scene_path} is not a readable .npz: {exc}") from exc
+
+    tv = np.asarray(scene["target_vertices_m"], dtype=np.float64).reshape(-1, 3)
+    tf = np.asarray(scene["target_faces"], dtype=np.int32).reshape(-1, 3)
+    ov = np.asarray(scene["obstacle_vertices_m"], dtype=np.float64).reshape(-1, 3)
+    of = np.asarray(scene["obstacle_faces"], dtype=np.int32).reshape(-1, 3)
+    fw = np.asarray(scene["face_weight"], dtype=np.int32).reshape(-1)
+    f = len(tf)
+    if f == 0:
+        raise PlanFileError(f"{scene_path} has no target faces")
+    if tf.min() < 0 or tf.max() >= len(tv):
+        raise PlanFileError(f"{scene_path} target_faces index vertices outside target_vertices_m")
+    if len(of) and (of.min() < 0 or of.max() >= len(ov)):
+        raise PlanFileError(f"{scene_path} obstacle_faces index vertices outside obstacle_vertices_m")
+    if fw.shape != (f,):
+        raise PlanFileError(f"{scene_path} face_weight has {fw.shape[0]} entries for {f} faces")
+
+    faces = plan.get("faces") or {}
+    if faces.get("count", f) != f:
+        raise PlanFileError(
+            f"plan.json faces.count is {faces.get('count')} but scene.npz has {f} target faces; "
+            "plan.json and scene.npz come from different runs"
+        )
+    if faces.get("area_m2") is not None:
+        area = _per_face(faces, "area_m2", f, np.float64)
+    else:
+        tri = tv[tf]
+        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    view_count = _per_face(faces, "view_count", f, np.int64)
+    never = np.asarray(faces.get("never_visible") or [], dtype=np.int64).reshape(-1)
+    if never.size and (never.min() < 0 or never.max() >= f):
+        raise PlanFileError("plan.json faces.never_visible holds face ids outside the mesh")
+
+    path = plan.get("path") or {}
+    path_m = _points(path.get("local_m"), "path.local_m")
+    transit = plan.get("transit") or {}
+    outbound_m = _points(transit.get("outbound_local_m"), "transit.outbound_local_m")
+    return_m = _points(transit.get("return_local_m"), "transit.return_local_m")
+    takeoff = (plan.get("takeoff") or {}).get("local_m")
+    if takeoff is None:
+        takeoff_m = outbound_m[0] if len(outbound_m) else (path_m[0] if len(path_m) else np.zeros(3))
+    else:
+        takeoff_m = _points([takeoff], "takeoff.local_m")[0]
+
+    poses = plan.get("poses") or []
+    p = len(poses)
+    try:
+        pidx = np.asarray([q["path_index"] for q in poses], dtype=np.int64).reshape(p)
+        ppos = _points([q["local_m"] for q in poses] if p else None, "poses[].local_m")
+        pdir = _points([q["direction"] for q in poses] if p else None, "poses[].direction")
+        pitch = np.asarray([q.get("pitch_deg", math.nan) for q in poses], dtype=np.float64).reshape(p)
+        yaw_n = np.asarray([q.get("yaw_north_deg", math.nan) for q in poses], dtype=np.float64).reshape(p)
+        yaw_l = np.asarray([q.get("yaw_local_deg", math.nan) for q in poses], dtype=np.float64).reshape(p)
+        lists = [np.asarray(q.get("faces") or [], dtype=np.int64).reshape(-1) for q in poses]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise PlanFileError(f"plan.json poses are malformed: {exc!r}") from exc
+    if p and (pidx.min() < 0 or pidx.max() >= len(path_m)):
+        raise PlanFileError("plan.json poses[].path_index points outside path.local_m")
+    indptr = np.zeros(p + 1, dtype=np.int64)
+    if p:
+        indptr[1:] = np.cumsum([len(a) for a in lists])
+    indices = np.concatenate(lists) if p else np.zeros(0, dtype=np.int64)
+    if indices.size and (indices.min() < 0 or indices.max() >= f):
+        raise PlanFileError("plan.json poses[].faces hold face ids outside the mesh")
+    if faces.get("pose_count") is not None:
+        pose_count = _per_face(faces, "pose_count", f, np.int64)
+    else:
+        log.info("plan.json has no faces.pose_count; counting it from poses[].faces")
+        pose_count = np.bincount(indices, minlength=f).astype(np.int64)
+
+    return OutputFolder(
+        out_dir=out,
+        plan=plan,
+        target_vertices_m=readonly(tv),
+        target_faces=readonly(tf),
+        obstacle_vertices_m=readonly(ov),
+        obstacle_faces=readonly(of),
+        face_weight=readonly(fw),
+        face_area_m2=readonly(area),
+        view_count=readonly(view_count),
+        pose_count=readonly(pose_count),
+        never_visible=readonly(never),
+        path_m=path_m,
+        outbound_m=outbound_m,
+        return_m=return_m,
+        takeoff_m=readonly(np.asarray(takeoff_m, dtype=np.float64)),
+        pose_path_index=readonly(pidx),
+        pose_position_m=ppos,
+        pose_direction=pdir,
+        pose_pitch_deg=readonly(pitch),
+        pose_yaw_north_deg=readonly(yaw_n),
+        pose_yaw_local_deg=readonly(yaw_l),
+        pose_face_indptr=readonly(indptr),
+        pose_face_indices=readonly(indices),
+    )
+
+
+def path_distance_m(points_m: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Distance flown from the first point to each point of a polyline.
+
+    Parameters
+    ----------
+    points_m : (n, 3) float64
+        Polyline vertices, metres.
+
+    Returns
+    -------
+    (n,) float64
+        Cumulative Euclidean length, metres; ``0`` at the first point; empty for empty input.
+    """
+    pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        return np.zeros(0)
+    steps = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    return np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def cumulative_coverage(folder: OutputFolder) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Coverage reached by the poses taken so far, against distance flown along the path (Fig. 11a).
+
+    A face counts as covered once poses at ``face_weight[j]`` DISTINCT path points
+    have seen it (Eq. 2 applied to the poses); coverage divides by the total target area.
+
+    Returns
+    -------
+    distance_m : (p + 1,) float64
+        Distance along the inspection path at the start (0) and at each pose, metres.
+    coverage : (p + 1,) float64
+        Covered share of the total target area after each pose, in [0, 1].
+    """
+    f = folder.n_faces
+    total = float(folder.face_area_m2.sum())
+    dist = path_distance_m(folder.path_m)
+    seen_by = np.zeros(f, dtype=np.int64)  # distinct path points seen from so far
+    last_point = np.full(f, -1, dtype=np.int64)
+    covered = np.zeros(f, dtype=bool)
+    area_cov = 0.0
+    out_d = [0.0]
+    out_c = [0.0]
+    for q in range(folder.n_poses):
+        k = int(folder.pose_path_index[q])
+        js = folder.pose_face_indices[folder.pose_face_indptr[q] : folder.pose_face_indptr[q + 1]]
+        js = js[last_point[js] != k]
+        last_point[js] = k
+        seen_by[js] += 1
+        newly = js[(~covered[js]) & (seen_by[js] >= folder.face_weight[js])]
+        covered[newly] = True
+        area_cov += float(folder.face_area_m2[newly].sum())
+        out_d.append(float(dist[k]) if len(dist) else 0.0)
+        out_c.append(area_cov / total if total > 0 else 0.0)
+    return np.asarray(out_d), np.asarray(out_c)
+
+
+def viewpoint_coverage(
+    folder: OutputFolder,
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+    """Each photographing viewpoint's own and exclusive coverage (Fig. 11b).
+
+    A viewpoint here is a path point with at least one pose; what it sees is the
+    union of its poses' faces.
+
+    Returns
+    -------
+    path_index : (m,) int64
+        The viewpoints' indices into the path, in path order.
+    own : (m,) float64
+        Area its poses see / total target area, in [0, 1].
+    exclusive : (m,) float64
+        Area that only its poses (no other viewpoint's) see / total target area.
+    """
+    total = float(folder.face_area_m2.sum())
+    if folder.n_poses == 0 or total <= 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0)
+    counts = np.diff(folder.pose_face_indptr)
+    pose_of = np.repeat(np.arange(folder.n_poses), counts)
+    vp_of_pose = folder.pose_path_index
+    vps, vp_idx = np.unique(vp_of_pose, return_inverse=True)
+    # distinct (viewpoint, face) pairs
+    pairs = np.unique(np.stack([vp_idx[pose_of], folder.pose_face_indices], axis=1), axis=0)
+    area = folder.face_area_m2[pairs[:, 1]]
+    own = np.bincount(pairs[:, 0], weights=area, minlength=len(vps)) / total
+    n_vp_per_face = np.bincount(pairs[:, 1], minlength=folder.n_faces)
+    excl_mask = n_vp_per_face[pairs[:, 1]] == 1
+    exclusive = np.bincount(pairs[excl_mask, 0], weights=area[excl_mask], minlength=len(vps)) / total
+    return vps.astype(np.int64), own, exclusive
+
+
+@dataclass(frozen=True)
+class FlightTime:
+    """Estimated mission flight time and where it came from.
+
+    Attributes
+    ----------
+    seconds : float or None
+        Estimate, seconds; None when it cannot be estimated.
+    source : str
+        Human-readable provenance ("from plan.json summary", or the formula used).
+    """
+
+    seconds: float | None
+    source: str
+
+
+def estimated_flight_time(plan: dict[str, Any]) -> FlightTime:
+    """Flight time: ``summary.estimated_flight_time_s`` if present, else length / speed + holds.
+
+    The fallback is ``lengths_m.total / settings.mission.cruise_speed_m_s`` plus, when
+    ``settings.mission`` has one of :data:`HOLD_KEYS_S`, that hold time for every pose.
+    """
+    summary = plan.get("summary") or {}
+    t = summary.get("estimated_flight_time_s")
+    if isinstance(t, (int, float)) and math.isfinite(t):
+        return FlightTime(float(t), "from plan.json summary.estimated_flight_time_s")
+    mission = (plan.get("settings") or {}).get("mission") or {}
+    speed = mission.get("cruise_speed_m_s")
+    total = (plan.get("lengths_m") or {}).get("total")
+    if not isinstance(speed, (int, float)) or speed <= 0 or not isinstance(total, (int, float)):
+        return FlightTime(None, "unknown: plan.json has no summary.estimated_flight_time_s and no "
+                                "lengths_m.total with settings.mission.cruise_speed_m_s")
+    n_poses = len(plan.get("poses") or [])
+    for key in HOLD_KEYS_S:
+        hold = mission.get(key)
+        if isinstance(hold, (int, float)) and hold >= 0:
+            return FlightTime(
+                float(total) / float(speed) + n_poses * float(hold),
+                f"computed: lengths_m.total / settings.mission.cruise_speed_m_s "
+                f"+ {n_poses} poses x settings.mission.{key}",
+            )
+    return FlightTime(
+        float(total) / float(speed),
+        "computed: lengths_m.total / settings.mission.cruise_speed_m_s (no hold time in settings.mission)",
+    )
