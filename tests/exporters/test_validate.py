@@ -1,0 +1,140 @@
+"""validate_mission, estimated_flight_time_s, min_rtl_alt_m, summary_notes."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from exporters import MissionConfig, MissionValidationError, build_mission
+from exporters.mission import MissionItem
+from exporters.validate import (WHOLE_MISSION, estimated_flight_time_s, min_rtl_alt_m, require_valid,
+                                summary_notes, validate_mission)
+from test_build import BoxChecker, tiny_frame, tiny_plan
+
+TAKEOFF = [-5.0, -5.0, 0.0]
+
+
+def _mission(**cfg):
+    return build_mission(tiny_plan(), tiny_frame(), MissionConfig(**cfg))
+
+
+def _validate(m, **cfg):
+    return validate_mission(m, tiny_frame(), BoxChecker(), MissionConfig(**cfg), TAKEOFF)
+
+
+def _moved(m, seq, local_xyz):
+    frame = tiny_frame()
+    lat, lon, amsl = frame.to_wgs84([local_xyz])[0]
+    items = list(m.items)
+    items[seq] = replace(items[seq], x_lat_deg=lat, y_lon_deg=lon, z_alt_m=amsl - m.home.alt_amsl_m)
+    return m.with_items(items)
+
+
+@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
+def test_validate__built_missions_pass(firmware):
+    report = _validate(_mission(firmware=firmware), firmware=firmware)
+    assert report.ok and report.problems == () and str(report) == "mission OK"
+
+
+def test_validate__waypoint_moved_inside_box_is_named():
+    m = _mission()
+    seq = next(i for i, it in enumerate(m) if it.label == "viewpoint 6 pose 3 arrive")
+    report = _validate(_moved(m, seq, [5.0, 1.0, 3.0]))          # inside the 10 x 4 x 5 box
+    assert not report.ok
+    assert any(i == seq and "closer than the safety distance" in r for i, r in report.problems)
+    nxt = next(i for i in range(seq + 1, len(m)) if m[i].command == 16)
+    assert any(i == nxt for i, _ in report.problems)              # the leg away from it too
+    with pytest.raises(MissionValidationError, match=rf"item {seq}: the leg to item {seq} \(viewpoint 6 pose 3 arrive\)"):
+        require_valid(report)
+
+
+def test_validate__leg_into_no_fly_zone_is_named():
+    m = _mission()
+    seq = next(i for i, it in enumerate(m) if it.label == "return 1")
+    report = _validate(_moved(m, seq, [25.0, 0.0, 6.0]))
+    assert any(i == seq and "enters a no-fly zone" in r for i, r in report.problems)
+
+
+def test_validate__nan_in_forbidden_param_reported():
+    m = _mission()
+    seq = next(i for i, it in enumerate(m) if it.command == 1000)
+    items = list(m.items)
+    items[seq] = replace(items[seq], param3=math.nan)
+    report = _validate(m.with_items(items))
+    assert report.problems == ((seq, "param3 of command 1000 is NaN; ardupilot allows NaN only in param4 of "
+                                     "NAV_WAYPOINT / NAV_LAND / NAV_TAKEOFF"),)
+    items[seq] = replace(m.items[seq])
+    items[2] = replace(items[2], param4=math.nan)                   # WP p4 NaN is allowed
+    assert _validate(m.with_items(items)).ok
+
+
+def test_validate__over_capacity_reported():
+    m = _mission()
+    report = _validate(m, max_items=30)
+    assert [(i, r.split(" exceed")[0]) for i, r in report.problems] == [(29, "item 29 and later")]
+    px4 = _mission(firmware="px4")
+    assert not _validate(px4.with_items(px4.items * 20), firmware="px4").ok
+
+
+def test_validate__start_and_end_must_be_at_takeoff():
+    m = _mission()
+    no_takeoff = m.with_items(m.items[1:])
+    assert any("must start with NAV_TAKEOFF" in r for _, r in _validate(no_takeoff).problems)
+    moved_land = _moved(m, len(m) - 1, [-3.0, -5.0, 0.0])
+    assert any(i == len(m) - 1 and "the landing is 2.00 m from the takeoff point" in r
+               for i, r in _validate(moved_land).problems)
+    moved_takeoff = _moved(m, 0, [-5.0, -4.0, 3.0])
+    assert any(i == 0 and "the takeoff is 1.00 m from" in r for i, r in _validate(moved_takeoff).problems)
+    rtl = m.with_items(m.items + (MissionItem(command=20, frame=2, label="rtl"),))
+    problems = _validate(rtl).problems
+    assert any(i == len(m) and "RTL" in r for i, r in problems)
+    assert any("must end with NAV_LAND" in r for _, r in problems)
+    far_home = replace(m, home=replace(m.home, lat_deg=m.home.lat_deg + 1e-4))
+    assert any(i == WHOLE_MISSION and "planned home is" in r for i, r in _validate(far_home).problems)
+
+
+def test_validate__pitch_height_frame_and_range_problems():
+    m = _mission()
+    seq = next(i for i, it in enumerate(m) if it.command == 1000 and it.param1 > 20)
+    assert any(i == seq and "gimbal pitch 30.96 deg is outside" in r
+               for i, r in _validate(m, pitch_max_deg=20.0).problems)
+    low = _moved(m, 2, [-4.0, -4.4, 1.0])
+    assert any(i == 2 and "below mission.min_height_m = 2.0" in r for i, r in _validate(low).problems)
+    items = list(m.items)
+    items[1] = replace(items[1], frame=3)                           # DO_CHANGE_SPEED not in frame 2
+    items[2] = replace(items[2], x_lat_deg=95.0)
+    problems = _validate(m.with_items(items)).problems
+    assert (1, "command 178 in frame 3: ardupilot needs frame 2") in problems
+    assert (2, "latitude 95.0 is outside [-90, 90]") in problems
+    px4_yaw = _mission(firmware="px4").with_items([MissionItem(command=115, frame=2)] + list(_mission(firmware="px4")))
+    assert any(i == 0 and "command 115 is not accepted" in r for i, r in _validate(px4_yaw, firmware="px4").problems)
+
+
+def test_flight_time__hand_checked_simple_mission():
+    frame = tiny_frame()
+    m = _mission()
+    t = estimated_flight_time_s(m, MissionConfig(), frame=frame)
+    holds = sum(it.param1 for it in m if it.command == 16)
+    assert t > holds + 3.0 / 2.5 + 6.0 / 1.5
+    assert estimated_flight_time_s(m, MissionConfig()) == pytest.approx(t, rel=1e-4)   # default frame at home
+    # takeoff 3 m, one 10 m leg at 2 m/s, land 3 m: 1.2 + (10/2 + 2/2.5) + 3/0.5
+    lat, lon, amsl = frame.to_wgs84([[5.0, -5.0, 3.0]])[0]
+    simple = m.with_items([m[0], MissionItem(command=178, frame=2, param1=1, param2=2.0, param3=-1),
+                           MissionItem(command=16, frame=3, x_lat_deg=lat, y_lon_deg=lon,
+                                       z_alt_m=amsl - m.home.alt_amsl_m), m[-1]])
+    expected = 3.0 / 2.5 + (10.0 / 2.0 + 2.0 / 2.5) + (10.0 / 2.0 + 2.0 / 2.5) + 3.0 / 0.5
+    assert estimated_flight_time_s(simple, MissionConfig(), frame=frame) == pytest.approx(expected, abs=0.01)
+
+
+def test_min_rtl_alt_and_summary_notes():
+    assert min_rtl_alt_m(5.0, TAKEOFF) == 7.0
+    assert min_rtl_alt_m(25.04, [0, 0, 1.0], margin_m=0.5) == 24.6
+    notes = summary_notes(MissionConfig(), max_pitch_deg=30.96, rtl_alt_m=7.0)
+    assert any("MNT1_PITCH_MAX must be >= 31" in n for n in notes)
+    assert any("MNT1_PITCH_MIN must be <= -90" in n for n in notes)
+    assert any("IMAGE_START_CAPTURE" in n for n in notes)
+    assert any("RTL_ALT must be >= 700 cm" in n for n in notes)
+    assert any("NOT flown" in n for n in summary_notes(MissionConfig(firmware="px4")))
