@@ -1,0 +1,226 @@
+"""Benchmark of the paper's GA on a synthetic bridge-sized coverage problem.
+
+The problem is a box-shaped 'bridge deck' (no mesh needed): faces are square
+patches of the box surface, the viewpoint grid fills the bounding box grown
+by a margin, a point is free when it keeps the safety distance from the box,
+an edge is safe when its segment does too (exact slab test on the grown box),
+and a face is visible from a point within ``visible_m`` whose direction makes
+at most 45 deg with the face normal (a convex box never occludes itself).
+
+Usage::
+
+    /work/venv/bin/python benchmarks/bench_ga_synthetic.py [--population 250] [--generations 500]
+
+Prints the problem size, the JIT warm-up time, time per generation, total
+time and evaluations per second, and the ratio to the 15 s target.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from missionplan.problem import CoverageProblem
+
+
+def _segment_hits_box(p0: np.ndarray, p1: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(e,) bool: segment p0 -> p1 meets the closed axis-aligned box [lo, hi] (slab test)."""
+    d = p1 - p0
+    t0 = np.zeros(len(p0))
+    t1 = np.ones(len(p0))
+    ok = np.ones(len(p0), bool)
+    for ax in range(3):
+        da = d[:, ax]
+        par = np.abs(da) < 1e-15
+        ok &= ~(par & ((p0[:, ax] < lo[ax]) | (p0[:, ax] > hi[ax])))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta = (lo[ax] - p0[:, ax]) / da
+            tb = (hi[ax] - p0[:, ax]) / da
+        tmin = np.where(par, -np.inf, np.minimum(ta, tb))
+        tmax = np.where(par, np.inf, np.maximum(ta, tb))
+        t0 = np.maximum(t0, tmin)
+        t1 = np.minimum(t1, tmax)
+    return ok & (t0 <= t1)
+
+
+def box_faces(size_m: tuple[float, float, float], z0_m: float, patch_m: float):
+    """Square patches of the surface of the box [0, sx] x [0, sy] x [z0, z0 + sz].
+
+    Returns centroids (f, 3), unit outward normals (f, 3), areas (f,).
+    """
+    sx, sy, sz = size_m
+    lo = np.array([0.0, 0.0, z0_m])
+    hi = lo + np.array(size_m)
+    cents, norms, areas = [], [], []
+    for ax in range(3):
+        u, v = [a for a in range(3) if a != ax]
+        nu = max(1, int(round((hi[u] - lo[u]) / patch_m)))
+        nv = max(1, int(round((hi[v] - lo[v]) / patch_m)))
+        du = (hi[u] - lo[u]) / nu
+        dv = (hi[v] - lo[v]) / nv
+        gu, gv = np.meshgrid(lo[u] + du * (np.arange(nu) + 0.5), lo[v] + dv * (np.arange(nv) + 0.5), indexing="ij")
+        for side, val in ((-1.0, lo[ax]), (1.0, hi[ax])):
+            c = np.zeros((gu.size, 3))
+            c[:, ax] = val
+            c[:, u] = gu.ravel()
+            c[:, v] = gv.ravel()
+            nrm = np.zeros((gu.size, 3))
+            nrm[:, ax] = side
+            cents.append(c)
+            norms.append(nrm)
+            areas.append(np.full(gu.size, du * dv))
+    return np.concatenate(cents), np.concatenate(norms), np.concatenate(areas)
+
+
+def box_bridge_problem(
+    size_m: tuple[float, float, float] = (30.0, 9.0, 1.2),
+    deck_z_m: float = 4.0,
+    interval_m: float = 0.8,
+    margin_m: float = 6.0,
+    min_z_m: float = 1.0,
+    safety_m: float = 0.5,
+    visible_m: float = 8.0,
+    max_incidence_deg: float = 45.0,
+    patch_m: float = 0.33,
+    spans: int = 3,
+    coverage_target: float = 0.95,
+    focus_weight2_share: float = 0.0,
+    seed: int = 0,
+) -> CoverageProblem:
+    """A box 'bridge deck' as a :class:`CoverageProblem` (see the module docstring)."""
+    sx, sy, sz = size_m
+    lo = np.array([0.0, 0.0, deck_z_m])
+    hi = lo + np.array(size_m)
+    cents, norms, areas = box_faces(size_m, deck_z_m, patch_m)
+    # grid
+    ax = [np.arange(lo[0] - margin_m, hi[0] + margin_m + 1e-9, interval_m),
+          np.arange(lo[1] - margin_m, hi[1] + margin_m + 1e-9, interval_m),
+          np.arange(min_z_m, hi[2] + margin_m + 1e-9, interval_m)]
+    shape = tuple(len(a) for a in ax)
+    gi = np.stack(np.meshgrid(*[np.arange(s) for s in shape], indexing="ij"), -1).reshape(-1, 3)
+    pts = np.stack([ax[k][gi[:, k]] for k in range(3)], -1)
+    glo, ghi = lo - safety_m, hi + safety_m
+    free = ~np.all((pts >= glo) & (pts <= ghi), axis=1)
+    # exact distance to the box >= safety (the grown box corners are rounded)
+    dvec = np.maximum(np.maximum(lo - pts, 0), pts - hi)
+    free &= np.sqrt((dvec**2).sum(1)) >= safety_m
+    ids = -np.ones(len(pts), np.int64)
+    ids[free] = np.arange(free.sum())
+    P = pts[free]
+    G = gi[free]
+    idgrid = ids.reshape(shape)
+    rows, cols = [], []
+    for off in np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), -1).reshape(-1, 3):
+        if not off.any():
+            continue
+        q = G + off
+        inside = np.all((q >= 0) & (q < np.array(shape)), axis=1)
+        j = -np.ones(len(G), np.int64)
+        j[inside] = idgrid[q[inside, 0], q[inside, 1], q[inside, 2]]
+        ok = j >= 0
+        a = np.flatnonzero(ok)
+        b = j[ok]
+        safe = ~_segment_hits_box(P[a], P[b], glo, ghi)
+        rows.append(a[safe])
+        cols.append(b[safe])
+    rows = np.concatenate(rows)
+    cols = np.concatenate(cols)
+    order = np.lexsort((cols, rows))
+    rows, cols = rows[order], cols[order]
+    n = len(P)
+    nbr_indptr = np.zeros(n + 1, np.int64)
+    np.add.at(nbr_indptr, rows + 1, 1)
+    nbr_indptr = np.cumsum(nbr_indptr)
+    # visibility
+    tree = cKDTree(cents)
+    cos_max = np.cos(np.radians(max_incidence_deg))
+    vis_rows = []
+    for i, lst in enumerate(tree.query_ball_point(P, visible_m)):
+        f = np.asarray(lst, np.int64)
+        if f.size:
+            d = P[i] - cents[f]
+            dist = np.linalg.norm(d, axis=1)
+            ok = (d * norms[f]).sum(1) >= cos_max * dist
+            f = np.sort(f[ok])
+        vis_rows.append(f.astype(np.int32))
+    vis_indptr = np.zeros(n + 1, np.int64)
+    vis_indptr[1:] = np.cumsum([len(r) for r in vis_rows])
+    vis_faces = np.concatenate(vis_rows) if vis_rows else np.zeros(0, np.int32)
+    rng = np.random.default_rng(seed)
+    weight = np.where(rng.random(len(areas)) < focus_weight2_share, 2, 1).astype(np.int32)
+    ground = np.array([sx / 2, -margin_m, 0.0])
+    takeoff = int(np.argmin(np.linalg.norm(P - ground, axis=1)))
+    return CoverageProblem(
+        points_m=P, nbr_indptr=nbr_indptr, nbr_indices=cols.astype(np.int32),
+        vis_indptr=vis_indptr, vis_faces=vis_faces, face_area_m2=areas, face_weight=weight,
+        face_centroid_m=cents, face_normal=norms, takeoff_node=takeoff,
+        coverage_target=coverage_target, segment_edges_m=np.linspace(0.0, sx, spans + 1),
+        top_z_m=float(hi[2]),
+    )
+
+
+def main() -> None:
+    from missionplan.ga import GAConfig, GeneticPlanner
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--population", type=int, default=250)
+    ap.add_argument("--generations", type=int, default=500)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--target", type=float, default=0.95)
+    args = ap.parse_args()
+
+    t = time.perf_counter()
+    problem = box_bridge_problem(coverage_target=args.target)
+    t_build = time.perf_counter() - t
+    deg = np.diff(problem.nbr_indptr)
+    nvis = np.diff(problem.vis_indptr)
+    print(f"problem: {problem.n_nodes} nodes, {problem.nbr_indices.size // 2} edges (mean degree {deg.mean():.1f}), "
+          f"{problem.n_faces} faces, {nvis.mean():.1f} visible faces per node, "
+          f"achievable coverage {problem.achievable_coverage():.4f}  (built in {t_build:.1f} s)")
+
+    t = time.perf_counter()
+    GeneticPlanner(GAConfig(population=20, generations=2, tournament=5)).run(problem, np.random.default_rng(0))
+    print(f"JIT warm-up (cache load or compile): {time.perf_counter() - t:.2f} s")
+
+    cfg = GAConfig(population=args.population, generations=args.generations)
+    planner = GeneticPlanner(cfg)
+    gen_times: list[float] = []
+    last = [0.0]
+
+    def cb(gen: int, length_m: float, cov: float) -> None:
+        now = time.perf_counter()
+        gen_times.append(now - last[0])
+        last[0] = now
+
+    t0 = time.perf_counter()
+    state = planner.setup(problem, np.random.default_rng(args.seed))
+    t_init = time.perf_counter() - t0
+    evals = 0
+    last[0] = time.perf_counter()
+    while state.generation < cfg.generations:
+        off = planner.ask(state)
+        evals += int((~off.known).sum())
+        planner.tell(state, off)
+        cb(state.generation, state.best_length_m, state.best_coverage)
+    total = time.perf_counter() - t0
+    lens = state.lens
+    g = np.asarray(gen_times)
+    print(f"init: {t_init:.2f} s ({cfg.population} individuals)")
+    print(f"generations: {len(g)}, per generation mean {1e3 * g.mean():.1f} ms, median {1e3 * np.median(g):.1f} ms, "
+          f"max {1e3 * g.max():.1f} ms")
+    print(f"total: {total:.2f} s  (target 15 s: ratio {total / 15.0:.2f})")
+    print(f"evaluations: {evals} ({evals / max(total - t_init, 1e-9):.0f} /s in the loop)")
+    print(f"best: length {state.best_length_m:.1f} m, coverage {state.best_coverage:.4f}, "
+          f"fitness {state.best_fitness:.1f}; final population length mean {lens.mean():.0f} nodes "
+          f"(min {lens.min()}, max {lens.max()})")
+    h = state.history["best_length_m"]
+    for gen in (0, 50, 100, 200, 300, 400, 500):
+        if gen < len(h):
+            print(f"  gen {gen:4d}: best length {h[gen]:.1f} m, coverage {state.history['best_coverage'][gen]:.4f}")
+
+
+if __name__ == "__main__":
+    main()

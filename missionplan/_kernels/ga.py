@@ -1,0 +1,823 @@
+"""Numba kernels of the paper's genetic algorithm, each with a NumPy reference twin.
+
+Every kernel ``foo`` here has a pure-Python/NumPy twin ``foo_ref`` with the
+same signature and the same result (bit for bit for integer outputs, to a
+tight tolerance for float sums whose order differs). Kernels never draw
+random numbers: the caller draws uniforms in ``[0, 1)`` with its
+``numpy.random.Generator`` and passes them in, so a seed alone reproduces a
+run. ``prange`` runs only over independent rows (individuals); every float
+sum inside a row is sequential, so results do not depend on the thread count.
+
+Graph arguments are the CSR arrays of :class:`missionplan.problem.CoverageProblem`:
+``indptr`` (n + 1,) int64 and ``indices`` (e,) int32, rows sorted ascending.
+A *population* is a padded array ``X`` (m, w) int32 (pad value -1) with the
+used lengths ``lens`` (m,) int32.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+__all__ = [
+    "evaluate_population",
+    "evaluate_population_ref",
+    "random_walks",
+    "random_walks_ref",
+    "mutate_population",
+    "mutate_population_ref",
+    "count_pairs",
+    "count_pairs_ref",
+    "crossover_population",
+    "crossover_population_ref",
+    "crossover_one_ref",
+    "astar_path",
+    "astar_path_ref",
+]
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+@njit(cache=True)
+def _adj_or_eq(a, b, indptr, indices):
+    """True when nodes ``a`` and ``b`` are equal or graph neighbours (binary search)."""
+    if a == b:
+        return True
+    lo = indptr[a]
+    hi = indptr[a + 1]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        v = indices[mid]
+        if v < b:
+            lo = mid + 1
+        elif v > b:
+            hi = mid
+        else:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _common_count(a, b, exclude, indptr, indices):
+    """Number of common neighbours of ``a`` and ``b`` other than ``exclude``.
+
+    With ``a == b`` this is the number of neighbours of ``a`` other than ``exclude``.
+    """
+    i = indptr[a]
+    ie = indptr[a + 1]
+    j = indptr[b]
+    je = indptr[b + 1]
+    c = 0
+    while i < ie and j < je:
+        x = indices[i]
+        y = indices[j]
+        if x < y:
+            i += 1
+        elif x > y:
+            j += 1
+        else:
+            if x != exclude:
+                c += 1
+            i += 1
+            j += 1
+    return c
+
+
+@njit(cache=True)
+def _common_pick(a, b, exclude, k, indptr, indices):
+    """The ``k``-th (ascending) common neighbour of ``a`` and ``b`` other than ``exclude``."""
+    i = indptr[a]
+    ie = indptr[a + 1]
+    j = indptr[b]
+    je = indptr[b + 1]
+    c = 0
+    while i < ie and j < je:
+        x = indices[i]
+        y = indices[j]
+        if x < y:
+            i += 1
+        elif x > y:
+            j += 1
+        else:
+            if x != exclude:
+                if c == k:
+                    return x
+                c += 1
+            i += 1
+            j += 1
+    return -1
+
+
+def _adj_or_eq_ref(a: int, b: int, indptr: np.ndarray, indices: np.ndarray) -> bool:
+    return a == b or bool(np.isin(b, indices[indptr[a] : indptr[a + 1]]))
+
+
+def _common_ref(a: int, b: int, exclude: int, indptr: np.ndarray, indices: np.ndarray) -> np.ndarray:
+    c = np.intersect1d(indices[indptr[a] : indptr[a + 1]], indices[indptr[b] : indptr[b + 1]])
+    return c[c != exclude]
+
+
+def _choose(u: float, count: int) -> int:
+    """Index in [0, count) from a uniform ``u`` (same rule as the kernels)."""
+    return min(int(u * count), count - 1)
+
+
+# --------------------------------------------------------------------------- fitness
+
+
+@njit(cache=True, parallel=True)
+def evaluate_population(X, lens, points, vis_indptr, vis_faces, face_area, face_weight,
+                        total_area, target, alpha):
+    """Coverage (Eq. 2), path length and fitness (Eq. 1) of every row of ``X``.
+
+    Parameters
+    ----------
+    X : (m, w) int32
+        Padded paths (node ids).
+    lens : (m,) int32
+        Used length of each row.
+    points : (n, 3) float64
+        Node positions, metres.
+    vis_indptr : (n + 1,) int64
+    vis_faces : (nnz,) int32
+        CSR visibility (faces visible from each node).
+    face_area : (f,) float64
+        Face areas, square metres.
+    face_weight : (f,) int32
+        Distinct viewing nodes each face needs.
+    total_area : float
+        Total target area, square metres (coverage denominator).
+    target : float
+        Coverage target in (0, 1].
+    alpha : float
+        Penalty constant of Eq. 1.
+
+    Returns
+    -------
+    coverage : (m,) float64
+    length_m : (m,) float64
+    fitness : (m,) float64
+    """
+    m = X.shape[0]
+    n_faces = face_area.shape[0]
+    coverage = np.empty(m, np.float64)
+    length = np.empty(m, np.float64)
+    fitness = np.empty(m, np.float64)
+    for r in prange(m):
+        L = lens[r]
+        s = 0.0
+        for i in range(1, L):
+            a = X[r, i - 1]
+            b = X[r, i]
+            dx = points[b, 0] - points[a, 0]
+            dy = points[b, 1] - points[a, 1]
+            dz = points[b, 2] - points[a, 2]
+            s += np.sqrt(dx * dx + dy * dy + dz * dz)
+        length[r] = s
+        nodes = np.sort(X[r, :L])
+        counts = np.zeros(n_faces, np.int32)
+        for i in range(L):
+            v = nodes[i]
+            if i > 0 and v == nodes[i - 1]:
+                continue
+            for e in range(vis_indptr[v], vis_indptr[v + 1]):
+                counts[vis_faces[e]] += 1
+        covered = 0.0
+        for j in range(n_faces):
+            if counts[j] >= face_weight[j]:
+                covered += face_area[j]
+        cov = covered / total_area if total_area > 0.0 else 0.0
+        coverage[r] = cov
+        if cov >= target:
+            fitness[r] = -s
+        else:
+            fitness[r] = -alpha / max(cov, 1e-12)
+    return coverage, length, fitness
+
+
+def evaluate_population_ref(X, lens, points, vis_indptr, vis_faces, face_area, face_weight,
+                            total_area, target, alpha):
+    """NumPy twin of :func:`evaluate_population`."""
+    m = X.shape[0]
+    n_faces = face_area.shape[0]
+    coverage = np.empty(m)
+    length = np.empty(m)
+    fitness = np.empty(m)
+    for r in range(m):
+        path = X[r, : lens[r]]
+        steps = np.diff(points[path], axis=0)
+        length[r] = float(np.sqrt((steps**2).sum(axis=1)).sum()) if len(path) > 1 else 0.0
+        nodes = np.unique(path)
+        if nodes.size:
+            faces = np.concatenate([vis_faces[vis_indptr[v] : vis_indptr[v + 1]] for v in nodes])
+        else:
+            faces = np.zeros(0, np.int32)
+        counts = np.bincount(faces, minlength=n_faces)
+        cov = float(face_area[counts >= face_weight].sum() / total_area) if total_area > 0 else 0.0
+        coverage[r] = cov
+        fitness[r] = -length[r] if cov >= target else -alpha / max(cov, 1e-12)
+    return coverage, length, fitness
+
+
+# --------------------------------------------------------------------------- random walks
+
+
+@njit(cache=True, parallel=True)
+def random_walks(starts, u, indptr, indices):
+    """Random walks on the graph, one per start node.
+
+    Parameters
+    ----------
+    starts : (m,) int32
+        First node of each walk.
+    u : (m, w) float64
+        Uniforms in [0, 1); step ``s`` of walk ``r`` takes neighbour
+        ``floor(u[r, s] * degree)`` (``u[:, 0]`` is unused). The walk length is ``w``.
+
+    Returns
+    -------
+    X : (m, w) int32
+        Walks (-1 padded after a node without neighbours).
+    lens : (m,) int32
+    """
+    m, w = u.shape
+    X = np.full((m, w), -1, np.int32)
+    lens = np.zeros(m, np.int32)
+    for r in prange(m):
+        node = starts[r]
+        X[r, 0] = node
+        n = 1
+        for s in range(1, w):
+            deg = indptr[node + 1] - indptr[node]
+            if deg == 0:
+                break
+            k = min(np.int64(u[r, s] * deg), deg - 1)
+            node = indices[indptr[node] + k]
+            X[r, n] = node
+            n += 1
+        lens[r] = n
+    return X, lens
+
+
+def random_walks_ref(starts, u, indptr, indices):
+    """NumPy twin of :func:`random_walks`."""
+    m, w = u.shape
+    X = np.full((m, w), -1, np.int32)
+    lens = np.zeros(m, np.int32)
+    for r in range(m):
+        node = int(starts[r])
+        walk = [node]
+        for s in range(1, w):
+            row = indices[indptr[node] : indptr[node + 1]]
+            if row.size == 0:
+                break
+            node = int(row[_choose(u[r, s], row.size)])
+            walk.append(node)
+        X[r, : len(walk)] = walk
+        lens[r] = len(walk)
+    return X, lens
+
+
+# --------------------------------------------------------------------------- mutation
+
+
+@njit(cache=True)
+def _mutate_one(path, L, u, ger, c_change, c_add, cap, indptr, indices, out):
+    """Stream ``path`` into ``out`` applying change / add / delete; returns the new length.
+
+    Point ``i`` mutates when ``u[i, 0] < ger``; the kind is change when
+    ``u[i, 1] < c_change``, add when ``< c_add``, delete otherwise; ``u[i, 2]``
+    chooses among the candidate nodes. The neighbours considered are those of
+    the path as already rewritten (``out``) on the left and of the original on
+    the right, so every emitted node is equal to or a neighbour of its predecessor.
+    """
+    n = 0
+    for i in range(L):
+        if n >= cap:
+            break
+        node = path[i]
+        prev = out[n - 1] if n > 0 else -1
+        nxt = path[i + 1] if i + 1 < L else -1
+        if u[i, 0] >= ger:
+            out[n] = node
+            n += 1
+            continue
+        t = u[i, 1]
+        if t < c_change:
+            # replace by a node adjacent to both sides (only one side at an end)
+            if prev >= 0 and nxt >= 0:
+                a = prev
+                b = nxt
+            elif prev >= 0:
+                a = prev
+                b = prev
+            elif nxt >= 0:
+                a = nxt
+                b = nxt
+            else:
+                a = node
+                b = node
+            cnt = _common_count(a, b, node, indptr, indices)
+            new = node
+            if cnt > 0:
+                k = min(np.int64(u[i, 2] * cnt), cnt - 1)
+                new = _common_pick(a, b, node, k, indptr, indices)
+            out[n] = new
+            n += 1
+        elif t < c_add:
+            out[n] = node
+            n += 1
+            b = nxt if nxt >= 0 else node
+            cnt = _common_count(node, b, -1, indptr, indices)
+            if cnt > 0:
+                if n < cap:
+                    k = min(np.int64(u[i, 2] * cnt), cnt - 1)
+                    out[n] = _common_pick(node, b, -1, k, indptr, indices)
+                    n += 1
+            else:
+                # detour: out to a neighbour and back
+                deg = indptr[node + 1] - indptr[node]
+                if deg > 0 and n + 1 < cap:
+                    k = min(np.int64(u[i, 2] * deg), deg - 1)
+                    out[n] = indices[indptr[node] + k]
+                    out[n + 1] = node
+                    n += 2
+        else:
+            remaining = n + (L - i - 1)
+            if remaining >= 1 and (prev < 0 or nxt < 0 or _adj_or_eq(prev, nxt, indptr, indices)):
+                continue
+            out[n] = node
+            n += 1
+    return n
+
+
+@njit(cache=True, parallel=True)
+def mutate_population(X, lens, u, ger, c_change, c_add, cap, indptr, indices):
+    """Change / add / delete mutation of every row (see :func:`_mutate_one`).
+
+    Parameters
+    ----------
+    X : (m, w) int32
+    lens : (m,) int32
+    u : (m, k, 3) float64
+        Uniforms; ``k >= lens.max()``.
+    ger : float
+        Chance per point to mutate.
+    c_change, c_add : float
+        Cumulative shares of change and change+add among mutations.
+    cap : int
+        Maximum path length (nodes); the output width.
+
+    Returns
+    -------
+    Y : (m, cap) int32
+    lens_out : (m,) int32
+    """
+    m = X.shape[0]
+    Y = np.full((m, cap), -1, np.int32)
+    lens_out = np.zeros(m, np.int32)
+    for r in prange(m):
+        lens_out[r] = _mutate_one(X[r], lens[r], u[r], ger, c_change, c_add, cap, indptr, indices, Y[r])
+    return Y, lens_out
+
+
+def mutate_one_ref(path, u, ger, c_change, c_add, cap, indptr, indices) -> np.ndarray:
+    """Reference twin of the single-path mutation; returns the new path (k,) int32."""
+    L = len(path)
+    out: list[int] = []
+    for i in range(L):
+        if len(out) >= cap:
+            break
+        node = int(path[i])
+        prev = out[-1] if out else -1
+        nxt = int(path[i + 1]) if i + 1 < L else -1
+        if u[i, 0] >= ger:
+            out.append(node)
+            continue
+        t = u[i, 1]
+        if t < c_change:
+            if prev >= 0 and nxt >= 0:
+                a, b = prev, nxt
+            elif prev >= 0:
+                a = b = prev
+            elif nxt >= 0:
+                a = b = nxt
+            else:
+                a = b = node
+            cand = _common_ref(a, b, node, indptr, indices)
+            out.append(int(cand[_choose(u[i, 2], cand.size)]) if cand.size else node)
+        elif t < c_add:
+            out.append(node)
+            b = nxt if nxt >= 0 else node
+            cand = _common_ref(node, b, -1, indptr, indices)
+            if cand.size:
+                if len(out) < cap:
+                    out.append(int(cand[_choose(u[i, 2], cand.size)]))
+            else:
+                row = indices[indptr[node] : indptr[node + 1]]
+                if row.size and len(out) + 1 < cap:
+                    out.extend([int(row[_choose(u[i, 2], row.size)]), node])
+        else:
+            remaining = len(out) + (L - i - 1)
+            if remaining >= 1 and (prev < 0 or nxt < 0 or _adj_or_eq_ref(prev, nxt, indptr, indices)):
+                continue
+            out.append(node)
+    return np.asarray(out, np.int32)
+
+
+def mutate_population_ref(X, lens, u, ger, c_change, c_add, cap, indptr, indices):
+    """NumPy twin of :func:`mutate_population`."""
+    m = X.shape[0]
+    Y = np.full((m, cap), -1, np.int32)
+    lens_out = np.zeros(m, np.int32)
+    for r in range(m):
+        p = mutate_one_ref(X[r, : lens[r]], u[r], ger, c_change, c_add, cap, indptr, indices)
+        Y[r, : p.size] = p
+        lens_out[r] = p.size
+    return Y, lens_out
+
+
+# --------------------------------------------------------------------------- crossover
+
+
+@njit(cache=True)
+def _pairs(A, LA, B, LB, indptr, indices, count_only):
+    """Neighbouring pairs (i, j): ``A[i]`` and ``B[j]`` equal or neighbours.
+
+    Returns ``row_ptr`` (LA + 1,) int64 and ``pj`` (P,) int32: the ``j`` of
+    row ``i`` are ``pj[row_ptr[i]:row_ptr[i+1]]``, ascending. The rank of a pair
+    is its index in ``pj`` (order by i, then j). With ``count_only`` ``pj`` is empty.
+    """
+    n_nodes = indptr.shape[0] - 1
+    # positions of each node in B as linked lists, ascending j
+    head = np.full(n_nodes, -1, np.int32)
+    link = np.empty(LB, np.int32)
+    for j in range(LB - 1, -1, -1):
+        v = B[j]
+        link[j] = head[v]
+        head[v] = j
+    row_ptr = np.zeros(LA + 1, np.int64)
+    for i in range(LA):
+        v0 = A[i]
+        c = 0
+        j = head[v0]
+        while j >= 0:
+            c += 1
+            j = link[j]
+        for e in range(indptr[v0], indptr[v0 + 1]):
+            j = head[indices[e]]
+            while j >= 0:
+                c += 1
+                j = link[j]
+        row_ptr[i + 1] = row_ptr[i] + c
+    if count_only:
+        return row_ptr, np.zeros(0, np.int32)
+    pj = np.empty(row_ptr[LA], np.int32)
+    for i in range(LA):
+        v0 = A[i]
+        p = row_ptr[i]
+        j = head[v0]
+        while j >= 0:
+            pj[p] = j
+            p += 1
+            j = link[j]
+        for e in range(indptr[v0], indptr[v0 + 1]):
+            j = head[indices[e]]
+            while j >= 0:
+                pj[p] = j
+                p += 1
+                j = link[j]
+        # insertion sort of the (short) row
+        s = row_ptr[i]
+        e2 = row_ptr[i + 1]
+        for x in range(s + 1, e2):
+            val = pj[x]
+            y = x - 1
+            while y >= s and pj[y] > val:
+                pj[y + 1] = pj[y]
+                y -= 1
+            pj[y + 1] = val
+    return row_ptr, pj
+
+
+@njit(cache=True, parallel=True)
+def count_pairs(X, lens, ia, ib, indptr, indices):
+    """Number of neighbouring pairs between parents ``X[ia[c]]`` and ``X[ib[c]]``.
+
+    Returns
+    -------
+    counts : (m,) int64
+    """
+    m = ia.shape[0]
+    counts = np.zeros(m, np.int64)
+    for c in prange(m):
+        a = ia[c]
+        b = ib[c]
+        row_ptr, _ = _pairs(X[a], lens[a], X[b], lens[b], indptr, indices, True)
+        counts[c] = row_ptr[lens[a]]
+    return counts
+
+
+@njit(cache=True)
+def _cross_one(A, LA, B, LB, u, ger, cap, indptr, indices, out):
+    """Build one child into ``out``; returns its length.
+
+    The child walks parent A from its start; at each point it may switch to
+    the other parent at a neighbouring pair not yet passed: pair rank ``r`` is
+    used when ``u[r] < ger`` (each pair is looked at most once). After a switch the
+    child continues along the other parent; a junction node equal to the last
+    emitted one is not repeated. The child ends with the parent it is on.
+    """
+    row_ptr, pj = _pairs(A, LA, B, LB, indptr, indices, False)
+    P = pj.shape[0]
+    # reverse rows: for each j, the (i, rank) sorted by i
+    rowb = np.zeros(LB + 1, np.int64)
+    for r in range(P):
+        rowb[pj[r] + 1] += 1
+    for j in range(LB):
+        rowb[j + 1] += rowb[j]
+    fill = rowb[:LB].copy()
+    pi_rev = np.empty(P, np.int32)
+    rank_rev = np.empty(P, np.int64)
+    for i in range(LA):
+        for r in range(row_ptr[i], row_ptr[i + 1]):
+            j = pj[r]
+            pi_rev[fill[j]] = i
+            rank_rev[fill[j]] = r
+            fill[j] += 1
+    on = 0
+    k = 0
+    cur_a = 0
+    cur_b = 0
+    n = 0
+    last = -1
+    just = False
+    while True:
+        node = A[k] if on == 0 else B[k]
+        if not (just and node == last):
+            if n >= cap:
+                break
+            out[n] = node
+            n += 1
+        just = False
+        last = node
+        target = -1
+        if on == 0:
+            for r in range(row_ptr[k], row_ptr[k + 1]):
+                if pj[r] >= cur_b and u[r] < ger:
+                    target = pj[r]
+                    break
+        else:
+            for s in range(rowb[k], rowb[k + 1]):
+                if pi_rev[s] >= cur_a and u[rank_rev[s]] < ger:
+                    target = pi_rev[s]
+                    break
+        if target >= 0:
+            if on == 0:
+                cur_a = k + 1
+                on = 1
+            else:
+                cur_b = k + 1
+                on = 0
+            k = target
+            just = True
+        else:
+            k += 1
+            if k >= (LA if on == 0 else LB):
+                break
+    return n
+
+
+@njit(cache=True, parallel=True)
+def crossover_population(X, lens, ia, ib, u, u_ptr, ger, cap, indptr, indices):
+    """One child per parent pair ``(X[ia[c]], X[ib[c]])`` (see :func:`_cross_one`).
+
+    Parameters
+    ----------
+    u : (sum(counts),) float64
+        Uniforms, one per neighbouring pair, child ``c`` owns ``u[u_ptr[c]:u_ptr[c+1]]``.
+    u_ptr : (m + 1,) int64
+        Offsets from :func:`count_pairs`.
+    cap : int
+        Maximum child length (nodes); the output width.
+
+    Returns
+    -------
+    Y : (m, cap) int32
+    lens_out : (m,) int32
+    """
+    m = ia.shape[0]
+    Y = np.full((m, cap), -1, np.int32)
+    lens_out = np.zeros(m, np.int32)
+    for c in prange(m):
+        a = ia[c]
+        b = ib[c]
+        lens_out[c] = _cross_one(X[a], lens[a], X[b], lens[b], u[u_ptr[c] : u_ptr[c + 1]],
+                                 ger, cap, indptr, indices, Y[c])
+    return Y, lens_out
+
+
+def _pairs_ref(A, B, indptr, indices) -> list[tuple[int, int]]:
+    """All neighbouring pairs (i, j) in rank order (i, then j)."""
+    return [(i, j) for i in range(len(A)) for j in range(len(B))
+            if _adj_or_eq_ref(int(A[i]), int(B[j]), indptr, indices)]
+
+
+def count_pairs_ref(X, lens, ia, ib, indptr, indices):
+    """NumPy twin of :func:`count_pairs`."""
+    return np.array([len(_pairs_ref(X[a, : lens[a]], X[b, : lens[b]], indptr, indices))
+                     for a, b in zip(ia, ib)], np.int64)
+
+
+def crossover_one_ref(A, B, u, ger, cap, indptr, indices):
+    """Reference twin of one crossover; returns ``(child, segments)``.
+
+    ``segments`` lists ``(parent, start, stop)`` slices (parent 0 = A, 1 = B)
+    whose concatenation, less a repeated junction node, is the child.
+    """
+    pairs = _pairs_ref(A, B, indptr, indices)
+    rank = {p: r for r, p in enumerate(pairs)}
+    parents = (A, B)
+    on, k, cur = 0, 0, [0, 0]
+    out: list[int] = []
+    segments: list[list[int]] = [[0, 0, 0]]
+    last, just = -1, False
+    while True:
+        node = int(parents[on][k])
+        if not (just and node == last):
+            if len(out) >= cap:
+                break
+            out.append(node)
+        segments[-1][2] = k + 1
+        just, last = False, node
+        other = 1 - on
+        target = -1
+        cand = sorted(p[other] for p in pairs if p[on] == k and p[other] >= cur[other])
+        for m in cand:
+            pair = (k, m) if on == 0 else (m, k)
+            if u[rank[pair]] < ger:
+                target = m
+                break
+        if target >= 0:
+            cur[on] = k + 1
+            on, k, just = other, target, True
+            segments.append([on, k, k])
+        else:
+            k += 1
+            if k >= len(parents[on]):
+                break
+    return np.asarray(out, np.int32), [tuple(s) for s in segments]
+
+
+def crossover_population_ref(X, lens, ia, ib, u, u_ptr, ger, cap, indptr, indices):
+    """NumPy twin of :func:`crossover_population`."""
+    m = len(ia)
+    Y = np.full((m, cap), -1, np.int32)
+    lens_out = np.zeros(m, np.int32)
+    for c, (a, b) in enumerate(zip(ia, ib)):
+        child, _ = crossover_one_ref(X[a, : lens[a]], X[b, : lens[b]], u[u_ptr[c] : u_ptr[c + 1]],
+                                     ger, cap, indptr, indices)
+        Y[c, : child.size] = child
+        lens_out[c] = child.size
+    return Y, lens_out
+
+
+# --------------------------------------------------------------------------- shortest path (A*)
+
+
+@njit(cache=True)
+def astar_path(src, dst, points, indptr, indices):
+    """Shortest path by A* with Euclidean edge lengths and the Euclidean heuristic.
+
+    The heuristic is consistent for Euclidean edge lengths, so the result is a
+    shortest path (ties may be broken differently from Dijkstra).
+
+    Returns
+    -------
+    path : (k,) int32
+        Nodes from ``src`` to ``dst`` inclusive; empty when unreachable.
+    """
+    n = points.shape[0]
+    g = np.full(n, np.inf)
+    parent = np.full(n, -1, np.int32)
+    closed = np.zeros(n, np.bool_)
+    cap = 1024
+    hf = np.empty(cap, np.float64)
+    hn = np.empty(cap, np.int32)
+    size = 0
+    g[src] = 0.0
+    dxs = points[dst, 0] - points[src, 0]
+    dys = points[dst, 1] - points[src, 1]
+    dzs = points[dst, 2] - points[src, 2]
+    hf[0] = np.sqrt(dxs * dxs + dys * dys + dzs * dzs)
+    hn[0] = src
+    size = 1
+    found = False
+    while size > 0:
+        v = hn[0]
+        # pop
+        size -= 1
+        lf = hf[size]
+        ln = hn[size]
+        pos = 0
+        while True:
+            c = 2 * pos + 1
+            if c >= size:
+                break
+            if c + 1 < size and (hf[c + 1] < hf[c] or (hf[c + 1] == hf[c] and hn[c + 1] < hn[c])):
+                c += 1
+            if hf[c] < lf or (hf[c] == lf and hn[c] < ln):
+                hf[pos] = hf[c]
+                hn[pos] = hn[c]
+                pos = c
+            else:
+                break
+        if size > 0:
+            hf[pos] = lf
+            hn[pos] = ln
+        if closed[v]:
+            continue
+        closed[v] = True
+        if v == dst:
+            found = True
+            break
+        for e in range(indptr[v], indptr[v + 1]):
+            w = indices[e]
+            if closed[w]:
+                continue
+            dx = points[w, 0] - points[v, 0]
+            dy = points[w, 1] - points[v, 1]
+            dz = points[w, 2] - points[v, 2]
+            ng = g[v] + np.sqrt(dx * dx + dy * dy + dz * dz)
+            if ng < g[w]:
+                g[w] = ng
+                parent[w] = v
+                hx = points[dst, 0] - points[w, 0]
+                hy = points[dst, 1] - points[w, 1]
+                hz = points[dst, 2] - points[w, 2]
+                f = ng + np.sqrt(hx * hx + hy * hy + hz * hz)
+                if size == cap:
+                    cap *= 2
+                    nf = np.empty(cap, np.float64)
+                    nn = np.empty(cap, np.int32)
+                    nf[:size] = hf[:size]
+                    nn[:size] = hn[:size]
+                    hf = nf
+                    hn = nn
+                pos = size
+                size += 1
+                while pos > 0:
+                    par = (pos - 1) // 2
+                    if f < hf[par] or (f == hf[par] and w < hn[par]):
+                        hf[pos] = hf[par]
+                        hn[pos] = hn[par]
+                        pos = par
+                    else:
+                        break
+                hf[pos] = f
+                hn[pos] = w
+    if not found:
+        return np.zeros(0, np.int32)
+    k = 1
+    v = dst
+    while v != src:
+        v = parent[v]
+        k += 1
+    path = np.empty(k, np.int32)
+    v = dst
+    for i in range(k - 1, -1, -1):
+        path[i] = v
+        v = parent[v]
+    return path
+
+
+def astar_path_ref(src, dst, points, indptr, indices):
+    """Reference twin of :func:`astar_path`: Dijkstra with :mod:`heapq` (same length, ties may differ)."""
+    import heapq
+
+    n = points.shape[0]
+    g = np.full(n, np.inf)
+    parent = np.full(n, -1, np.int64)
+    g[src] = 0.0
+    heap = [(0.0, int(src))]
+    done = np.zeros(n, bool)
+    while heap:
+        d, v = heapq.heappop(heap)
+        if done[v]:
+            continue
+        done[v] = True
+        if v == dst:
+            break
+        for w in indices[indptr[v] : indptr[v + 1]]:
+            nd = d + float(np.linalg.norm(points[w] - points[v]))
+            if nd < g[w]:
+                g[w] = nd
+                parent[w] = v
+                heapq.heappush(heap, (nd, int(w)))
+    if not done[dst]:
+        return np.zeros(0, np.int32)
+    out = [int(dst)]
+    while out[-1] != src:
+        out.append(int(parent[out[-1]]))
+    return np.asarray(out[::-1], np.int32)

@@ -1,0 +1,299 @@
+"""The paper's genetic algorithm over continuous grid paths.
+
+One generation (:meth:`GeneticPlanner.ask` then :meth:`GeneticPlanner.tell`):
+
+1. the ``elitism`` best individuals pass unchanged;
+2. every other child gets two parents by tournament;
+3. with chance IER the child is evolved: crossover at neighbouring pairs of
+   its parents, then change / add / delete mutations; otherwise it is a copy
+   of its first parent (and keeps the parent's fitness, not re-evaluated);
+4. the evolved children are evaluated (Eq. 1, Eq. 2) in a parallel kernel.
+
+Runs are deterministic: every random number comes from the ``rng`` passed to
+:meth:`GeneticPlanner.run`, drawn in NumPy in a fixed order, and the kernels'
+float sums are sequential per individual.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import ConfigError, InfeasiblePlanError
+from ..graph import edge_lengths_m
+from ..problem import CoverageProblem, readonly
+from .config import GAConfig
+from .crossover import NeighbourPairCrossover
+from .fitness import evaluate
+from .mutation import ChangeAddDeleteMutation
+from .sampling import RandomWalkSampling, RuleBasedSampling
+from .selection import TournamentSelection
+from .termination import AnyOf, MaxGenerations, StopFlag, Termination
+
+__all__ = ["GAResult", "GAState", "Offspring", "GeneticPlanner"]
+
+log = logging.getLogger(__name__)
+
+Backend = Literal["numba", "numpy"]
+HISTORY_KEYS = ("best_length_m", "best_coverage", "best_fitness", "mean_fitness")
+
+
+@dataclass(frozen=True, eq=False)
+class GAResult:
+    """Outcome of a GA run.
+
+    Attributes
+    ----------
+    best_path : (k,) int32
+        Node ids of the best path found (read-only).
+    best_length_m : float
+        Its length, metres.
+    best_coverage : float
+        Its covered share of the total target area.
+    best_fitness : float
+        Its fitness (Eq. 1).
+    history : dict of str -> (generations_run + 1,) float64
+        ``best_length_m``, ``best_coverage``, ``best_fitness`` (best so far)
+        and ``mean_fitness`` (of the population); entry 0 is the initial
+        population, entry g the population after generation g. Read-only.
+    generations_run : int
+        Generations completed.
+    interrupted : bool
+        True when ``should_stop`` ended the run early.
+    """
+
+    best_path: NDArray[np.int32]
+    best_length_m: float
+    best_coverage: float
+    best_fitness: float
+    history: dict[str, NDArray[np.float64]]
+    generations_run: int
+    interrupted: bool
+
+
+@dataclass(eq=False)
+class GAState:
+    """Mutable state of a run (population, evaluations, best so far, history)."""
+
+    problem: CoverageProblem
+    rng: np.random.Generator
+    X: NDArray[np.int32]
+    lens: NDArray[np.int32]
+    coverage: NDArray[np.float64]
+    length_m: NDArray[np.float64]
+    fitness: NDArray[np.float64]
+    generation: int = 0
+    best_path: NDArray[np.int32] = field(default_factory=lambda: np.zeros(0, np.int32))
+    best_length_m: float = 0.0
+    best_coverage: float = 0.0
+    best_fitness: float = -np.inf
+    history: dict[str, list[float]] = field(default_factory=lambda: {k: [] for k in HISTORY_KEYS})
+
+    @property
+    def best_fitness_history(self) -> list[float]:
+        """Best-so-far fitness per generation (for termination criteria)."""
+        return self.history["best_fitness"]
+
+
+@dataclass(eq=False)
+class Offspring:
+    """Next population before evaluation; rows with ``known`` keep their parent's values."""
+
+    X: NDArray[np.int32]
+    lens: NDArray[np.int32]
+    known: NDArray[np.bool_]
+    coverage: NDArray[np.float64]
+    length_m: NDArray[np.float64]
+    fitness: NDArray[np.float64]
+
+
+class GeneticPlanner:
+    """The paper's GA (module docstring).
+
+    Parameters
+    ----------
+    cfg : GAConfig
+    backend : {"numba", "numpy"}
+        Kernels or their NumPy reference twins (slow; for tests).
+    """
+
+    def __init__(self, cfg: GAConfig, backend: Backend = "numba") -> None:
+        if not isinstance(cfg, GAConfig):
+            raise TypeError(f"cfg must be a GAConfig, got {type(cfg).__name__}")
+        if backend not in ("numba", "numpy"):
+            raise ValueError(f'backend must be "numba" or "numpy", got {backend!r}')
+        self.cfg = cfg
+        self.backend: Backend = backend
+        self.selection = TournamentSelection(cfg.tournament)
+        self.crossover = NeighbourPairCrossover(cfg.ger, backend=backend)
+        self.mutation = ChangeAddDeleteMutation(
+            cfg.ger, (cfg.mutation_change, cfg.mutation_add, cfg.mutation_delete), backend=backend
+        )
+
+    # ------------------------------------------------------------------ setup
+
+    def _check_problem(self, problem: CoverageProblem) -> None:
+        cfg = self.cfg
+        if problem.n_faces == 0 or problem.total_area_m2 <= 0:
+            raise InfeasiblePlanError("the coverage problem has no target area to cover")
+        lengths = edge_lengths_m(problem)
+        bound_m = float(lengths.max(initial=0.0)) * cfg.max_path_nodes
+        if cfg.alpha <= bound_m:
+            raise ConfigError(
+                f"optimizer.ga.alpha = {cfg.alpha!r} is too small: it must exceed every path length, "
+                f"up to {bound_m:.1f} m here (max_path_nodes x longest edge); raise alpha"
+            )
+        best = problem.achievable_coverage()
+        if problem.coverage_target > best:
+            raise InfeasiblePlanError(
+                f"coverage target {problem.coverage_target:.4f} is above the achievable maximum {best:.4f}"
+            )
+
+    def initial_population(self, problem: CoverageProblem, rng: np.random.Generator) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+        """Rule-based and random-walk paths, shares by ``rule_based_share``.
+
+        Returns
+        -------
+        X : (population, max_path_nodes) int32
+        lens : (population,) int32
+        """
+        cfg = self.cfg
+        w = cfg.max_path_nodes
+        n_rule = int(round(cfg.rule_based_share * cfg.population))
+        n_rand = cfg.population - n_rule
+        rule = RuleBasedSampling(w)
+        X_rule, l_rule = rule(problem, n_rule, rng)
+        if cfg.initial_length == "auto":
+            sample = l_rule if n_rule else rule(problem, min(8, cfg.population), rng)[1]
+            walk_len = max(1, int(np.median(sample)))
+        else:
+            walk_len = int(cfg.initial_length)
+        X_rand, l_rand = RandomWalkSampling(w, min(walk_len, w), cfg.random_walk_start)(problem, n_rand, rng)
+        log.info("initial population: %d rule-based (median %d nodes), %d random walks of %d nodes",
+                 n_rule, int(np.median(l_rule)) if n_rule else 0, n_rand, walk_len)
+        return np.concatenate([X_rule, X_rand]), np.concatenate([l_rule, l_rand])
+
+    def setup(self, problem: CoverageProblem, rng: np.random.Generator) -> GAState:
+        """Check the problem, draw and evaluate the initial population."""
+        self._check_problem(problem)
+        X, lens = self.initial_population(problem, rng)
+        cov, length, fit = evaluate(problem, X, lens, self.cfg.alpha, self.backend)
+        state = GAState(problem=problem, rng=rng, X=X, lens=lens, coverage=cov, length_m=length, fitness=fit)
+        self._record(state)
+        return state
+
+    # ------------------------------------------------------------------ one generation
+
+    def ask(self, state: GAState) -> Offspring:
+        """Build the next population (elites, copies, evolved children) without evaluating it."""
+        cfg, rng, problem = self.cfg, state.rng, state.problem
+        pop = cfg.population
+        order = np.argsort(-state.fitness, kind="stable")
+        elites = order[: cfg.elitism]
+        n_off = pop - elites.size
+        parents = self.selection(state.fitness, 2 * n_off, rng)
+        pa, pb = parents[:n_off], parents[n_off:]
+        evolve = rng.random(n_off) < cfg.ier
+        ie = np.flatnonzero(evolve)
+        Yc, lc = self.crossover(problem, state.X, state.lens, pa[ie], pb[ie], rng)
+        Ym, lm = self.mutation(problem, Yc, lc, rng)
+        src = np.concatenate([elites, pa])  # row sources for known rows
+        X = state.X[src].copy()
+        lens = state.lens[src].copy()
+        rows = elites.size + ie
+        X[rows] = Ym
+        lens[rows] = lm
+        known = np.ones(pop, bool)
+        known[rows] = False
+        return Offspring(X=X, lens=lens, known=known, coverage=state.coverage[src].copy(),
+                         length_m=state.length_m[src].copy(), fitness=state.fitness[src].copy())
+
+    def tell(self, state: GAState, off: Offspring) -> None:
+        """Evaluate the new rows of ``off`` and make it the population."""
+        todo = np.flatnonzero(~off.known)
+        if todo.size:
+            k = int(off.lens[todo].max())
+            cov, length, fit = evaluate(state.problem, np.ascontiguousarray(off.X[todo, :k]),
+                                        off.lens[todo], self.cfg.alpha, self.backend)
+            off.coverage[todo] = cov
+            off.length_m[todo] = length
+            off.fitness[todo] = fit
+        state.X, state.lens = off.X, off.lens
+        state.coverage, state.length_m, state.fitness = off.coverage, off.length_m, off.fitness
+        state.generation += 1
+        self._record(state)
+
+    def _record(self, state: GAState) -> None:
+        i = int(np.argmax(state.fitness))
+        if state.fitness[i] > state.best_fitness:
+            state.best_fitness = float(state.fitness[i])
+            state.best_path = state.X[i, : state.lens[i]].copy()
+            state.best_length_m = float(state.length_m[i])
+            state.best_coverage = float(state.coverage[i])
+        h = state.history
+        h["best_length_m"].append(state.best_length_m)
+        h["best_coverage"].append(state.best_coverage)
+        h["best_fitness"].append(state.best_fitness)
+        h["mean_fitness"].append(float(np.mean(state.fitness)))
+
+    # ------------------------------------------------------------------ run
+
+    def run(
+        self,
+        problem: CoverageProblem,
+        rng: np.random.Generator,
+        callback: Callable[[int, float, float], None] | None = None,
+        should_stop: Callable[[], bool] | None = None,
+        termination: Termination | None = None,
+    ) -> GAResult:
+        """Run the GA.
+
+        Parameters
+        ----------
+        problem : CoverageProblem
+        rng : numpy.random.Generator
+            The only source of randomness.
+        callback : callable(gen, best_length_m, best_coverage), optional
+            Called after every generation (gen = 1, 2, ...).
+        should_stop : callable() -> bool, optional
+            Polled before every generation; when True the run returns the best
+            so far with ``interrupted=True``.
+        termination : Termination, optional
+            Extra stop rule, combined with ``generations`` (any of them stops).
+
+        Returns
+        -------
+        GAResult
+        """
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        state = self.setup(problem, rng)
+        stop = StopFlag(should_stop) if should_stop is not None else None
+        limit: Termination = MaxGenerations(self.cfg.generations)
+        if termination is not None:
+            limit = AnyOf(limit, termination)
+        interrupted = False
+        while not limit.has_terminated(state):
+            if stop is not None and stop.has_terminated(state):
+                interrupted = True
+                log.info("GA interrupted after %d generations", state.generation)
+                break
+            self.tell(state, self.ask(state))
+            if callback is not None:
+                callback(state.generation, state.best_length_m, state.best_coverage)
+        log.info("GA done: %d generations, best length %.1f m, coverage %.4f",
+                 state.generation, state.best_length_m, state.best_coverage)
+        return GAResult(
+            best_path=readonly(state.best_path.astype(np.int32)),
+            best_length_m=state.best_length_m,
+            best_coverage=state.best_coverage,
+            best_fitness=state.best_fitness,
+            history={k: readonly(np.asarray(v, np.float64)) for k, v in state.history.items()},
+            generations_run=state.generation,
+            interrupted=interrupted,
+        )

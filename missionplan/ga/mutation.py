@@ -1,0 +1,122 @@
+"""Mutations that keep a path continuous: change, add, delete.
+
+The path is rewritten left to right; point ``i`` mutates with chance GER, the
+kind drawn by the configured weights. Neighbours are judged against the path
+as already rewritten on the left (``prev``) and the original on the right (``next``):
+
+* change: replace ``path[i]`` by a node adjacent to both ``prev`` and ``next``
+  (to the one that exists at an end); kept when there is none;
+* add: after ``path[i]``, insert a node adjacent to both ``path[i]`` and
+  ``next`` (any neighbour at the end); when there is none, a detour
+  ``x, path[i]`` through a neighbour ``x``;
+* delete: drop ``path[i]`` when ``prev`` and ``next`` are equal or neighbours
+  (always at an end), never emptying the path.
+
+Paths never grow beyond ``cap`` nodes.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._kernels import ga as _k
+from ..problem import CoverageProblem
+
+__all__ = ["Mutation", "ChangeAddDeleteMutation", "mutate_path"]
+
+Backend = Literal["numba", "numpy"]
+
+
+def mutate_path(
+    problem: CoverageProblem, path: NDArray[np.integer], u: NDArray[np.float64], ger: float,
+    c_change: float, c_add: float, cap: int,
+) -> NDArray[np.int32]:
+    """Mutate one path (the pure reference operation).
+
+    Parameters
+    ----------
+    path : (k,) int
+        Continuous path, k >= 1.
+    u : (k, 3) float64
+        Per point: ``u[i, 0] < ger`` mutates it; ``u[i, 1]`` picks the kind
+        (change below ``c_change``, add below ``c_add``, delete above);
+        ``u[i, 2]`` picks among the candidate nodes (ascending id order).
+    ger, c_change, c_add : float
+    cap : int
+        Maximum length.
+
+    Returns
+    -------
+    (k',) int32
+    """
+    return _k.mutate_one_ref(np.asarray(path, np.int32), np.asarray(u, np.float64), float(ger),
+                             float(c_change), float(c_add), int(cap), problem.nbr_indptr, problem.nbr_indices)
+
+
+class Mutation(ABC):
+    """Base class: ``mutation(problem, X, lens, rng) -> (Y, lens_y)`` of the same width."""
+
+    def __call__(self, problem: CoverageProblem, X: NDArray[np.int32], lens: NDArray[np.int32],
+                 rng: np.random.Generator) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+        """Mutate every row.
+
+        Parameters
+        ----------
+        X : (m, w) int32, padded population
+        lens : (m,) int32, each in [1, w]
+
+        Returns
+        -------
+        Y : (m, w) int32
+        lens_y : (m,) int32
+        """
+        X = np.ascontiguousarray(X, np.int32)
+        lens = np.ascontiguousarray(lens, np.int32)
+        if X.ndim != 2 or lens.shape != (X.shape[0],):
+            raise ValueError(f"X must be (m, w) and lens (m,), got {X.shape} and {lens.shape}")
+        if lens.size and (lens.min() < 1 or lens.max() > X.shape[1]):
+            raise ValueError("every path length must be in [1, row width]")
+        return self._do(problem, X, lens, rng)
+
+    @abstractmethod
+    def _do(self, problem: CoverageProblem, X: NDArray[np.int32], lens: NDArray[np.int32],
+            rng: np.random.Generator) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+        """Return the mutated padded population."""
+
+
+class ChangeAddDeleteMutation(Mutation):
+    """The paper's three mutations (module docstring).
+
+    Parameters
+    ----------
+    ger : float in [0, 1]
+        Chance per point.
+    weights : (3,) float
+        Relative weights of change, add, delete (>= 0, positive sum).
+    backend : {"numba", "numpy"}
+    """
+
+    def __init__(self, ger: float, weights: tuple[float, float, float] = (1.0, 1.0, 1.0),
+                 backend: Backend = "numba") -> None:
+        w = np.asarray(weights, np.float64)
+        if not 0.0 <= ger <= 1.0:
+            raise ValueError(f"ger must be in [0, 1], got {ger}")
+        if w.shape != (3,) or (w < 0).any() or w.sum() <= 0:
+            raise ValueError(f"weights must be 3 numbers >= 0 with a positive sum, got {weights}")
+        if backend not in ("numba", "numpy"):
+            raise ValueError(f'backend must be "numba" or "numpy", got {backend!r}')
+        self.ger = float(ger)
+        self.c_change = float(w[0] / w.sum())
+        self.c_add = float((w[0] + w[1]) / w.sum())
+        self.backend = backend
+
+    def _do(self, problem, X, lens, rng):
+        k = int(lens.max(initial=1))
+        u = rng.random((X.shape[0], k, 3))
+        fn = _k.mutate_population if self.backend == "numba" else _k.mutate_population_ref
+        return fn(X, lens, u, self.ger, self.c_change, self.c_add, X.shape[1],
+                  problem.nbr_indptr, problem.nbr_indices)

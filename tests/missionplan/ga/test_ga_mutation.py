@@ -1,0 +1,108 @@
+import numpy as np
+import pytest
+
+from _ga_synthetic import grid_graph, random_continuous_paths, tiny_problem
+from missionplan._kernels import ga as K
+from missionplan.ga import ChangeAddDeleteMutation, is_continuous, mutate_path, pack_paths, unpack_paths
+from missionplan.problem import CoverageProblem
+
+C1, C2 = 1 / 3, 2 / 3
+SKIP, CHANGE, ADD, DELETE = (0.9, 0.0, 0.0), (0.0, 0.1, 0.0), (0.0, 0.5, 0.0), (0.0, 0.9, 0.0)
+
+
+@pytest.fixture(scope="module")
+def plane():
+    """3 x 3 grid, 8-connected; node id = 3 * x + y."""
+    pts, indptr, indices, _ = grid_graph((3, 3, 1))
+    n = len(pts)
+    return CoverageProblem(
+        points_m=pts, nbr_indptr=indptr, nbr_indices=indices, vis_indptr=np.zeros(n + 1, np.int64),
+        vis_faces=np.zeros(0, np.int32), face_area_m2=np.ones(1), face_weight=np.ones(1, np.int32),
+        face_centroid_m=np.zeros((1, 3)), face_normal=np.tile([0.0, 0, 1], (1, 1)), takeoff_node=0,
+        coverage_target=0.5, segment_edges_m=np.array([0.0, 2.0]), top_z_m=0.0,
+    )
+
+
+def _u(*rows, pick=None):
+    u = np.array(rows, np.float64)
+    if pick is not None:
+        u[:, 2] = pick
+    return u
+
+
+def test_mutation__change_hand_example(plane):
+    # 1 between 0 and 2: common neighbours of 0 and 2 are {1, 4}; 1 excluded -> 4
+    assert mutate_path(plane, [0, 1, 2], _u(SKIP, CHANGE, SKIP), 0.5, C1, C2, 10).tolist() == [0, 4, 2]
+    # 4 between 0 and 8: common neighbours {4} only -> no candidate, kept
+    assert mutate_path(plane, [0, 4, 8], _u(SKIP, CHANGE, SKIP), 0.5, C1, C2, 10).tolist() == [0, 4, 8]
+    # first point: any neighbour of the next one (N(1) = 0, 2, 3, 4, 5 without 0), pick 0.0 -> 2
+    assert mutate_path(plane, [0, 1], _u(CHANGE, SKIP), 0.5, C1, C2, 10).tolist() == [2, 1]
+
+
+def test_mutation__add_hand_example(plane):
+    # common neighbours of 0 and 1: {3, 4}
+    assert mutate_path(plane, [0, 1], _u(ADD, SKIP, pick=0.0), 0.5, C1, C2, 10).tolist() == [0, 3, 1]
+    assert mutate_path(plane, [0, 1], _u(ADD, SKIP, pick=0.99), 0.5, C1, C2, 10).tolist() == [0, 4, 1]
+    # at the end: any neighbour of the last node (N(8) = 4, 5, 7)
+    assert mutate_path(plane, [4, 8], _u(SKIP, ADD, pick=0.99), 0.5, C1, C2, 10).tolist() == [4, 8, 7]
+
+
+def test_mutation__add_detour_when_no_common_neighbour():
+    p = tiny_problem()  # a line 0 - 1 - 2
+    assert mutate_path(p, [0, 1], _u(ADD, SKIP), 0.5, C1, C2, 10).tolist() == [0, 1, 0, 1]
+
+
+def test_mutation__delete_hand_example(plane):
+    assert mutate_path(plane, [0, 1, 2], _u(SKIP, DELETE, SKIP), 0.5, C1, C2, 10).tolist() == [0, 1, 2]
+    assert mutate_path(plane, [0, 1, 4], _u(SKIP, DELETE, SKIP), 0.5, C1, C2, 10).tolist() == [0, 4]
+    assert mutate_path(plane, [0, 1, 4], _u(SKIP, SKIP, DELETE), 0.5, C1, C2, 10).tolist() == [0, 1]
+    # never empties the path
+    assert mutate_path(plane, [4], _u(DELETE), 0.5, C1, C2, 10).tolist() == [4]
+
+
+def test_mutation__cap_respected(plane):
+    u = _u(ADD, ADD, ADD, ADD)
+    assert mutate_path(plane, [0, 1, 2, 5], u, 0.5, C1, C2, 5).size == 5
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_mutation__kernel_matches_reference_and_keeps_continuity(small_problem, seed):
+    rng = np.random.default_rng(seed)
+    paths = random_continuous_paths(small_problem, rng, 40, 30)
+    X, lens = pack_paths(paths, width=45)
+    u = rng.random((len(paths), 30, 3))
+    ger = float(rng.choice([0.1, 0.5, 1.0]))
+    Ya, la = K.mutate_population(X, lens, u, ger, C1, C2, 45, small_problem.nbr_indptr, small_problem.nbr_indices)
+    Yb, lb = K.mutate_population_ref(X, lens, u, ger, C1, C2, 45, small_problem.nbr_indptr, small_problem.nbr_indices)
+    np.testing.assert_array_equal(Ya, Yb)
+    np.testing.assert_array_equal(la, lb)
+    assert la.min() >= 1 and la.max() <= 45
+    for path in unpack_paths(Ya, la):
+        assert is_continuous(small_problem, path)
+    assert (Ya[np.arange(45)[None, :] >= la[:, None]] == -1).all()
+
+
+def test_mutation__operator_repeated_keeps_continuity(small_problem, rng):
+    X, lens = pack_paths(random_continuous_paths(small_problem, rng, 30, 20), width=60)
+    op = ChangeAddDeleteMutation(0.3, (1.0, 2.0, 1.0))
+    for _ in range(30):
+        X, lens = op(small_problem, X, lens, rng)
+        assert all(is_continuous(small_problem, p) for p in unpack_paths(X, lens))
+    assert lens.max() <= 60
+
+
+def test_mutation__ger_zero_is_identity(small_problem, rng):
+    X, lens = pack_paths(random_continuous_paths(small_problem, rng, 10, 20), width=20)
+    Y, ly = ChangeAddDeleteMutation(0.0)(small_problem, X, lens, rng)
+    np.testing.assert_array_equal(Y, X)
+    np.testing.assert_array_equal(ly, lens)
+
+
+def test_mutation__bad_arguments(small_problem):
+    with pytest.raises(ValueError, match="ger"):
+        ChangeAddDeleteMutation(1.5)
+    with pytest.raises(ValueError, match="weights"):
+        ChangeAddDeleteMutation(0.1, (0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="length"):
+        ChangeAddDeleteMutation(0.1)(small_problem, np.zeros((1, 3), np.int32), np.array([4], np.int32),
+                                     np.random.default_rng(0))
