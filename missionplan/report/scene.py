@@ -39,9 +39,6 @@ log = logging.getLogger(__name__)
 PLAN_FORMAT = "missionplan.plan"
 PLAN_FORMAT_VERSION = 1
 
-#: keys of ``settings.mission`` read (in this order) as the hold time per photo, seconds
-HOLD_KEYS_S = ("photo_hold_s", "hold_s", "settle_time_s", "settle_s", "capture_hold_s")
-
 _SCENE_KEYS = (
     "target_vertices_m",
     "target_faces",
@@ -465,31 +462,47 @@ class FlightTime:
 
 
 def estimated_flight_time(plan: dict[str, Any]) -> FlightTime:
-    """Flight time: ``summary.estimated_flight_time_s`` if present, else length / speed + holds.
+    """Flight time: ``summary.estimated_flight_time_s`` if present, else computed from lengths and speeds.
 
-    The fallback is ``lengths_m.total / settings.mission.cruise_speed_m_s`` plus, when
-    ``settings.mission`` has one of :data:`HOLD_KEYS_S`, that hold time for every pose.
+    The fallback (``settings.mission`` of exporters' MissionConfig) is
+    ``lengths_m.inspection / hover_speed_m_s + (outbound + return) / cruise_speed_m_s``
+    (``lengths_m.total / cruise_speed_m_s`` when there is no ``hover_speed_m_s``), plus a
+    hold per pose: ``hold_s`` when set, else ``0.5 + settle_s + 1`` s (the exporter's own
+    sizing without the heading-change term, so a slight underestimate).
     """
     summary = plan.get("summary") or {}
     t = summary.get("estimated_flight_time_s")
-    if isinstance(t, (int, float)) and math.isfinite(t):
+    if _is_number(t) and math.isfinite(t):
         return FlightTime(float(t), "from plan.json summary.estimated_flight_time_s")
     mission = (plan.get("settings") or {}).get("mission") or {}
-    speed = mission.get("cruise_speed_m_s")
-    total = (plan.get("lengths_m") or {}).get("total")
-    if not isinstance(speed, (int, float)) or speed <= 0 or not isinstance(total, (int, float)):
+    cruise = mission.get("cruise_speed_m_s")
+    hover = mission.get("hover_speed_m_s")
+    lengths = plan.get("lengths_m") or {}
+    total = lengths.get("total")
+    if not (_is_number(cruise) and cruise > 0 and _is_number(total)):
         return FlightTime(None, "unknown: plan.json has no summary.estimated_flight_time_s and no "
                                 "lengths_m.total with settings.mission.cruise_speed_m_s")
+    parts = []
+    insp = lengths.get("inspection")
+    if _is_number(hover) and hover > 0 and _is_number(insp):
+        seconds = float(insp) / float(hover) + (float(total) - float(insp)) / float(cruise)
+        parts.append("inspection / hover_speed_m_s + transit / cruise_speed_m_s")
+    else:
+        seconds = float(total) / float(cruise)
+        parts.append("lengths_m.total / cruise_speed_m_s")
     n_poses = len(plan.get("poses") or [])
-    for key in HOLD_KEYS_S:
-        hold = mission.get(key)
-        if isinstance(hold, (int, float)) and hold >= 0:
-            return FlightTime(
-                float(total) / float(speed) + n_poses * float(hold),
-                f"computed: lengths_m.total / settings.mission.cruise_speed_m_s "
-                f"+ {n_poses} poses x settings.mission.{key}",
-            )
-    return FlightTime(
-        float(total) / float(speed),
-        "computed: lengths_m.total / settings.mission.cruise_speed_m_s (no hold time in settings.mission)",
-    )
+    hold = mission.get("hold_s")
+    settle = mission.get("settle_s")
+    if _is_number(hold) and hold >= 0:
+        seconds += n_poses * float(hold)
+        parts.append(f"{n_poses} poses x hold_s")
+    elif _is_number(settle) and settle >= 0:
+        seconds += n_poses * (1.5 + float(settle))
+        parts.append(f"{n_poses} poses x (1.5 s + settle_s), turns not counted")
+    else:
+        parts.append("no hold time in settings.mission")
+    return FlightTime(seconds, "computed: " + " + ".join(parts))
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)

@@ -303,7 +303,7 @@ def build_output_folder(out_dir: Path, *, length_m: float = 30.0, n_spans: int =
         "coverage": {"target": target, "target_mode": "absolute"},
         "camera": {"fov_deg": FOV_DEG},
         "optimizer": {"method": "ga", "ga": {"population": 250, "generations": n_generations}},
-        "mission": {"cruise_speed_m_s": speed, "photo_hold_s": hold},
+        "mission": {"cruise_speed_m_s": speed, "hover_speed_m_s": 2.0, "settle_s": 1.5, "hold_s": hold},
         "output": {},
     }
     plan = {
@@ -341,7 +341,9 @@ def build_output_folder(out_dir: Path, *, length_m: float = 30.0, n_spans: int =
         "summary": {"n_viewpoints": n_vp, "n_poses": len(pose_rows)},
     }
     if with_flight_time:
-        plan["summary"]["estimated_flight_time_s"] = lengths["total"] / speed + hold * len(pose_rows)
+        plan["summary"]["estimated_flight_time_s"] = (
+            lengths["inspection"] / 2.0 + (lengths["outbound"] + lengths["return"]) / speed
+            + hold * len(pose_rows))
     (out_dir / "plan.json").write_text(json.dumps(plan, allow_nan=False), encoding="utf-8")
     np.savez_compressed(
         out_dir / "scene.npz",
