@@ -394,7 +394,7 @@ def _check_extent(mesh: trimesh.Trimesh, path: Path, what: str, table: str, unit
                  if u != units and _MIN_EXTENT_M <= raw * f * scale <= max_extent_m}
     here = f'largest extent {ext:.6g} m with {table}.units = "{units}"' + (f" and scale = {scale:g}" if scale != 1 else "")
     if plausible:
-        best = min(plausible, key=lambda u: abs(math.log(plausible[u] / 50.0)))
+        best = min(plausible, key=lambda u: abs(math.log(plausible[u] / 20.0)))
         hint = f'if the file is in {_UNIT_NAMES[best]} set units = "{best}" (largest extent {plausible[best]:.4g} m)'
     else:
         hint = "check units and scale"
