@@ -1,0 +1,91 @@
+"""The set-cover lower bound k*: no valid plan has fewer distinct viewpoints.
+
+Any path that meets the target contains a set of distinct nodes that is a
+cover (every path node sees what it sees), so the minimum cover size k* is a
+lower bound on the number of distinct path nodes, and ``(k* - 1) * min_edge``
+on the open inspection path length. Which value we report:
+
+* ``"exact"`` - the integer program was solved to optimality: k* is the minimum;
+* ``"best_bound"`` - the integer program stopped early: ceil of HiGHS's dual bound;
+* ``"lp_bound"`` - no usable integer-program bound: ceil of the LP relaxation optimum;
+* ``"none"`` - neither finished in time (k* = 1, the trivial bound).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..problem import CoverageProblem
+from .cover import IlpCoverResult, lp_relaxation_value
+
+__all__ = ["BoundKind", "LowerBound", "lower_bound"]
+
+BoundKind = Literal["exact", "best_bound", "lp_bound", "none"]
+
+_INT_TOL = 1e-6
+
+
+@dataclass(frozen=True, slots=True)
+class LowerBound:
+    """The set-cover lower bound, for plan.json.
+
+    Attributes
+    ----------
+    k : int
+        Lower bound on the number of distinct viewpoints of any plan (>= 1).
+    kind : {"exact", "best_bound", "lp_bound", "none"}
+        How ``k`` was obtained (see the module docstring).
+    value : float
+        The unrounded bound (LP optimum or MIP dual bound; ``k`` for "exact").
+    """
+
+    k: int
+    kind: BoundKind
+    value: float
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready form: ``{"k": .., "kind": .., "value": ..}``."""
+        return {"k": self.k, "kind": self.kind, "value": float(self.value)}
+
+
+def _ceil(x: float) -> int:
+    return max(1, int(math.ceil(x - _INT_TOL)))
+
+
+def lower_bound(
+    problem: CoverageProblem,
+    candidates: NDArray[np.bool_],
+    ilp: IlpCoverResult | None,
+    *,
+    lp_time_limit_s: float,
+) -> LowerBound:
+    """The best available lower bound k* (see the module docstring).
+
+    Parameters
+    ----------
+    problem : CoverageProblem
+    candidates : (n,) bool
+        The nodes the cover may use (the same set the ILP had).
+    ilp : IlpCoverResult or None
+        The integer program's outcome, when it was run.
+    lp_time_limit_s : float
+        Time limit of the LP relaxation solved when the ILP gave no bound.
+
+    Returns
+    -------
+    LowerBound
+    """
+    if ilp is not None:
+        if ilp.optimal and ilp.chosen is not None:
+            return LowerBound(k=int(ilp.chosen.size), kind="exact", value=float(ilp.chosen.size))
+        if np.isfinite(ilp.dual_bound) and ilp.dual_bound > 0:
+            return LowerBound(k=_ceil(ilp.dual_bound), kind="best_bound", value=float(ilp.dual_bound))
+    value, _ = lp_relaxation_value(problem, candidates, time_limit_s=lp_time_limit_s)
+    if np.isfinite(value):
+        return LowerBound(k=_ceil(value), kind="lp_bound", value=float(value))
+    return LowerBound(k=1, kind="none", value=1.0)

@@ -1,0 +1,556 @@
+"""Weighted partial multi-cover: which viewpoints must a plan contain?
+
+Face ``j`` counts as covered when at least ``w_j = face_weight[j]`` DISTINCT
+chosen nodes see it (Eq. 2 of the paper); a plan must cover at least
+``coverage_target * total_area`` of area. Three tools:
+
+* :func:`greedy_cover` - the classic greedy: repeatedly take the viewpoint with
+  the largest credit ``sum(area_j / w_j)`` over its still-incomplete faces
+  (partial credit toward weights), until the target area is covered;
+* :func:`prune_redundant` - drop chosen viewpoints whose removal keeps the target;
+* :func:`ilp_cover` - the integer program (HiGHS), warm-started from a greedy cover::
+
+      min  sum_i x_i
+      s.t. sum_i a_ij x_i >= w_j y_j        for every face j
+           sum_j area_j y_j >= target * total_area
+           x, y binary
+
+  stopped by a deterministic branch-and-bound node limit and, as a safety, a
+  wall-clock limit. Its dual bound is the set-cover lower bound k* (see
+  :mod:`missionplan.solver.bound`).
+
+Only nodes reachable from the takeoff node over the safe graph are candidates:
+a viewpoint the vehicle cannot reach is useless.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.sparse import csgraph
+
+from ..errors import InfeasiblePlanError
+from ..problem import CoverageProblem, readonly
+
+__all__ = [
+    "COVERAGE_TOL",
+    "IlpCoverResult",
+    "achievable_coverage",
+    "check_feasible",
+    "covered_area_m2",
+    "greedy_cover",
+    "ilp_cover",
+    "meets_target",
+    "prune_redundant",
+    "reachable_mask",
+    "rows_concat",
+    "view_counts",
+]
+
+logger = logging.getLogger(__name__)
+
+#: Relative tolerance on the target area: a plan meets the target when
+#: ``covered_area >= target * total_area - COVERAGE_TOL * total_area``
+#: (so a target reached up to float rounding counts as reached).
+COVERAGE_TOL = 1e-9
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def rows_concat(indptr: NDArray[np.int64], data: NDArray[np.int32], rows: NDArray[np.integer]) -> NDArray[np.int32]:
+    """Concatenate the CSR rows ``rows`` of ``(indptr, data)``.
+
+    Parameters
+    ----------
+    indptr : (n + 1,) int64
+    data : (nnz,) int32
+    rows : (k,) int
+        Row ids (repeats allowed; they are concatenated as given).
+
+    Returns
+    -------
+    (sum of row lengths,) int32
+    """
+    rows = np.asarray(rows, dtype=np.int64)
+    if rows.size == 0:
+        return np.zeros(0, dtype=np.int32)
+    starts = indptr[rows]
+    lens = indptr[rows + 1] - starts
+    total = int(lens.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int32)
+    offs = np.repeat(starts - np.concatenate(([0], np.cumsum(lens)[:-1])), lens)
+    return data[np.arange(total, dtype=np.int64) + offs]
+
+
+def view_counts(problem: CoverageProblem, nodes: NDArray[np.integer]) -> NDArray[np.int32]:
+    """Number of DISTINCT nodes of ``nodes`` that see each face.
+
+    Parameters
+    ----------
+    problem : CoverageProblem
+    nodes : (k,) int
+        Node ids, repeats allowed (counted once).
+
+    Returns
+    -------
+    (f,) int32
+    """
+    uniq = np.unique(np.asarray(nodes, dtype=np.int64))
+    faces = rows_concat(problem.vis_indptr, problem.vis_faces, uniq)
+    return np.bincount(faces, minlength=problem.n_faces).astype(np.int32)
+
+
+def covered_area_m2(problem: CoverageProblem, counts: NDArray[np.integer]) -> float:
+    """Area (m^2) of the faces whose view count reaches their weight."""
+    ok = np.asarray(counts) >= problem.face_weight
+    return float(problem.face_area_m2[ok].sum())
+
+
+def target_area_m2(problem: CoverageProblem) -> float:
+    """Area (m^2) a plan must cover, minus the float tolerance :data:`COVERAGE_TOL`."""
+    return problem.coverage_target * problem.total_area_m2 - COVERAGE_TOL * problem.total_area_m2
+
+
+def meets_target(problem: CoverageProblem, covered_m2: float) -> bool:
+    """True when ``covered_m2`` reaches the problem's absolute coverage target."""
+    return covered_m2 >= target_area_m2(problem)
+
+
+def reachable_mask(problem: CoverageProblem) -> NDArray[np.bool_]:
+    """(n,) bool: nodes connected to the takeoff node in the safe graph."""
+    n = problem.n_nodes
+    g = sp.csr_matrix(
+        (np.ones(problem.nbr_indices.size, dtype=np.int8), problem.nbr_indices, problem.nbr_indptr), shape=(n, n)
+    )
+    order = csgraph.breadth_first_order(g, problem.takeoff_node, directed=False, return_predecessors=False)
+    mask = np.zeros(n, dtype=bool)
+    mask[order] = True
+    return mask
+
+
+def achievable_coverage(problem: CoverageProblem, candidates: NDArray[np.bool_] | None = None) -> float:
+    """Coverage if every candidate node (default: every reachable node) were on the path."""
+    if candidates is None:
+        candidates = reachable_mask(problem)
+    if problem.total_area_m2 <= 0:
+        return 0.0
+    counts = view_counts(problem, np.flatnonzero(candidates))
+    return covered_area_m2(problem, counts) / problem.total_area_m2
+
+
+def check_feasible(problem: CoverageProblem, candidates: NDArray[np.bool_]) -> float:
+    """Raise :class:`InfeasiblePlanError` when the target exceeds what the candidates can cover.
+
+    Returns
+    -------
+    float
+        The achievable coverage (share of the total area) from the candidate nodes.
+    """
+    if problem.total_area_m2 <= 0:
+        raise InfeasiblePlanError("the target structure has zero total face area; nothing can be covered")
+    ach = achievable_coverage(problem, candidates)
+    if ach * problem.total_area_m2 < target_area_m2(problem):
+        everywhere = problem.achievable_coverage()
+        extra = (
+            f" (all free nodes together could reach {everywhere:.6f}, but some are not connected "
+            f"to the takeoff node by safe edges)"
+            if everywhere > ach + 1e-12
+            else ""
+        )
+        raise InfeasiblePlanError(
+            f"coverage target {problem.coverage_target:.6f} cannot be reached: the achievable coverage "
+            f"from nodes reachable from the takeoff node is {ach:.6f}{extra}; lower [coverage] target "
+            f"to at most {ach:.6f}, or move viewpoints closer (visible distance, safety distance, grid)"
+        )
+    return ach
+
+
+def _candidate_matrix(problem: CoverageProblem, candidates: NDArray[np.bool_]) -> sp.csr_matrix:
+    """(n, f) 0/1 visibility matrix with non-candidate rows emptied."""
+    n, f = problem.n_nodes, problem.n_faces
+    a = sp.csr_matrix(
+        (np.ones(problem.vis_faces.size, dtype=np.float64), problem.vis_faces, problem.vis_indptr), shape=(n, f)
+    )
+    keep = sp.diags(candidates.astype(np.float64))
+    return (keep @ a).tocsr()
+
+
+# --------------------------------------------------------------------------- greedy
+
+
+def greedy_cover(
+    problem: CoverageProblem,
+    candidates: NDArray[np.bool_],
+    rng: np.random.Generator | None = None,
+    noise: float = 0.0,
+) -> NDArray[np.int32]:
+    """Greedy weighted partial multi-cover.
+
+    Each step takes the candidate viewpoint with the largest credit
+    ``sum_j area_j / w_j`` over the faces it sees that still have fewer than
+    ``w_j`` chosen viewers, until the covered area meets the target.
+
+    Parameters
+    ----------
+    problem : CoverageProblem
+    candidates : (n,) bool
+        Nodes allowed in the cover (normally those reachable from takeoff).
+    rng : numpy.random.Generator, optional
+        Breaks ties (a random permutation as secondary key) and draws the
+        per-node noise factors. None: ties go to the lowest node id.
+    noise : float
+        Randomisation: each node's credit is multiplied by a fixed factor
+        ``1 + noise * u_i``, ``u_i ~ U(0, 1)`` (0 = the plain greedy).
+
+    Returns
+    -------
+    (k,) int32
+        Chosen node ids in the order chosen.
+
+    Raises
+    ------
+    InfeasiblePlanError
+        When the candidates cannot reach the target.
+    """
+    check_feasible(problem, candidates)
+    n = problem.n_nodes
+    area = problem.face_area_m2
+    w = problem.face_weight.astype(np.int64)
+    a_t = _candidate_matrix(problem, candidates).T.tocsr()  # (f, n): face -> viewing candidates
+    credit = np.where(w > 0, area / np.maximum(w, 1), 0.0)
+    gain = np.asarray(a_t.T @ credit).ravel()
+    factor = np.ones(n)
+    tiebreak = np.arange(n, dtype=np.float64)
+    if rng is not None:
+        tiebreak = rng.permutation(n).astype(np.float64)
+        if noise > 0:
+            factor = 1.0 + noise * rng.random(n)
+    # weights <= 0 are covered from the start
+    counts = np.zeros(problem.n_faces, dtype=np.int64)
+    covered = float(area[w <= 0].sum())
+    target = target_area_m2(problem)
+    chosen: list[int] = []
+    alive = candidates.copy()
+    eps = 1e-12 * max(float(area.max(initial=0.0)), 1e-300)
+    while covered < target:
+        score = np.where(alive, gain * factor, -np.inf)
+        best = float(score.max())
+        if not np.isfinite(best) or best <= eps:
+            raise InfeasiblePlanError(  # unreachable after check_feasible, kept as a guard
+                f"greedy cover stalled at {covered / problem.total_area_m2:.6f} below target "
+                f"{problem.coverage_target:.6f}"
+            )
+        ties = np.flatnonzero(score >= best * (1 - 1e-12))
+        i = int(ties[np.argmin(tiebreak[ties])]) if ties.size > 1 else int(ties[0])
+        chosen.append(i)
+        alive[i] = False
+        faces = problem.visible_faces(i)
+        open_ = faces[counts[faces] < w[faces]]
+        counts[open_] += 1
+        done = open_[counts[open_] >= w[open_]]
+        if done.size:
+            covered += float(area[done].sum())
+            # completed faces give no more credit to anyone
+            viewers = rows_concat(a_t.indptr.astype(np.int64), a_t.indices.astype(np.int32), done)
+            lens = np.diff(a_t.indptr)[done]
+            gain -= np.bincount(viewers, weights=np.repeat(credit[done], lens), minlength=n)
+            credit[done] = 0.0
+    return np.asarray(chosen, dtype=np.int32)
+
+
+def prune_redundant(problem: CoverageProblem, chosen: NDArray[np.integer]) -> NDArray[np.int32]:
+    """Remove chosen viewpoints whose removal keeps the coverage target.
+
+    Viewpoints are examined once each, the one whose removal uncovers the
+    least area first (ties: later-chosen first); each removal updates the counts.
+
+    Parameters
+    ----------
+    chosen : (k,) int
+        Distinct node ids meeting the target.
+
+    Returns
+    -------
+    (k',) int32
+        The kept node ids, in their original order.
+    """
+    chosen = np.asarray(chosen, dtype=np.int32)
+    counts = view_counts(problem, chosen).astype(np.int64)
+    w = problem.face_weight
+    area = problem.face_area_m2
+    covered = covered_area_m2(problem, counts)
+    target = target_area_m2(problem)
+
+    def loss(v: int) -> float:
+        f = problem.visible_faces(v)
+        crit = f[counts[f] == w[f]]
+        return float(area[crit].sum())
+
+    losses = np.array([loss(int(v)) for v in chosen])
+    order = np.lexsort((-np.arange(chosen.size), losses))
+    keep = np.ones(chosen.size, dtype=bool)
+    for k in order:
+        v = int(chosen[k])
+        lv = loss(v)
+        if covered - lv >= target:
+            keep[k] = False
+            covered -= lv
+            counts[problem.visible_faces(v)] -= 1
+    return chosen[keep]
+
+
+# --------------------------------------------------------------------------- integer program
+
+
+@dataclass(frozen=True, slots=True)
+class IlpCoverResult:
+    """Outcome of :func:`ilp_cover`.
+
+    Attributes
+    ----------
+    chosen : (k,) int32 or None
+        Best cover found (node ids, ascending), None when HiGHS found none.
+    status : str
+        HiGHS model status text ("Optimal", "Time limit reached", ...).
+    optimal : bool
+        True when the cover is proven minimum.
+    objective : float
+        Number of viewpoints of ``chosen`` (inf when none).
+    dual_bound : float
+        HiGHS's proven lower bound on the minimum number of viewpoints
+        (-inf when it has none).
+    hit_time_limit : bool
+        True when the wall-clock limit (not the deterministic node limit)
+        stopped the search: the result may then differ between runs.
+    n_vars : int
+        Number of binary variables.
+    time_s : float
+        Wall-clock time of the solve.
+    """
+
+    chosen: NDArray[np.int32] | None
+    status: str
+    optimal: bool
+    objective: float
+    dual_bound: float
+    hit_time_limit: bool
+    n_vars: int
+    time_s: float
+
+
+def build_cover_model(
+    problem: CoverageProblem, candidates: NDArray[np.bool_], *, integral: bool = True
+) -> tuple["object", NDArray[np.int64], NDArray[np.int64]]:
+    """The HiGHS model of the cover ILP (or its LP relaxation).
+
+    Returns
+    -------
+    lp : highspy.HighsLp
+    x_nodes : (p,) int64
+        Node id of each x column (columns 0..p-1).
+    y_faces : (q,) int64
+        Face id of each y column (columns p..p+q-1); row r < q is face ``y_faces[r]``.
+    """
+    import highspy
+
+    w = problem.face_weight.astype(np.int64)
+    area = problem.face_area_m2
+    cand_nodes = np.flatnonzero(candidates)
+    all_counts = view_counts(problem, cand_nodes)
+    achievable = (all_counts >= w) & (w > 0) & (area > 0)
+    y_faces = np.flatnonzero(achievable)
+    face_row = np.full(problem.n_faces, -1, dtype=np.int64)
+    face_row[y_faces] = np.arange(y_faces.size)
+    # x columns: candidate nodes that see at least one achievable face
+    lens = problem.vis_indptr[cand_nodes + 1] - problem.vis_indptr[cand_nodes]
+    rows_all = face_row[rows_concat(problem.vis_indptr, problem.vis_faces, cand_nodes)]
+    owner = np.repeat(np.arange(cand_nodes.size), lens)
+    good = rows_all >= 0
+    useful = np.bincount(owner[good], minlength=cand_nodes.size) > 0
+    x_nodes = cand_nodes[useful]
+    col_of_cand = np.cumsum(useful) - 1
+    x_col = col_of_cand[owner[good]]
+    x_row = rows_all[good]
+    p, q = x_nodes.size, y_faces.size
+    # assemble column-wise: x columns (coefficient 1 in face rows), y columns (-w_j; area_j in last row)
+    cols = np.concatenate([x_col, p + np.arange(q), p + np.arange(q)])
+    rows = np.concatenate([x_row, np.arange(q), np.full(q, q)])
+    vals = np.concatenate([np.ones(x_row.size), -w[y_faces].astype(np.float64), area[y_faces]])
+    mat = sp.csc_matrix((vals, (rows, cols)), shape=(q + 1, p + q))
+    mat.sort_indices()
+    lp = highspy.HighsLp()
+    lp.num_col_ = p + q
+    lp.num_row_ = q + 1
+    lp.col_cost_ = np.concatenate([np.ones(p), np.zeros(q)])
+    lp.col_lower_ = np.zeros(p + q)
+    lp.col_upper_ = np.ones(p + q)
+    inf = highspy.kHighsInf
+    lp.row_lower_ = np.concatenate([np.zeros(q), [target_area_m2(problem)]])
+    lp.row_upper_ = np.full(q + 1, inf)
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = mat.indptr.astype(np.int32)
+    lp.a_matrix_.index_ = mat.indices.astype(np.int32)
+    lp.a_matrix_.value_ = mat.data
+    lp.a_matrix_.num_col_ = p + q
+    lp.a_matrix_.num_row_ = q + 1
+    if integral:
+        lp.integrality_ = [highspy.HighsVarType.kInteger] * (p + q)
+    return lp, x_nodes.astype(np.int64), y_faces.astype(np.int64)
+
+
+def _quiet_highs() -> "object":
+    """A ``highspy.Highs`` built with stdout (fd 1) silenced.
+
+    The HiGHS C++ library prints a copyright banner when the first solver
+    object of a process is constructed, before any option can be set; a
+    library must not print, so fd 1 is pointed at /dev/null for the duration
+    of the constructor only.
+    """
+    import os
+    import sys
+
+    import highspy
+
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError, AttributeError):  # no real fd 1 (embedded interpreters)
+        return highspy.Highs()
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, 1)
+            h = highspy.Highs()
+        finally:
+            os.dup2(saved, 1)
+            os.close(devnull)
+    finally:
+        os.close(saved)
+    return h
+
+
+def _new_highs(time_limit_s: float, seed: int) -> "object":
+    h = _quiet_highs()
+    h.setOptionValue("output_flag", False)
+    h.setOptionValue("time_limit", float(time_limit_s))
+    h.setOptionValue("random_seed", int(seed))
+    h.setOptionValue("threads", 1)
+    return h
+
+
+def ilp_cover(
+    problem: CoverageProblem,
+    candidates: NDArray[np.bool_],
+    warm_start: NDArray[np.integer] | None,
+    *,
+    time_limit_s: float,
+    max_nodes: int,
+    seed: int = 0,
+) -> IlpCoverResult:
+    """Solve the cover integer program with HiGHS (see the module docstring).
+
+    Parameters
+    ----------
+    candidates : (n,) bool
+        Nodes allowed as viewpoints.
+    warm_start : (k,) int or None
+        A feasible cover (node ids) handed to HiGHS as its first incumbent.
+    time_limit_s : float
+        Wall-clock safety limit, seconds.
+    max_nodes : int
+        Deterministic branch-and-bound node limit.
+    seed : int
+        HiGHS random seed.
+
+    Returns
+    -------
+    IlpCoverResult
+        ``chosen`` is re-checked against the target with exact counts; a cover
+        that fails the check (numerical tolerance) is discarded (None).
+    """
+    import highspy
+
+    t0 = time.perf_counter()
+    lp, x_nodes, y_faces = build_cover_model(problem, candidates, integral=True)
+    p, q = x_nodes.size, y_faces.size
+    h = _new_highs(time_limit_s, seed)
+    h.setOptionValue("mip_max_nodes", int(max_nodes))
+    # the objective is integral: a gap below 1 proves optimality
+    h.setOptionValue("mip_abs_gap", 1.0 - 1e-6)
+    h.setOptionValue("mip_rel_gap", 0.0)
+    h.passModel(lp)
+    if warm_start is not None and len(warm_start):
+        col = np.zeros(p + q)
+        ws = np.asarray(warm_start, dtype=np.int64)
+        pos = np.minimum(np.searchsorted(x_nodes, ws), max(p - 1, 0))
+        pos = pos[x_nodes[pos] == ws] if p else pos[:0]
+        col[pos] = 1.0
+        counts = view_counts(problem, warm_start)
+        col[p:] = (counts[y_faces] >= problem.face_weight[y_faces]).astype(np.float64)
+        sol = highspy.HighsSolution()
+        sol.col_value = col
+        sol.value_valid = True
+        h.setSolution(sol)
+    h.run()
+    status = h.modelStatusToString(h.getModelStatus())
+    info = h.getInfo()
+    ms = h.getModelStatus()
+    optimal = ms == highspy.HighsModelStatus.kOptimal
+    hit_time = ms == highspy.HighsModelStatus.kTimeLimit
+    dual = float(info.mip_dual_bound) if np.isfinite(info.mip_dual_bound) else -math.inf
+    chosen: NDArray[np.int32] | None = None
+    obj = math.inf
+    if info.primal_solution_status == 2:  # kSolutionStatusFeasible
+        xv = np.asarray(h.getSolution().col_value)[:p]
+        cand = x_nodes[xv > 0.5].astype(np.int32)
+        counts = view_counts(problem, cand)
+        if meets_target(problem, covered_area_m2(problem, counts)):
+            chosen = np.sort(cand)
+            obj = float(cand.size)
+        else:
+            logger.warning("ILP cover fails the exact coverage re-check (numerical tolerance); discarded")
+            optimal = False
+    dt = time.perf_counter() - t0
+    logger.info("cover ILP: %s, %s viewpoints, dual bound %.3f, %d vars, %.2f s", status, obj, dual, p + q, dt)
+    return IlpCoverResult(
+        chosen=None if chosen is None else readonly(chosen),
+        status=status,
+        optimal=bool(optimal),
+        objective=obj,
+        dual_bound=dual,
+        hit_time_limit=bool(hit_time),
+        n_vars=int(p + q),
+        time_s=dt,
+    )
+
+
+def lp_relaxation_value(
+    problem: CoverageProblem, candidates: NDArray[np.bool_], *, time_limit_s: float
+) -> tuple[float, bool]:
+    """Optimal value of the LP relaxation of the cover ILP.
+
+    Returns
+    -------
+    value : float
+        LP optimum (a lower bound on the minimum number of viewpoints), or
+        -inf when the LP did not finish within ``time_limit_s``.
+    hit_time_limit : bool
+    """
+    import highspy
+
+    lp, _, _ = build_cover_model(problem, candidates, integral=False)
+    h = _new_highs(time_limit_s, 0)
+    h.passModel(lp)
+    h.run()
+    ms = h.getModelStatus()
+    if ms == highspy.HighsModelStatus.kOptimal:
+        return float(h.getInfo().objective_function_value), False
+    return -math.inf, ms == highspy.HighsModelStatus.kTimeLimit

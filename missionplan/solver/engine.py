@@ -1,0 +1,413 @@
+"""Cover-and-tour solver: choose viewpoints (cover), order them (tour), polish the path.
+
+Pipeline of :func:`solve_cover_tour`:
+
+1. candidates = nodes reachable from the takeoff node; a target above their
+   achievable coverage raises :class:`~missionplan.errors.InfeasiblePlanError`
+   (with the achievable value) before anything else;
+2. greedy covers (one plain, ``seed_covers`` randomised by ``rng``), each pruned;
+3. the HiGHS cover ILP warm-started from the plain greedy (``ilp = true``);
+4. the lower bound k* (exact / best_bound / lp_bound);
+5. every cover is toured cheaply (nearest neighbour + 2-opt on shortest graph
+   distances) and the shortest is ordered by OR-Tools guided local search;
+6. local search on the expanded path (drop / move / 2-opt / Or-opt), then one
+   more OR-Tools solve on the reduced set and, if it helped, local search again.
+
+What ``inspection_length_m`` measures: the sum of the Euclidean steps of
+``path``, the continuous inspection path from the first to the last viewpoint
+(the paper's path length). Transit legs between the takeoff node and the ends
+of the path are NOT included; ``transit_out_m`` / ``transit_return_m`` give
+their shortest safe graph lengths (the climb from the ground point is the
+caller's), and ``tour_length_m`` is what was minimised: inspection plus both
+transit legs for a closed tour, the inspection alone for an open one.
+
+Reproducibility: each step stops on a deterministic work limit (ILP node
+limit, routing solution limit, local-search rounds, convergence). The
+wall-clock limits are safety nets; when one of them stops a step the result
+says ``deterministic=False``. With ``reproducible`` (always, here) an ILP
+incumbent cut by its time limit is used only for the bound, never for the
+plan, because it depends on the machine's speed.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Callable, Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..problem import CoverageProblem, readonly
+from .bound import LowerBound, lower_bound
+from .config import CoverTourConfig
+from .cover import (
+    IlpCoverResult,
+    check_feasible,
+    covered_area_m2,
+    greedy_cover,
+    ilp_cover,
+    prune_redundant,
+    reachable_mask,
+    view_counts,
+)
+from .expand import expand_order, path_length_m
+from .local_search import PathEvaluator, improve_order
+from .tour import DistanceOracle, nearest_neighbour_order, solve_tsp, tour_cost, two_opt
+
+__all__ = ["CoverTourResult", "ProgressCallback", "plain_greedy_tour", "solve_cover_tour"]
+
+logger = logging.getLogger(__name__)
+
+#: callback(stage, fraction in [0, 1], best objective so far in metres or inf)
+ProgressCallback = Callable[[str, float, float], None]
+
+_RANDOM_GREEDY_NOISE = 0.3
+
+
+@dataclass(frozen=True, slots=True)
+class CoverTourResult:
+    """A solved inspection path.
+
+    Attributes
+    ----------
+    path : (k,) int32
+        Continuous inspection path (node ids; consecutive entries are graph
+        neighbours) from the first to the last viewpoint. Read-only.
+    viewpoints : (m,) int32
+        The chosen viewpoints in visiting order (all on ``path``). Read-only.
+    tour_order : (m + 2,) or (m,) int32
+        Closed tour: ``[takeoff_node, *viewpoints, takeoff_node]``; open path:
+        ``viewpoints``. Read-only.
+    n_viewpoints : int
+        ``m``.
+    inspection_length_m : float
+        Sum of the Euclidean steps along ``path`` (metres); transit excluded.
+    transit_out_m, transit_return_m : float
+        Shortest safe graph lengths takeoff node -> ``path[0]`` and
+        ``path[-1]`` -> takeoff node (metres).
+    tour_length_m : float
+        The minimised objective: ``inspection + transit_out + transit_return``
+        when ``closed_tour``, else ``inspection_length_m``.
+    coverage : float
+        Covered share of the total area by the DISTINCT nodes of ``path``.
+    view_count : (f,) int32
+        Distinct path nodes that see each face. Read-only.
+    lower_bound : LowerBound
+        Set-cover bound k* on the number of distinct path nodes and its kind.
+    length_lower_bound_m : float
+        ``(k* - 1) * shortest edge``: no open inspection path meeting the target is shorter.
+    closed_tour : bool
+    timings_s : mapping str -> float
+        Wall-clock seconds per step ("cover", "ilp", "bound", "tour",
+        "local_search", "total").
+    history : tuple of (str, float)
+        (step, objective in metres) after every improving step, in order.
+    deterministic : bool
+        False when a wall-clock limit (not a work limit) stopped some step.
+    interrupted : bool
+        True when ``should_stop`` ended the solve early (the result is still valid).
+    method : str
+        "cover_tour" or "plain_greedy".
+    """
+
+    path: NDArray[np.int32]
+    viewpoints: NDArray[np.int32]
+    tour_order: NDArray[np.int32]
+    n_viewpoints: int
+    inspection_length_m: float
+    transit_out_m: float
+    transit_return_m: float
+    tour_length_m: float
+    coverage: float
+    view_count: NDArray[np.int32]
+    lower_bound: LowerBound
+    length_lower_bound_m: float
+    closed_tour: bool
+    timings_s: Mapping[str, float]
+    history: tuple[tuple[str, float], ...]
+    deterministic: bool
+    interrupted: bool
+    method: str
+
+
+def _min_edge_m(problem: CoverageProblem) -> float:
+    if problem.nbr_indices.size == 0:
+        return 0.0
+    rows = np.repeat(np.arange(problem.n_nodes), np.diff(problem.nbr_indptr))
+    d = problem.points_m[problem.nbr_indices] - problem.points_m[rows]
+    return float(np.sqrt(np.einsum("ij,ij->i", d, d)).min())
+
+
+def _quick_order(oracle: DistanceOracle, takeoff: int, cover: NDArray[np.integer], closed: bool) -> tuple[list[int], float]:
+    """Nearest neighbour + 2-opt order of ``cover`` and its objective."""
+    nodes = np.concatenate(([takeoff], np.asarray(cover, dtype=np.int64)))
+    dm = oracle.matrix(nodes)
+    o = two_opt(dm, nearest_neighbour_order(dm, closed=closed), closed=closed)
+    seq = np.concatenate(([0], o, [0])) if closed else o
+    return [int(nodes[k]) for k in o], tour_cost(dm, seq)
+
+
+def _finish(
+    problem: CoverageProblem,
+    oracle: DistanceOracle,
+    order: list[int],
+    *,
+    closed: bool,
+    bound: LowerBound,
+    timings: dict[str, float],
+    history: list[tuple[str, float]],
+    deterministic: bool,
+    interrupted: bool,
+    method: str,
+) -> CoverTourResult:
+    path = expand_order(oracle, order)
+    counts = view_counts(problem, path)
+    cov = covered_area_m2(problem, counts) / problem.total_area_m2
+    t = int(problem.takeoff_node)
+    out_m = float(oracle.dist(t)[path[0]])
+    ret_m = float(oracle.dist(t)[path[-1]])
+    insp = path_length_m(problem.points_m, path)
+    vp = np.asarray(order, dtype=np.int32)
+    tour = np.concatenate(([t], vp, [t])).astype(np.int32) if closed else vp.copy()
+    return CoverTourResult(
+        path=readonly(path),
+        viewpoints=readonly(vp),
+        tour_order=readonly(tour),
+        n_viewpoints=int(vp.size),
+        inspection_length_m=insp,
+        transit_out_m=out_m,
+        transit_return_m=ret_m,
+        tour_length_m=insp + out_m + ret_m if closed else insp,
+        coverage=float(cov),
+        view_count=readonly(counts.astype(np.int32)),
+        lower_bound=bound,
+        length_lower_bound_m=max(bound.k - 1, 0) * _min_edge_m(problem),
+        closed_tour=closed,
+        timings_s=MappingProxyType(dict(timings)),
+        history=tuple(history),
+        deterministic=deterministic,
+        interrupted=interrupted,
+        method=method,
+    )
+
+
+def solve_cover_tour(
+    problem: CoverageProblem,
+    cfg: CoverTourConfig,
+    rng: np.random.Generator,
+    callback: ProgressCallback | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> CoverTourResult:
+    """Plan an inspection path by cover, tour and local search (see the module docstring).
+
+    Parameters
+    ----------
+    problem : CoverageProblem
+    cfg : CoverTourConfig
+    rng : numpy.random.Generator
+        Drives the randomised greedy covers and the HiGHS seed; the same
+        problem, config and generator state give the same result.
+    callback : callable(stage, fraction, best_length_m), optional
+        Progress: stage name, overall fraction in [0, 1], best objective so
+        far (metres; inf before the first tour).
+    should_stop : callable() -> bool, optional
+        Polled between and inside steps; True ends the solve early with the
+        best valid plan so far (``interrupted=True``).
+
+    Returns
+    -------
+    CoverTourResult
+
+    Raises
+    ------
+    InfeasiblePlanError
+        When the coverage target exceeds what nodes reachable from the
+        takeoff node can achieve (the message gives the achievable value).
+    """
+    t0 = time.perf_counter()
+    deadline = t0 + cfg.time_limit_s
+    closed = cfg.closed_tour
+    timings: dict[str, float] = {}
+    history: list[tuple[str, float]] = []
+    deterministic = True
+    best_len = math.inf
+
+    def report(stage: str, frac: float) -> None:
+        if callback is not None:
+            callback(stage, float(min(max(frac, 0.0), 1.0)), float(best_len))
+
+    def stop() -> bool:
+        return should_stop is not None and bool(should_stop())
+
+    def left() -> float:
+        return max(deadline - time.perf_counter(), 0.0)
+
+    # 1-2. feasibility and greedy covers
+    t = time.perf_counter()
+    cand = reachable_mask(problem)
+    achievable = check_feasible(problem, cand)
+    logger.info("cover-tour: %d reachable nodes, achievable coverage %.4f", int(cand.sum()), achievable)
+    covers: list[tuple[str, NDArray[np.int32]]] = [("greedy", prune_redundant(problem, greedy_cover(problem, cand)))]
+    report("cover", 0.02)
+    for s in range(cfg.seed_covers):
+        if stop():
+            break
+        g = greedy_cover(problem, cand, rng=rng, noise=_RANDOM_GREEDY_NOISE)
+        covers.append((f"greedy_random_{s}", prune_redundant(problem, g)))
+    timings["cover"] = time.perf_counter() - t
+    report("cover", 0.05)
+
+    # 3. integer program
+    ilp_res: IlpCoverResult | None = None
+    ilp_seed = int(rng.integers(0, 2**31 - 1))
+    t = time.perf_counter()
+    if cfg.ilp and not stop():
+        limit = min(cfg.ilp_time_limit_s, 0.4 * left())
+        if limit > 0.05:
+            ilp_res = ilp_cover(
+                problem, cand, covers[0][1], time_limit_s=limit, max_nodes=cfg.ilp_max_nodes, seed=ilp_seed
+            )
+            if ilp_res.chosen is not None:
+                if ilp_res.hit_time_limit:
+                    logger.info(
+                        "cover ILP stopped by its time limit: its incumbent (%d viewpoints) is used for the "
+                        "bound only, to keep the plan reproducible",
+                        ilp_res.chosen.size,
+                    )
+                else:
+                    covers.append(("ilp", prune_redundant(problem, ilp_res.chosen)))
+    timings["ilp"] = time.perf_counter() - t
+    report("ilp", 0.3)
+
+    # 4. bound
+    t = time.perf_counter()
+    if stop():
+        bound = LowerBound(k=1, kind="none", value=1.0)
+    else:
+        bound = lower_bound(problem, cand, ilp_res, lp_time_limit_s=max(min(cfg.lp_time_limit_s, 0.5 * left()), 0.05))
+    timings["bound"] = time.perf_counter() - t
+    logger.info("cover-tour: lower bound k* = %d (%s)", bound.k, bound.kind)
+    report("bound", 0.35)
+
+    # 5. tours
+    t = time.perf_counter()
+    oracle = DistanceOracle(problem)
+    takeoff = int(problem.takeoff_node)
+    oracle.ensure(np.concatenate([[takeoff]] + [c for _, c in covers]))
+    quick = []
+    for name, c in covers:
+        order, val = _quick_order(oracle, takeoff, c, closed)
+        quick.append((val, len(order), name, order))
+        logger.info("cover %s: %d viewpoints, quick tour %.2f m", name, len(order), val)
+    quick.sort(key=lambda q: (q[0], q[1], q[2]))
+    best_len, _, best_name, best_order = quick[0]
+    history.append((f"tour:{best_name}:2-opt", best_len))
+    if not stop() and left() > 0.05 and len(best_order) > 2:
+        nodes = np.asarray([takeoff] + best_order, dtype=np.int64)
+        dm = oracle.matrix(nodes)
+        tsp = solve_tsp(
+            dm, closed=closed, time_limit_s=min(cfg.tour_time_limit_s, 0.3 * left()),
+            solution_limit=cfg.tour_solution_limit,
+        )
+        deterministic &= not tsp.hit_time_limit
+        if tsp.cost_m < best_len - 1e-7:
+            best_order = [int(nodes[k]) for k in tsp.order]
+            best_len = tsp.cost_m
+            history.append((f"tour:{best_name}:or-tools", best_len))
+    timings["tour"] = time.perf_counter() - t
+    report("tour", 0.45)
+
+    # 6. local search (+ one more routing solve on the reduced set)
+    t = time.perf_counter()
+    ls_start, ls_span = time.perf_counter(), max(left(), 1e-9)
+
+    def on_pass(name: str, val: float) -> None:
+        nonlocal best_len
+        best_len = val
+        history.append((f"local_search:{name}", val))
+        report("local_search", 0.45 + 0.55 * min((time.perf_counter() - ls_start) / ls_span, 1.0))
+
+    for attempt in range(2):
+        if cfg.local_search_rounds == 0 or stop() or left() <= 0:
+            break
+        ls = improve_order(
+            problem, oracle, np.asarray(best_order), closed=closed, max_rounds=cfg.local_search_rounds,
+            move_candidates=cfg.move_candidates, deadline_s=deadline, should_stop=should_stop, on_pass=on_pass,
+        )
+        if ls.hit_time_limit and not stop():
+            deterministic = False
+        if ls.objective_m < best_len + 1e-9:
+            best_order, best_len = [int(v) for v in ls.order], ls.objective_m
+        if attempt == 1 or stop() or left() <= 0.05 or len(best_order) <= 2:
+            break
+        nodes = np.asarray([takeoff] + best_order, dtype=np.int64)
+        dm = oracle.matrix(nodes)
+        tsp = solve_tsp(
+            dm, closed=closed, time_limit_s=min(cfg.tour_time_limit_s, 0.3 * left()),
+            solution_limit=cfg.tour_solution_limit, initial_order=np.arange(1, nodes.size),
+        )
+        deterministic &= not tsp.hit_time_limit
+        trial = [int(nodes[k]) for k in tsp.order]
+        ev = PathEvaluator(problem, oracle, closed=closed)
+        if tsp.cost_m < best_len - 1e-7 and ev.feasible(trial):
+            best_order, best_len = trial, ev.objective(trial)
+            history.append(("retour:or-tools", best_len))
+        else:
+            break
+    timings["local_search"] = time.perf_counter() - t
+
+    interrupted = stop()
+    timings["total"] = time.perf_counter() - t0
+    res = _finish(
+        problem, oracle, best_order, closed=closed, bound=bound, timings=timings, history=history,
+        deterministic=deterministic, interrupted=interrupted, method="cover_tour",
+    )
+    report("done", 1.0)
+    logger.info(
+        "cover-tour: %d viewpoints (k* = %d, %s), inspection %.2f m, tour %.2f m, coverage %.4f, %.1f s",
+        res.n_viewpoints, bound.k, bound.kind, res.inspection_length_m, res.tour_length_m, res.coverage,
+        timings["total"],
+    )
+    return res
+
+
+def plain_greedy_tour(problem: CoverageProblem, rng: np.random.Generator, *, closed_tour: bool = True) -> CoverTourResult:
+    """Baseline: greedy cover + nearest neighbour + 2-opt, no ILP, no local search.
+
+    Parameters
+    ----------
+    problem : CoverageProblem
+    rng : numpy.random.Generator
+        Breaks ties in the greedy cover.
+    closed_tour : bool
+        As :attr:`CoverTourConfig.closed_tour`.
+
+    Returns
+    -------
+    CoverTourResult
+        ``lower_bound`` is the trivial ``LowerBound(1, "none", 1.0)``.
+
+    Raises
+    ------
+    InfeasiblePlanError
+        When the target cannot be reached.
+    """
+    t0 = time.perf_counter()
+    cand = reachable_mask(problem)
+    cover = greedy_cover(problem, cand, rng=rng)
+    t1 = time.perf_counter()
+    oracle = DistanceOracle(problem)
+    takeoff = int(problem.takeoff_node)
+    oracle.ensure(np.concatenate(([takeoff], cover)))
+    order, val = _quick_order(oracle, takeoff, cover, closed_tour)
+    t2 = time.perf_counter()
+    timings = {"cover": t1 - t0, "tour": t2 - t1, "total": t2 - t0}
+    return _finish(
+        problem, oracle, order, closed=closed_tour, bound=LowerBound(k=1, kind="none", value=1.0),
+        timings=timings, history=[("tour:greedy:2-opt", val)], deterministic=True, interrupted=False,
+        method="plain_greedy",
+    )

@@ -1,0 +1,383 @@
+"""Local search on the expanded path: exploit what the connecting points see.
+
+The cover guarantees the target with the chosen viewpoints alone, but the
+expanded path also passes through connecting nodes, which see faces too.
+Operators (each accepted only when the expanded path still meets the target,
+recomputed with DISTINCT path nodes and face weights, and the objective drops):
+
+* **drop** - remove a viewpoint (largest detour saving first);
+* **move** - replace a viewpoint by another node with a shorter detour
+  ``d(prev, u) + d(u, next)`` that still sees the faces only it covers;
+* **2-opt** and **Or-opt** (segments of 1-3 viewpoints, either direction) on
+  the visiting order, with shortest graph distances.
+
+Objective: closed tour - graph length takeoff -> first viewpoint -> ... ->
+last viewpoint -> takeoff; open path - graph length first -> ... -> last
+(equal to the Euclidean length of the expanded path). Every operator is
+deterministic; rounds repeat while one improves, up to a round limit
+(deterministic) and a deadline (wall clock, flagged when it stops the search).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from ..problem import CoverageProblem
+from .cover import covered_area_m2, target_area_m2, view_counts
+from .expand import expand_order
+from .tour import DistanceOracle
+
+__all__ = ["LocalSearchResult", "PathEvaluator", "improve_order"]
+
+logger = logging.getLogger(__name__)
+
+_EPS_M = 1e-7
+
+
+class PathEvaluator:
+    """Objective and coverage of a visiting order (viewpoints only, no takeoff).
+
+    Parameters
+    ----------
+    problem : CoverageProblem
+    oracle : DistanceOracle
+    closed : bool
+        Include the transit legs from and back to the takeoff node in the objective.
+    """
+
+    def __init__(self, problem: CoverageProblem, oracle: DistanceOracle, *, closed: bool) -> None:
+        self.problem = problem
+        self.oracle = oracle
+        self.closed = closed
+        self.takeoff = int(problem.takeoff_node)
+        self.target_m2 = target_area_m2(problem)
+
+    def d(self, u: int, v: int) -> float:
+        """Shortest graph distance (m) between two nodes, one of which has cached rows."""
+        if self.oracle.has(u):
+            return float(self.oracle.dist(u)[v])
+        return float(self.oracle.dist(v)[u])
+
+    def objective(self, order: list[int]) -> float:
+        """Objective (m) of ``order`` (see the module docstring)."""
+        if not order:
+            return 0.0
+        total = sum(self.d(a, b) for a, b in zip(order[:-1], order[1:]))
+        if self.closed:
+            total += self.d(self.takeoff, order[0]) + self.d(order[-1], self.takeoff)
+        return float(total)
+
+    def path(self, order: list[int]) -> NDArray[np.int32]:
+        """(k,) int32 expanded inspection path from ``order[0]`` to ``order[-1]``."""
+        return expand_order(self.oracle, order)
+
+    def counts(self, order: list[int]) -> NDArray[np.int32]:
+        """(f,) int32 distinct-path-node view counts of the expanded path."""
+        return view_counts(self.problem, self.path(order))
+
+    def covered_m2(self, order: list[int]) -> float:
+        """Covered area (m^2) of the expanded path."""
+        return covered_area_m2(self.problem, self.counts(order))
+
+    def feasible(self, order: list[int]) -> bool:
+        """True when the expanded path meets the coverage target."""
+        return bool(order) and self.covered_m2(order) >= self.target_m2
+
+
+@dataclass(frozen=True, slots=True)
+class LocalSearchResult:
+    """Outcome of :func:`improve_order`.
+
+    Attributes
+    ----------
+    order : (m,) int32
+        Improved visiting order of the viewpoints (node ids).
+    objective_m : float
+        Its objective (metres).
+    rounds : int
+        Rounds run.
+    hit_time_limit : bool
+        True when the deadline (not the round limit or convergence) stopped it.
+    history : tuple of (str, float)
+        (operator name, objective after that pass) for every improving pass.
+    """
+
+    order: NDArray[np.int32]
+    objective_m: float
+    rounds: int
+    hit_time_limit: bool
+    history: tuple[tuple[str, float], ...] = field(default=())
+
+
+class _Stop(Exception):
+    pass
+
+
+def _seq_nodes(ev: PathEvaluator, order: list[int]) -> tuple[list[int], NDArray[np.float64]]:
+    """The sequence depot + order + depot and its distance matrix (depot arcs 0 when open)."""
+    seq = [ev.takeoff] + order + [ev.takeoff]
+    nodes = np.asarray([ev.takeoff] + order, dtype=np.int64)
+    dm = ev.oracle.matrix(nodes)
+    if not ev.closed:
+        dm[0, :] = 0.0
+        dm[:, 0] = 0.0
+    return seq, dm
+
+
+def _drop(ev: PathEvaluator, order: list[int], check: Callable[[], None]) -> tuple[list[int], bool]:
+    improved = False
+    tried: set[int] = set()
+    while len(order) > 1:
+        check()
+        seq, dm = _seq_nodes(ev, order)
+        idx = np.arange(1, len(order) + 1)
+        a, b = np.r_[0, idx[:-1]], np.r_[idx[1:], 0]
+        saving = dm[a, idx] + dm[idx, b] - dm[a, b]
+        cand = [k for k in np.argsort(-saving, kind="stable") if saving[k] > _EPS_M and order[k] not in tried]
+        done = False
+        for k in cand:
+            check()
+            v = order[k]
+            tried.add(v)
+            trial = order[:k] + order[k + 1 :]
+            if ev.feasible(trial):
+                order = trial
+                improved = done = True
+                break
+        if not done:
+            break
+    return order, improved
+
+
+def _move(
+    ev: PathEvaluator,
+    order: list[int],
+    n_candidates: int,
+    vis: sp.csr_matrix,
+    check: Callable[[], None],
+) -> tuple[list[int], bool]:
+    problem = ev.problem
+    improved = False
+    w = problem.face_weight
+    area = problem.face_area_m2
+    k = 0
+    while k < len(order):
+        check()
+        v = order[k]
+        prev = order[k - 1] if k > 0 else (ev.takeoff if ev.closed else None)
+        nxt = order[k + 1] if k + 1 < len(order) else (ev.takeoff if ev.closed else None)
+        if prev is None and nxt is None:
+            break
+        cur = (ev.d(prev, v) if prev is not None else 0.0) + (ev.d(v, nxt) if nxt is not None else 0.0)
+        det = np.zeros(problem.n_nodes)
+        if prev is not None:
+            det += ev.oracle.dist(prev)
+        if nxt is not None:
+            det += ev.oracle.dist(nxt)
+        in_order = np.asarray(order, dtype=np.int64)
+        det[in_order] = np.inf
+        cand = np.flatnonzero(det < cur - 1e-6)
+        if cand.size == 0:
+            k += 1
+            continue
+        counts = ev.counts(order)
+        slack = covered_area_m2(problem, counts) - ev.target_m2
+        fv = problem.visible_faces(v)
+        crit = fv[counts[fv] == w[fv]]
+        need = float(area[crit].sum()) - slack
+        if need > 0:
+            c = np.zeros(problem.n_faces)
+            c[crit] = area[crit]
+            seen = vis[cand] @ c
+            cand = cand[seen >= need - 1e-12]
+        cand = cand[np.lexsort((cand, det[cand]))][:n_candidates]
+        moved = False
+        for u in cand:
+            check()
+            trial = order[:k] + [int(u)] + order[k + 1 :]
+            if ev.feasible(trial):
+                ev.oracle.ensure([int(u)])
+                order = trial
+                improved = moved = True
+                break
+        if not moved:
+            k += 1
+    return order, improved
+
+
+def _two_opt(ev: PathEvaluator, order: list[int], check: Callable[[], None]) -> tuple[list[int], bool]:
+    improved = False
+    rejected: set[tuple[int, int]] = set()
+    while len(order) > 2:
+        check()
+        seq, dm = _seq_nodes(ev, order)
+        m = len(order)
+        # positions in seq: 0 = depot, 1..m = order, m+1 = depot (matrix index 0)
+        pos = np.r_[np.arange(m + 1), 0]
+        found = False
+        best = (-_EPS_M, -1, -1)
+        for i in range(1, m):
+            js = np.arange(i + 1, m + 1)
+            a, b = pos[i - 1], pos[i]
+            c, e = pos[js], pos[js + 1]
+            delta = dm[a, c] + dm[b, e] - dm[a, b] - dm[c, e]
+            for j in np.flatnonzero(delta < best[0]):
+                if (seq[i], seq[js[j]]) not in rejected:
+                    best = (float(delta[j]), i, int(js[j]))
+        if best[1] < 0:
+            break
+        _, i, j = best
+        trial = order[: i - 1] + order[i - 1 : j][::-1] + order[j:]
+        if ev.feasible(trial):
+            order = trial
+            improved = found = True
+        else:
+            rejected.add((seq[i], seq[j]))
+        if not found and len(rejected) > 4 * m:
+            break
+    return order, improved
+
+
+def _or_opt(ev: PathEvaluator, order: list[int], check: Callable[[], None]) -> tuple[list[int], bool]:
+    improved = False
+    rejected: set[tuple[int, int, int, bool]] = set()
+    while len(order) > 2:
+        check()
+        seq, dm = _seq_nodes(ev, order)
+        m = len(order)
+        pos = np.r_[np.arange(m + 1), 0]
+        best = (-_EPS_M, 0, 0, 0, False)
+        for seg_len in (1, 2, 3):
+            if seg_len >= m:
+                break
+            for i in range(1, m - seg_len + 2):
+                s0, s1 = pos[i], pos[i + seg_len - 1]
+                a, b = pos[i - 1], pos[i + seg_len]
+                remove_gain = dm[a, s0] + dm[s1, b] - dm[a, b]
+                # insertion edges (x, y) = (pos[t], pos[t+1]) outside the segment
+                t = np.r_[np.arange(0, i - 1), np.arange(i + seg_len, m + 1)]
+                x, y = pos[t], pos[t + 1]
+                fwd = dm[x, s0] + dm[s1, y] - dm[x, y]
+                rev = dm[x, s1] + dm[s0, y] - dm[x, y]
+                for add, reverse in ((fwd, False), (rev, True)):
+                    delta = add - remove_gain
+                    for q in np.flatnonzero(delta < best[0]):
+                        key = (seq[i], seg_len, int(t[q]), reverse)
+                        if key not in rejected:
+                            best = (float(delta[q]), i, seg_len, int(t[q]), reverse)
+        if best[0] >= -_EPS_M or best[2] == 0:
+            break
+        _, i, seg_len, tpos, reverse = best
+        seg = order[i - 1 : i - 1 + seg_len]
+        if reverse:
+            seg = seg[::-1]
+        rest_before = order[: i - 1]
+        rest_after = order[i - 1 + seg_len :]
+        rest = rest_before + rest_after
+        # insertion after sequence position tpos (0 = depot): index in `rest`
+        ins = tpos if tpos < i else tpos - seg_len
+        trial = rest[:ins] + seg + rest[ins:]
+        if ev.feasible(trial):
+            order = trial
+            improved = True
+        else:
+            rejected.add((seq[i], seg_len, tpos, reverse))
+            if len(rejected) > 8 * m:
+                break
+    return order, improved
+
+
+def improve_order(
+    problem: CoverageProblem,
+    oracle: DistanceOracle,
+    order: NDArray[np.integer],
+    *,
+    closed: bool,
+    max_rounds: int,
+    move_candidates: int,
+    deadline_s: float,
+    should_stop: Callable[[], bool] | None = None,
+    on_pass: Callable[[str, float], None] | None = None,
+) -> LocalSearchResult:
+    """Improve a feasible visiting order by drop / move / 2-opt / Or-opt.
+
+    Parameters
+    ----------
+    problem : CoverageProblem
+    oracle : DistanceOracle
+        Must hold the Dijkstra rows of the takeoff node and of every node of ``order``.
+    order : (m,) int
+        Feasible visiting order (node ids of viewpoints; no takeoff node).
+    closed : bool
+        Objective with (True) or without (False) the takeoff transit legs.
+    max_rounds : int
+        Round limit (deterministic stop).
+    move_candidates : int
+        Replacement nodes fully evaluated per viewpoint in the move operator.
+    deadline_s : float
+        ``time.perf_counter()`` value at which to stop (wall-clock safety).
+    should_stop : callable, optional
+        Polled often; True stops the search (result flagged ``hit_time_limit``).
+    on_pass : callable(name, objective_m), optional
+        Called after every improving pass.
+
+    Returns
+    -------
+    LocalSearchResult
+    """
+    ev = PathEvaluator(problem, oracle, closed=closed)
+    cur = [int(v) for v in np.asarray(order).ravel()]
+    oracle.ensure(cur + [ev.takeoff])
+    n, f = problem.n_nodes, problem.n_faces
+    vis = sp.csr_matrix(
+        (np.ones(problem.vis_faces.size), problem.vis_faces, problem.vis_indptr), shape=(n, f)
+    )
+    history: list[tuple[str, float]] = []
+    best = ev.objective(cur)
+    hit = False
+    rounds = 0
+
+    def check() -> None:
+        if time.perf_counter() >= deadline_s or (should_stop is not None and should_stop()):
+            raise _Stop
+
+    ops: list[tuple[str, Callable[[list[int]], tuple[list[int], bool]]]] = [
+        ("drop", lambda o: _drop(ev, o, check)),
+        ("move", lambda o: _move(ev, o, move_candidates, vis, check)),
+        ("2-opt", lambda o: _two_opt(ev, o, check)),
+        ("or-opt", lambda o: _or_opt(ev, o, check)),
+    ]
+    try:
+        for rounds in range(1, max_rounds + 1):
+            any_imp = False
+            for name, op in ops:
+                new, imp = op(list(cur))
+                if imp:
+                    val = ev.objective(new)
+                    if val < best - _EPS_M:
+                        cur, best = new, val
+                        any_imp = True
+                        history.append((name, best))
+                        if on_pass is not None:
+                            on_pass(name, best)
+            if not any_imp:
+                break
+    except _Stop:
+        hit = True
+    if max_rounds == 0:
+        rounds = 0
+    logger.info("local search: %d rounds, objective %.2f m, %d viewpoints", rounds, best, len(cur))
+    return LocalSearchResult(
+        order=np.asarray(cur, dtype=np.int32),
+        objective_m=float(best),
+        rounds=int(rounds),
+        hit_time_limit=hit,
+        history=tuple(history),
+    )

@@ -1,0 +1,321 @@
+"""Shortest safe distances between viewpoints and the tour through them.
+
+* :func:`edge_graph` - the safe 26-neighbour graph as a scipy CSR matrix of
+  Euclidean edge lengths (metres).
+* :class:`DistanceOracle` - single-source Dijkstra rows (distances and
+  predecessors) from any node, computed with
+  :func:`scipy.sparse.csgraph.dijkstra` on demand and cached.
+* :func:`solve_tsp` - the order of the viewpoints: OR-Tools routing with
+  guided local search. Closed: start and end at the takeoff node. Open: a
+  zero-cost dummy depot, so both ends of the path are free.
+* :func:`nearest_neighbour_order`, :func:`two_opt` - the plain baseline.
+
+Reproducibility: OR-Tools' routing search is single-threaded and
+deterministic for a given ``solution_limit``; the wall-clock limit is a
+safety net only, and a solve it stops is reported (``hit_time_limit``) since
+where it stops then depends on the machine.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.sparse import csgraph
+
+from ..errors import PlannerError
+from ..problem import CoverageProblem
+
+__all__ = [
+    "DistanceOracle",
+    "TspResult",
+    "edge_graph",
+    "nearest_neighbour_order",
+    "solve_tsp",
+    "tour_cost",
+    "two_opt",
+]
+
+logger = logging.getLogger(__name__)
+
+#: OR-Tools works on integer arc costs: metres are scaled to this unit.
+COST_SCALE_PER_M = 1000.0
+
+
+def edge_graph(problem: CoverageProblem) -> sp.csr_matrix:
+    """(n, n) float64 CSR matrix of Euclidean edge lengths (metres) of the safe graph."""
+    n = problem.n_nodes
+    rows = np.repeat(np.arange(n), np.diff(problem.nbr_indptr))
+    d = problem.points_m[problem.nbr_indices] - problem.points_m[rows]
+    length = np.sqrt(np.einsum("ij,ij->i", d, d))
+    return sp.csr_matrix((length, problem.nbr_indices, problem.nbr_indptr), shape=(n, n))
+
+
+class DistanceOracle:
+    """Shortest safe graph distances and paths from selected source nodes.
+
+    Parameters
+    ----------
+    problem : CoverageProblem
+    graph : scipy.sparse.csr_matrix, optional
+        The output of :func:`edge_graph` (built when omitted).
+
+    Notes
+    -----
+    ``dist(u)`` is the (n,) float64 row of metres from ``u`` to every node
+    (inf when unreachable), ``pred(u)`` the (n,) int32 Dijkstra predecessor
+    row (-9999 at the source and unreachable nodes). Rows are computed once
+    per source and cached. scipy's Dijkstra is deterministic, so the same
+    problem gives the same shortest paths, ties included.
+    """
+
+    def __init__(self, problem: CoverageProblem, graph: sp.csr_matrix | None = None) -> None:
+        self.problem = problem
+        self.graph = edge_graph(problem) if graph is None else graph
+        self._dist: dict[int, NDArray[np.float64]] = {}
+        self._pred: dict[int, NDArray[np.int32]] = {}
+        self._segments: dict[tuple[int, int], NDArray[np.int32]] = {}
+
+    def ensure(self, nodes: NDArray[np.integer] | list[int]) -> None:
+        """Compute (in one batched Dijkstra call) the rows of the nodes not cached yet."""
+        todo = sorted({int(v) for v in np.asarray(nodes, dtype=np.int64).ravel()} - self._dist.keys())
+        if not todo:
+            return
+        dist, pred = csgraph.dijkstra(self.graph, directed=True, indices=todo, return_predecessors=True)
+        for k, v in enumerate(todo):
+            self._dist[v] = dist[k]
+            self._pred[v] = pred[k].astype(np.int32)
+
+    def dist(self, u: int) -> NDArray[np.float64]:
+        """(n,) float64 shortest distances (m) from node ``u``."""
+        self.ensure([u])
+        return self._dist[int(u)]
+
+    def pred(self, u: int) -> NDArray[np.int32]:
+        """(n,) int32 Dijkstra predecessors from node ``u``."""
+        self.ensure([u])
+        return self._pred[int(u)]
+
+    def matrix(self, nodes: NDArray[np.integer] | list[int]) -> NDArray[np.float64]:
+        """(m, m) float64 distances between ``nodes`` (symmetrised: the graph is undirected)."""
+        nodes = np.asarray(nodes, dtype=np.int64)
+        self.ensure(nodes)
+        d = np.stack([self._dist[int(v)][nodes] for v in nodes]) if nodes.size else np.zeros((0, 0))
+        return np.minimum(d, d.T)
+
+    def has(self, u: int) -> bool:
+        """True when the rows of ``u`` are cached."""
+        return int(u) in self._dist
+
+    def shortest_path(self, u: int, v: int) -> NDArray[np.int32]:
+        """Node ids of a shortest safe path from ``u`` to ``v``, both ends included.
+
+        The path between an unordered pair is computed once and then reused
+        (reversed when asked the other way round), so every expansion of the
+        same pair gives the same nodes, whichever Dijkstra rows exist. It is
+        traced from the predecessors of ``u`` if cached, else of ``v`` if
+        cached, else Dijkstra is run from ``u``.
+
+        Returns
+        -------
+        (k,) int32
+            Read-only.
+
+        Raises
+        ------
+        PlannerError
+            When ``v`` is not reachable from ``u``.
+        """
+        u, v = int(u), int(v)
+        if u == v:
+            return np.array([u], dtype=np.int32)
+        key = (u, v) if u < v else (v, u)
+        seg = self._segments.get(key)
+        if seg is None:
+            src, dst = (v, u) if (u not in self._pred and v in self._pred) else (u, v)
+            pred = self.pred(src)
+            out = [dst]
+            x = dst
+            while x != src:
+                x = int(pred[x])
+                if x < 0:
+                    raise PlannerError(f"node {dst} is not reachable from node {src} over safe graph edges")
+                out.append(x)
+            path = np.asarray(out[::-1], dtype=np.int32)
+            seg = path if src == key[0] else path[::-1].copy()
+            seg.setflags(write=False)
+            self._segments[key] = seg
+        return seg if u == key[0] else seg[::-1]
+
+
+def tour_cost(dist: NDArray[np.float64], seq: NDArray[np.integer]) -> float:
+    """Sum of ``dist[seq[k], seq[k+1]]`` (metres)."""
+    seq = np.asarray(seq, dtype=np.int64)
+    return float(dist[seq[:-1], seq[1:]].sum()) if seq.size > 1 else 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class TspResult:
+    """Outcome of :func:`solve_tsp`.
+
+    Attributes
+    ----------
+    order : (m,) int64
+        Visiting order of the indices ``1..m`` of the distance matrix (index
+        0 is the depot and is not included).
+    cost_m : float
+        Cost of the sequence depot -> order -> depot (closed) or of the open
+        path through ``order`` (open), metres.
+    hit_time_limit : bool
+        True when the wall-clock limit, not the solution limit, ended the search.
+    time_s : float
+    """
+
+    order: NDArray[np.int64]
+    cost_m: float
+    hit_time_limit: bool
+    time_s: float
+
+
+def _sequence(order: NDArray[np.int64], closed: bool) -> NDArray[np.int64]:
+    return np.concatenate(([0], order, [0])) if closed else order
+
+
+def _open_dist(dist: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Depot row/column zeroed: the depot becomes a free start and end."""
+    d = dist.copy()
+    d[0, :] = 0.0
+    d[:, 0] = 0.0
+    return d
+
+
+def solve_tsp(
+    dist: NDArray[np.float64],
+    *,
+    closed: bool,
+    time_limit_s: float,
+    solution_limit: int,
+    initial_order: NDArray[np.integer] | None = None,
+) -> TspResult:
+    """Order the viewpoints with OR-Tools routing (guided local search).
+
+    Parameters
+    ----------
+    dist : (m + 1, m + 1) float64
+        Shortest graph distances, metres; index 0 is the takeoff node,
+        indices 1..m the viewpoints.
+    closed : bool
+        True: the tour starts and ends at index 0 (takeoff). False: index 0's
+        arcs cost nothing, so the result is the shortest open path through
+        the viewpoints with free ends.
+    time_limit_s : float
+        Wall-clock safety limit (seconds).
+    solution_limit : int
+        Deterministic stop: number of solutions the search may visit.
+    initial_order : (m,) int, optional
+        An order of 1..m to start from (else the path-cheapest-arc construction).
+
+    Returns
+    -------
+    TspResult
+    """
+    from ortools.constraint_solver import pywrapcp, routing_enums_pb2
+
+    t0 = time.perf_counter()
+    m1 = dist.shape[0]
+    d = dist if closed else _open_dist(dist)
+    if m1 <= 3:
+        order = np.arange(1, m1, dtype=np.int64)
+        if m1 == 3 and not closed:
+            order = np.array([1, 2], dtype=np.int64)
+        return TspResult(order, tour_cost(d, _sequence(order, True)), False, time.perf_counter() - t0)
+    if not np.all(np.isfinite(d)):
+        raise PlannerError("some viewpoints are not connected to each other by safe graph edges")
+    cost = np.rint(d * COST_SCALE_PER_M).astype(np.int64)
+    manager = pywrapcp.RoutingIndexManager(int(m1), 1, 0)
+    routing = pywrapcp.RoutingModel(manager)
+    # a transit matrix is evaluated in C++ (a Python callback is ~20x slower)
+    cb = routing.RegisterTransitMatrix(cost.tolist())
+    routing.SetArcCostEvaluatorOfAllVehicles(cb)
+    params = pywrapcp.DefaultRoutingSearchParameters()
+    params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
+    params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
+    params.time_limit.FromMilliseconds(max(1, int(time_limit_s * 1000)))
+    params.solution_limit = int(solution_limit)
+    params.log_search = False
+    if initial_order is not None:
+        routing.CloseModelWithParameters(params)
+        init = routing.ReadAssignmentFromRoutes([[int(v) for v in initial_order]], True)
+        sol = routing.SolveFromAssignmentWithParameters(init, params)
+    else:
+        sol = routing.SolveWithParameters(params)
+    if sol is None:
+        raise PlannerError("OR-Tools found no tour (status %d)" % routing.status())
+    order = []
+    idx = routing.Start(0)
+    idx = sol.Value(routing.NextVar(idx))
+    while not routing.IsEnd(idx):
+        order.append(manager.IndexToNode(idx))
+        idx = sol.Value(routing.NextVar(idx))
+    order_a = np.asarray(order, dtype=np.int64)
+    dt = time.perf_counter() - t0
+    hit = dt >= 0.98 * time_limit_s
+    c = tour_cost(d, _sequence(order_a, True))
+    logger.info("TSP over %d viewpoints: %.2f m, %.2f s%s", m1 - 1, c, dt, " (time limit)" if hit else "")
+    return TspResult(order_a, c, bool(hit), dt)
+
+
+def nearest_neighbour_order(dist: NDArray[np.float64], *, closed: bool) -> NDArray[np.int64]:
+    """Nearest-neighbour order of indices 1..m starting next to index 0 (closed) or at the
+    viewpoint nearest to index 0 (open). Ties go to the lowest index.
+
+    Returns
+    -------
+    (m,) int64
+    """
+    m1 = dist.shape[0]
+    left = np.ones(m1, dtype=bool)
+    left[0] = False
+    cur = 0
+    order = []
+    for _ in range(m1 - 1):
+        row = np.where(left, dist[cur], np.inf)
+        nxt = int(np.argmin(row))
+        order.append(nxt)
+        left[nxt] = False
+        cur = nxt
+    return np.asarray(order, dtype=np.int64)
+
+
+def two_opt(dist: NDArray[np.float64], order: NDArray[np.integer], *, closed: bool, max_passes: int = 100) -> NDArray[np.int64]:
+    """First-improvement-per-row 2-opt on the sequence depot -> order -> depot.
+
+    For an open path the depot's arcs cost nothing (free ends). Deterministic.
+
+    Returns
+    -------
+    (m,) int64
+        The improved order.
+    """
+    d = dist if closed else _open_dist(dist)
+    seq = np.concatenate(([0], np.asarray(order, dtype=np.int64), [0]))
+    n = seq.size
+    for _ in range(max_passes):
+        improved = False
+        for i in range(1, n - 2):
+            a, b = seq[i - 1], seq[i]
+            js = np.arange(i + 1, n - 1)
+            c, e = seq[js], seq[js + 1]
+            delta = d[a, c] + d[b, e] - d[a, b] - d[c, e]
+            k = int(np.argmin(delta))
+            if delta[k] < -1e-9:
+                j = int(js[k])
+                seq[i : j + 1] = seq[i : j + 1][::-1].copy()
+                improved = True
+        if not improved:
+            break
+    return seq[1:-1].copy()
