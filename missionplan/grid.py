@@ -287,12 +287,13 @@ def build_viewpoint_space(
     cap = safety + h * math.sqrt(3.0) / 2.0
     hb = np.stack([np.array([lo[0], lo[1], lo[2] + k_first * h]), hi]) + np.array([[-cap], [cap]])
     thash = build_triangle_hash(tris, cell_m=h, radius_m=cap, bounds_m=hb)
+    spheres = _geo.triangle_spheres(tris)
     clearance = np.empty(n_alloc, np.float64)
     nchunk = max(1, min(32, n_alloc // 20_000))
     bnd = np.linspace(0, n_alloc, nchunk + 1).astype(np.int64)
     for c in range(nchunk):
         s, e = bnd[c], bnd[c + 1]
-        clearance[s:e] = _geo.points_mesh_distance(pts_all[s:e], tris, *thash.kernel_args(), thash.radius_m, cap)
+        clearance[s:e] = _geo.points_mesh_distance(pts_all[s:e], tris, spheres, *thash.kernel_args(), thash.radius_m, cap)
         _progress(progress, "grid.clearance", (c + 1) / nchunk)
     too_close = clearance < safety
     seconds["clearance"] = time.perf_counter() - t0
@@ -347,7 +348,7 @@ def build_viewpoint_space(
         good = sure.copy()
         if test.size:
             n_exact += int(test.size)
-            good[test] = _geo.segments_keep_clearance(fpts[u[test]], fpts[v[test]], tris, *thash.kernel_args(),
+            good[test] = _geo.segments_keep_clearance(fpts[u[test]], fpts[v[test]], tris, spheres, *thash.kernel_args(),
                                                       thash.radius_m, safety)
         if len(zones):
             g = np.flatnonzero(good)
@@ -372,12 +373,12 @@ def build_viewpoint_space(
     top = np.array([takeoff[0], takeoff[1], lo[2] + k_top * h])
     lift = takeoff.copy()
     lift[2] = min(takeoff[2] + safety, top[2])
-    climb_ok = bool(_geo.segments_keep_clearance(lift[None, :], top[None, :], tris, *thash.kernel_args(),
+    climb_ok = bool(_geo.segments_keep_clearance(lift[None, :], top[None, :], tris, spheres, *thash.kernel_args(),
                                                  thash.radius_m, safety)[0])
     if climb_ok and len(zones):
         climb_ok = not bool(segments_hit_zones(zones, takeoff[None, :], top[None, :])[0])
     if not climb_ok:
-        d = float(_geo.segments_mesh_distance(lift[None, :], top[None, :], tris, *thash.kernel_args(),
+        d = float(_geo.segments_mesh_distance(lift[None, :], top[None, :], tris, spheres, *thash.kernel_args(),
                                               thash.radius_m, np.inf)[0])
         raise GridError(
             f"no safe vertical climb from the takeoff point {takeoff.tolist()} to z = {top[2]:.2f} m "
@@ -390,7 +391,7 @@ def build_viewpoint_space(
         cand_nodes = order[s:s + batch]
         a = np.broadcast_to(top, (cand_nodes.size, 3)).copy()
         b = fpts[cand_nodes]
-        ok = _geo.segments_keep_clearance(a, b, tris, *thash.kernel_args(), thash.radius_m, safety)
+        ok = _geo.segments_keep_clearance(a, b, tris, spheres, *thash.kernel_args(), thash.radius_m, safety)
         if len(zones):
             ok &= ~segments_hit_zones(zones, a, b)
         if ok.any():

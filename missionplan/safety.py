@@ -76,6 +76,7 @@ class SafetyChecker:
     def __init__(self, tris_m: NDArray[np.float64], zones: Sequence[Zone], safety_distance_m: float,
                  solids: SolidTester, thash: SpatialHash) -> None:
         self._tris = np.ascontiguousarray(tris_m, np.float64)
+        self._spheres = _geo.triangle_spheres(self._tris)
         self.zones = tuple(zones)
         self.safety_distance_m = float(safety_distance_m)
         self._solids = solids
@@ -98,7 +99,7 @@ class SafetyChecker:
     def point_clearance_m(self, points_m: NDArray[np.float64], cap_m: float = math.inf) -> NDArray[np.float64]:
         """(n,) float64 exact distance of each point to the nearest triangle (values >= cap_m -> cap_m)."""
         p = _pts(points_m, "points_m")
-        return _geo.points_mesh_distance(p, self._tris, *self._hash.kernel_args(), self._hash.radius_m, float(cap_m))
+        return _geo.points_mesh_distance(p, self._tris, self._spheres, *self._hash.kernel_args(), self._hash.radius_m, float(cap_m))
 
     def segment_clearance_m(self, a_m: NDArray[np.float64], b_m: NDArray[np.float64],
                             cap_m: float = math.inf) -> NDArray[np.float64]:

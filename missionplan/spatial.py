@@ -177,7 +177,7 @@ class SolidTester:
             if mesh is None or len(mesh.faces) == 0:
                 continue
             try:
-                parts = mesh.split(only_watertight=False)
+                parts = mesh.split(only_watertight=False, repair=False)
             except Exception as exc:  # trimesh raises assorted errors on broken graphs
                 raise MeshError(f"cannot split a mesh into connected parts: {exc}") from exc
             for part in parts:

@@ -36,6 +36,7 @@ __all__ = [
     "segment_triangle_intersect",
     "points_mesh_distance",
     "segments_mesh_distance",
+    "triangle_spheres",
     "segments_keep_clearance",
     "segments_first_hit",
     "segments_blocked",
@@ -71,6 +72,13 @@ def _pt_tri_d2(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):  # noqa: ANN001,
     abx, aby, abz = bx - ax, by - ay, bz - az
     acx, acy, acz = cx - ax, cy - ay, cz - az
     apx, apy, apz = px - ax, py - ay, pz - az
+    if (abx == 0.0 and aby == 0.0 and abz == 0.0) or (acx == 0.0 and acy == 0.0 and acz == 0.0) or \
+            (bx == cx and by == cy and bz == cz):
+        # coincident vertices: the triangle is a segment or a point
+        e1 = _pt_seg_d2(px, py, pz, ax, ay, az, bx, by, bz)
+        e2 = _pt_seg_d2(px, py, pz, bx, by, bz, cx, cy, cz)
+        e3 = _pt_seg_d2(px, py, pz, cx, cy, cz, ax, ay, az)
+        return min(e1, min(e2, e3))
     d1 = abx * apx + aby * apy + abz * apz
     d2 = acx * apx + acy * apy + acz * apz
     if d1 <= 0.0 and d2 <= 0.0:
@@ -82,7 +90,7 @@ def _pt_tri_d2(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):  # noqa: ANN001,
         return bpx * bpx + bpy * bpy + bpz * bpz
     vc = d1 * d4 - d3 * d2
     if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-        v = d1 / (d1 - d3)
+        v = d1 / (d1 - d3) if d1 != d3 else 0.0  # d1 - d3 = |ab|^2
         qx, qy, qz = apx - v * abx, apy - v * aby, apz - v * abz
         return qx * qx + qy * qy + qz * qz
     cpx, cpy, cpz = px - cx, py - cy, pz - cz
@@ -92,20 +100,23 @@ def _pt_tri_d2(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):  # noqa: ANN001,
         return cpx * cpx + cpy * cpy + cpz * cpz
     vb = d5 * d2 - d1 * d6
     if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-        w = d2 / (d2 - d6)
+        w = d2 / (d2 - d6) if d2 != d6 else 0.0  # d2 - d6 = |ac|^2
         qx, qy, qz = apx - w * acx, apy - w * acy, apz - w * acz
         return qx * qx + qy * qy + qz * qz
     va = d3 * d6 - d5 * d4
     if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
-        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        den = (d4 - d3) + (d5 - d6)  # = |bc|^2
+        w = (d4 - d3) / den if den > 0.0 else 0.0
         qx = bpx - w * (cx - bx)
         qy = bpy - w * (cy - by)
         qz = bpz - w * (cz - bz)
         return qx * qx + qy * qy + qz * qz
-    s = va + vb + vc
-    if not s > _TINY:
-        # degenerate (zero-area) triangle whose branches above did not decide:
-        # the closest point lies on one of its edges
+    s = va + vb + vc  # = |ab x ac|^2
+    ab2 = abx * abx + aby * aby + abz * abz
+    ac2 = acx * acx + acy * acy + acz * acz
+    if not s > 1e-10 * ab2 * ac2:
+        # sliver (nearly zero-area) triangle: the barycentric division is ill
+        # conditioned; the nearest edge is within width^2 / height of the answer
         e1 = _pt_seg_d2(px, py, pz, ax, ay, az, bx, by, bz)
         e2 = _pt_seg_d2(px, py, pz, bx, by, bz, cx, cy, cz)
         e3 = _pt_seg_d2(px, py, pz, cx, cy, cz, ax, ay, az)
@@ -328,9 +339,17 @@ def _gap_axis(lo_val, hi_val, lo_c, hi_c, o, cell, n):  # noqa: ANN001, ANN202
 
 
 @njit(cache=True)
-def _box_query_d2(qlo0, qlo1, qlo2, qhi0, qhi1, qhi2, px, py, pz, sx, sy, sz, is_seg,
-                  tris, origin, cell, dims, cell_start, cell_items, radius, cap, stop_below):  # noqa: ANN001, ANN202
+def _box_query_d2(qlo0, qlo1, qlo2, qhi0, qhi1, qhi2, shrink, px, py, pz, sx, sy, sz, is_seg,
+                  tris, spheres, origin, cell, dims, cell_start, cell_items, radius, cap, stop_below):  # noqa: ANN001, ANN202
     """Shell search: min squared distance of a point (or segment p->s) to the triangles.
+
+    The cells searched start with those of the query box ``qlo..qhi`` (the
+    point, the segment's bounding box, or the segment's midpoint with
+    ``shrink`` = half its length) and grow ring by ring. A triangle not yet
+    examined is at least ``gap + radius - shrink`` from the query, ``gap``
+    being the distance from the query box to the outside of the searched
+    cells. ``spheres[t] = (centre, radius)`` bounds triangle ``t`` and skips
+    it cheaply when it cannot beat the best distance so far.
 
     Stops as soon as the answer is exact, or is known to be >= ``cap``
     (returns cap**2 then), or a distance below ``stop_below`` was found.
@@ -344,6 +363,8 @@ def _box_query_d2(qlo0, qlo1, qlo2, qhi0, qhi1, qhi2, px, py, pz, sx, sy, sz, is
     k1 = _cell_of(qhi2, origin[2], cell, nz)
     best = cap * cap
     stop2 = stop_below * stop_below if stop_below > 0.0 else -1.0
+    dx, dy, dz = sx - px, sy - py, sz - pz
+    L2 = dx * dx + dy * dy + dz * dz
     ring = 0
     pi0, pi1, pj0, pj1, pk0, pk1 = 1, 0, 1, 0, 1, 0  # previous (empty) box
     while True:
@@ -361,6 +382,20 @@ def _box_query_d2(qlo0, qlo1, qlo2, qhi0, qhi1, qhi2, px, py, pz, sx, sy, sz, is
                     c = (i * ny + j) * nz + k
                     for q in range(cell_start[c], cell_start[c + 1]):
                         t = cell_items[q]
+                        # bounding-sphere rejection
+                        ex = spheres[t, 0] - px
+                        ey = spheres[t, 1] - py
+                        ez = spheres[t, 2] - pz
+                        if is_seg:
+                            u = 0.0
+                            if L2 > _TINY:
+                                u = _clamp01((ex * dx + ey * dy + ez * dz) / L2)
+                            ex -= u * dx
+                            ey -= u * dy
+                            ez -= u * dz
+                        lim = math.sqrt(best) + spheres[t, 3]
+                        if ex * ex + ey * ey + ez * ez > lim * lim:
+                            continue
                         tr = tris[t]
                         if is_seg:
                             d2 = _seg_tri_d2(px, py, pz, sx, sy, sz,
@@ -377,8 +412,8 @@ def _box_query_d2(qlo0, qlo1, qlo2, qhi0, qhi1, qhi2, px, py, pz, sx, sy, sz, is
         gap = min(_gap_axis(qlo0, qhi0, a0, a1, origin[0], cell, nx),
                   min(_gap_axis(qlo1, qhi1, b0, b1, origin[1], cell, ny),
                       _gap_axis(qlo2, qhi2, c0, c1, origin[2], cell, nz)))
-        bound = gap + radius
-        if bound * bound >= best:
+        bound = gap + radius - shrink
+        if best <= 0.0 or (bound > 0.0 and bound * bound >= best):
             return best
         if a0 == 0 and b0 == 0 and c0 == 0 and a1 == nx - 1 and b1 == ny - 1 and c1 == nz - 1:
             return best
@@ -386,53 +421,71 @@ def _box_query_d2(qlo0, qlo1, qlo2, qhi0, qhi1, qhi2, px, py, pz, sx, sy, sz, is
         ring += 1
 
 
+@njit(cache=True)
+def _seg_query_d2(px, py, pz, sx, sy, sz, tris, spheres, origin, cell, dims, cell_start, cell_items,
+                  radius, cap, stop_below):  # noqa: ANN001, ANN202
+    half = 0.5 * math.sqrt((sx - px) ** 2 + (sy - py) ** 2 + (sz - pz) ** 2)
+    if half < radius:
+        # everything within `radius - half` of the segment is within `radius` of its midpoint
+        mx, my, mz = 0.5 * (px + sx), 0.5 * (py + sy), 0.5 * (pz + sz)
+        return _box_query_d2(mx, my, mz, mx, my, mz, half, px, py, pz, sx, sy, sz, True,
+                             tris, spheres, origin, cell, dims, cell_start, cell_items, radius, cap, stop_below)
+    return _box_query_d2(min(px, sx), min(py, sy), min(pz, sz), max(px, sx), max(py, sy), max(pz, sz), 0.0,
+                         px, py, pz, sx, sy, sz, True,
+                         tris, spheres, origin, cell, dims, cell_start, cell_items, radius, cap, stop_below)
+
+
 # --------------------------------------------------------------------------
 # hashed batch queries
 # --------------------------------------------------------------------------
 
 
+def triangle_spheres(tris: np.ndarray) -> np.ndarray:
+    """(t, 4) float64 bounding spheres (centroid x, y, z, radius) of ``tris (t, 3, 3)``."""
+    tris = np.asarray(tris, np.float64).reshape(-1, 3, 3)
+    c = tris.mean(axis=1)
+    r = np.sqrt(((tris - c[:, None, :]) ** 2).sum(axis=2)).max(axis=1) if len(tris) else np.zeros(0)
+    # a hair larger, so that rounding never rejects a triangle that counts
+    return np.ascontiguousarray(np.concatenate([c, (r * (1 + 1e-12) + 1e-12)[:, None]], axis=1))
+
+
 @njit(cache=True, parallel=True)
-def points_mesh_distance(points, tris, origin, cell, dims, cell_start, cell_items, radius, cap):  # noqa: ANN001, ANN201
+def points_mesh_distance(points, tris, spheres, origin, cell, dims, cell_start, cell_items, radius, cap):  # noqa: ANN001, ANN201
     """Exact min distance (n,) float64 from each point to the hashed triangles, capped at ``cap``.
 
     ``cap`` may be ``inf`` (uncapped exact distance; inf when there is no triangle).
+    ``spheres`` is :func:`triangle_spheres` of ``tris``.
     """
     n = points.shape[0]
     out = np.empty(n, np.float64)
     for r in prange(n):
         px, py, pz = points[r, 0], points[r, 1], points[r, 2]
-        d2 = _box_query_d2(px, py, pz, px, py, pz, px, py, pz, px, py, pz, False,
-                           tris, origin, cell, dims, cell_start, cell_items, radius, cap, -1.0)
+        d2 = _box_query_d2(px, py, pz, px, py, pz, 0.0, px, py, pz, px, py, pz, False,
+                           tris, spheres, origin, cell, dims, cell_start, cell_items, radius, cap, -1.0)
         out[r] = min(math.sqrt(d2), cap)
     return out
 
 
 @njit(cache=True, parallel=True)
-def segments_mesh_distance(a, b, tris, origin, cell, dims, cell_start, cell_items, radius, cap):  # noqa: ANN001, ANN201
+def segments_mesh_distance(a, b, tris, spheres, origin, cell, dims, cell_start, cell_items, radius, cap):  # noqa: ANN001, ANN201
     """Exact min distance (n,) float64 from each segment a->b to the hashed triangles, capped at ``cap``."""
     n = a.shape[0]
     out = np.empty(n, np.float64)
     for r in prange(n):
-        px, py, pz = a[r, 0], a[r, 1], a[r, 2]
-        sx, sy, sz = b[r, 0], b[r, 1], b[r, 2]
-        d2 = _box_query_d2(min(px, sx), min(py, sy), min(pz, sz), max(px, sx), max(py, sy), max(pz, sz),
-                           px, py, pz, sx, sy, sz, True,
-                           tris, origin, cell, dims, cell_start, cell_items, radius, cap, -1.0)
+        d2 = _seg_query_d2(a[r, 0], a[r, 1], a[r, 2], b[r, 0], b[r, 1], b[r, 2],
+                           tris, spheres, origin, cell, dims, cell_start, cell_items, radius, cap, -1.0)
         out[r] = min(math.sqrt(d2), cap)
     return out
 
 
 @njit(cache=True, parallel=True)
-def segments_keep_clearance(a, b, tris, origin, cell, dims, cell_start, cell_items, radius, clearance):  # noqa: ANN001, ANN201
+def segments_keep_clearance(a, b, tris, spheres, origin, cell, dims, cell_start, cell_items, radius, clearance):  # noqa: ANN001, ANN201
     """(n,) bool: True where segment a->b stays at least ``clearance`` from every triangle."""
     n = a.shape[0]
     out = np.empty(n, np.bool_)
     for r in prange(n):
-        px, py, pz = a[r, 0], a[r, 1], a[r, 2]
-        sx, sy, sz = b[r, 0], b[r, 1], b[r, 2]
-        d2 = _box_query_d2(min(px, sx), min(py, sy), min(pz, sz), max(px, sx), max(py, sy), max(pz, sz),
-                           px, py, pz, sx, sy, sz, True,
-                           tris, origin, cell, dims, cell_start, cell_items, radius, clearance, clearance)
+        d2 = _seg_query_d2(a[r, 0], a[r, 1], a[r, 2], b[r, 0], b[r, 1], b[r, 2],
+                           tris, spheres, origin, cell, dims, cell_start, cell_items, radius, clearance, clearance)
         out[r] = d2 >= clearance * clearance
     return out
 
