@@ -329,7 +329,7 @@ def build_figure(folder: OutputFolder, *, max_display_faces: int = 150_000,
         max_display_faces, face_area_m2=folder.face_area_m2)
     unseen = display.values["unseen"] >= 0.5
     cmax = max(2.0, float(pose_count.max()))
-    lighting = {"ambient": 0.55, "diffuse": 0.7, "specular": 0.05, "roughness": 0.9}
+    lighting = {"ambient": 0.75, "diffuse": 0.55, "specular": 0.05, "roughness": 0.9}
     n_seen = int((folder.pose_count > 0).sum())
     if (~unseen).any():
         fig.add_trace(_mesh_trace(
@@ -392,7 +392,7 @@ def build_figure(folder: OutputFolder, *, max_display_faces: int = 150_000,
         legendgroup="takeoff", hovertemplate="takeoff<br>%{x:.1f}, %{y:.1f}, %{z:.1f} m<extra></extra>"))
     if folder.n_poses:
         ext = float(np.ptp(folder.target_vertices_m, axis=0).max())
-        depth = float(np.clip(0.012 * ext, 0.3, 1.5))
+        depth = float(np.clip(0.006 * ext, 0.3, 0.8))
         seg = _frustums(folder.pose_position_m, folder.pose_direction, depth, _fov_deg(folder.plan) / 2)
         fig.add_trace(go.Scatter3d(
             x=seg[:, 0], y=seg[:, 1], z=seg[:, 2], mode="lines", line={"color": POSE_COLOUR, "width": 2},
@@ -406,7 +406,7 @@ def build_figure(folder: OutputFolder, *, max_display_faces: int = 150_000,
         legend={"itemsizing": "constant", "x": 0.0, "y": 1.0, "bgcolor": "rgba(255,255,255,0.8)"},
         scene={"aspectmode": "data", "xaxis": {"title": {"text": "x (m)"}},
                "yaxis": {"title": {"text": "y (m)"}}, "zaxis": {"title": {"text": "z (m)"}},
-               "camera": {"eye": {"x": -0.9, "y": -1.5, "z": 0.8}}},
+               "camera": {"eye": {"x": -1.1, "y": -1.9, "z": 1.0}}},
         uirevision="report",
     )
     return fig
