@@ -100,7 +100,8 @@ class UploadError(Exception):
     result : str
         Result code name: a MAVSDK ``MissionRawResult`` / ``ConnectionResult`` name, a
         MAV_MISSION_RESULT name, or one of ``INVALID_URL``, ``NO_AUTOPILOT``,
-        ``FIRMWARE_MISMATCH``, ``VERIFY_MISMATCH``, ``DEADLINE``, ``MAVSDK_MISSING``.
+        ``EMPTY_MISSION``, ``FIRMWARE_MISMATCH``, ``VERIFY_MISMATCH``, ``DEADLINE``,
+        ``MAVSDK_MISSING``, ``INVALID_ARGUMENT`` (a bad timeout).
     origin : str
         The call it came from (``"upload_mission()"``, ``"first_autopilot()"``...).
     seq : int or None
@@ -409,6 +410,10 @@ def upload_mission(mission: Mission, connect_url: str, *, timeout_s: float = 10.
     t0 = time.monotonic()
     timeout_s = _check_timeout("timeout_s", timeout_s)
     target = parse_connect_url(connect_url)
+    if len(mission) == 0:
+        raise UploadError("the mission has no items: nothing to upload (MAVSDK refuses an empty upload with "
+                          "NO_MISSION_AVAILABLE; clear a vehicle's mission from a ground station instead)",
+                          result="EMPTY_MISSION", origin="upload_mission()")
     rows = to_raw_items(mission)
     transfer_s = (_check_timeout("transfer_timeout_s", transfer_timeout_s) if transfer_timeout_s is not None
                   else timeout_s + _PER_ITEM_S * len(rows))

@@ -23,6 +23,8 @@ them when asked (``expect_ardupilot_normalisation=True``):
 * NAV_WAYPOINT (16) params 2..4 come back 0 (Copter stores only the hold time);
 * NAV_LAND (21) param 4 comes back 1;
 * DO_MOUNT_CONTROL (205) param 7 (``z``) comes back 2;
+* the altitude ``z`` of a positional item comes back truncated to whole centimetres
+  (``AP_Mission`` stores ``int32(z * 100)``), so it may differ by less than 1 cm;
 * row 0 (home) is the vehicle's real home, so it is not compared.
 
 Each accepted change is "either the sent value or the normalised one", so a vehicle
@@ -72,6 +74,8 @@ _FIRMWARES = ("ardupilot", "px4")
 _CMD_NAV_WAYPOINT = 16
 _CMD_NAV_LAND = 21
 _CMD_DO_MOUNT_CONTROL = 205
+# ArduPilot keeps location altitudes in int32 centimetres (truncated): 1 cm plus float32 slack.
+_ALT_CM_TOL_M = 0.01 + 1e-5
 
 
 class RawMissionError(ValueError):
@@ -298,6 +302,12 @@ def _same_f32(a: float, b: float) -> bool:
     return bool(fa == fb)
 
 
+def _within_cm(sent: float, got: float) -> bool:
+    """ArduPilot's centimetre storage: |got - sent| < 1 cm (float32 slack included)."""
+    a, b = float(np.float32(sent)), float(np.float32(got))
+    return math.isfinite(a) and math.isfinite(b) and abs(a - b) < _ALT_CM_TOL_M
+
+
 def _allowed_values(sent: RawItem, name: str, normalise: bool) -> list[float | int]:
     """Values the vehicle may legitimately report for ``sent.<name>``."""
     value = getattr(sent, name)
@@ -359,6 +369,8 @@ def compare_missions(sent_raw: Sequence[RawItem], received_raw: Sequence[object]
             allowed = _allowed_values(s, name, normalise)
             if name in _FLOAT_FIELDS:
                 ok = any(_same_f32(a, got) for a in allowed)
+                if not ok and normalise and name == "z" and s.frame in POSITIONAL_FRAMES:
+                    ok = _within_cm(s.z, got)
             else:
                 ok = int(got) in [int(a) for a in allowed]
             if not ok:

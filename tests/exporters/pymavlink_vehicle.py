@@ -26,14 +26,13 @@ Behaviour switches (constructor keywords) for failure tests:
   read-back differs from what was sent.
 * ``normalise_like_ardupilot``: store like ArduPilot Copter does (research notes
   ardupilot_sitl.md §3.10): frame 2 -> 0, NAV_WAYPOINT p2..p4 -> 0, NAV_LAND p4 -> 1,
-  DO_MOUNT_CONTROL p7 -> 2, and seq 0 overwritten by the vehicle's own home
+  DO_MOUNT_CONTROL p7 -> 2, positional altitudes truncated to cm, and seq 0 overwritten by the vehicle's own home
   (``real_home``).
 """
 
 from __future__ import annotations
 
 import logging
-import math
 import select
 import socket
 import threading
@@ -41,6 +40,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 __all__ = ["PymavlinkVehicle", "StoredItem"]
@@ -361,6 +361,8 @@ class PymavlinkVehicle:
                               round(lat * 1e7), round(lon * 1e7), alt, item.mission_type)
         if item.frame == mavlink2.MAV_FRAME_MISSION:
             item.frame = mavlink2.MAV_FRAME_GLOBAL
+        elif item.frame in (0, 3, 5, 6, 10, 11):  # AP_Mission: alt_cm = int32(z * 100.0f)
+            item.z = float(np.float32(int(np.float32(item.z) * np.float32(100.0))) * np.float32(0.01))
         if item.command == mavlink2.MAV_CMD_NAV_WAYPOINT:
             item.param2 = item.param3 = item.param4 = 0.0
         elif item.command == mavlink2.MAV_CMD_NAV_LAND:
@@ -401,12 +403,3 @@ class PymavlinkVehicle:
         with self._lock:
             return [StoredItem(**{f: getattr(i, f) for f in ITEM_FIELDS}) for i in self.stored]
 
-
-def same_float32(a: float, b: float) -> bool:
-    """Equality after float32 rounding (the wire type), NaN equal to NaN."""
-    import numpy as np
-
-    fa, fb = np.float32(a), np.float32(b)
-    if math.isnan(fa) or math.isnan(fb):
-        return bool(math.isnan(fa) and math.isnan(fb))
-    return bool(fa == fb)

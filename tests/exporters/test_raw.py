@@ -245,6 +245,8 @@ def _ardupilot_readback(rows: list[RawItem]) -> list[RawItem]:
     out = [RawItem(seq=0, frame=0, command=16, current=0, autocontinue=1, param1=0.0, param2=0.0,
                    param3=0.0, param4=0.0, x=-353632000, y=1491652000, z=583.0)]
     for r in rows[1:]:
+        if r.frame in (0, 3, 10):  # AP_Mission stores int32(z * 100.0f) centimetres
+            r = replace(r, z=float(np.float32(int(np.float32(r.z) * np.float32(100.0))) * np.float32(0.01)))
         r = replace(r, frame=0 if r.frame == 2 else r.frame)
         if r.command == 16:
             r = replace(r, param2=0.0, param3=0.0, param4=0.0)
@@ -289,3 +291,18 @@ def test_compare_missions__mount_control_p7_normalised() -> None:
     got = _with(_with(rows, 1, z=2.0), 1, frame=0)
     assert compare_missions(rows, got, "ardupilot", expect_ardupilot_normalisation=True) == []
     assert len(compare_missions(rows, got, "ardupilot")) == 2
+
+
+def test_compare_missions__ardupilot_altitude_centimetres() -> None:
+    m = Mission(home=HOME, items=(MissionItem(command=16, frame=3, x_lat_deg=-35.0, y_lon_deg=149.0, z_alt_m=12.349),
+                                  MissionItem(command=178, frame=2, param2=1.239)))
+    rows = to_raw_items(m)
+    got = _ardupilot_readback(rows)
+    assert got[1].z == pytest.approx(12.34, abs=1e-6)
+    assert compare_missions(rows, got, "ardupilot", expect_ardupilot_normalisation=True) == []
+    assert [(d.seq, d.field) for d in compare_missions(rows, got, "ardupilot")
+            if d.seq == 1] == [(1, "z")]
+    # more than a centimetre is a real change; non-positional params are not truncated
+    worse = _with(_with(got, 1, z=12.33), 2, param2=1.23)
+    diffs = compare_missions(rows, worse, "ardupilot", expect_ardupilot_normalisation=True)
+    assert [(d.seq, d.field) for d in diffs] == [(1, "z"), (2, "param2")]

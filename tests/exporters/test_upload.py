@@ -42,7 +42,7 @@ def _mission(firmware: str = "ardupilot", n_viewpoints: int = 4) -> Mission:
     for i in range(n_viewpoints):
         items += [
             MissionItem(command=16, frame=3, param1=2.0, param4=math.nan, x_lat_deg=HOME.lat_deg + 1e-5 * i,
-                        y_lon_deg=HOME.lon_deg + 2e-5, z_alt_m=12.5 + 0.1 * i, label=f"viewpoint {i}"),
+                        y_lon_deg=HOME.lon_deg + 2e-5, z_alt_m=12.5 + 0.137 * i, label=f"viewpoint {i}"),
             MissionItem(command=1000, frame=2, param1=-30.0 - i, param2=45.0, x_lat_deg=16.0, label=f"gimbal {i}"),
             MissionItem(command=2000, frame=2, param3=1.0, z_alt_m=math.nan, label=f"photo {i}"),
         ]
@@ -132,6 +132,12 @@ def test_upload_mission__malformed_url_refused_before_connecting() -> None:
     with pytest.raises(UploadError, match="malformed connection URL 'udpin//x:1'") as info:
         upload_mission(_mission(), "udpin//x:1")
     assert info.value.origin == "parse_connect_url()"
+
+
+def test_upload_mission__empty_mission_refused() -> None:
+    with pytest.raises(UploadError, match="the mission has no items: nothing to upload") as info:
+        upload_mission(Mission(home=HOME, firmware="px4"), "udpin://127.0.0.1:14550")
+    assert info.value.result == "EMPTY_MISSION"
 
 
 @pytest.mark.parametrize("timeout_s", [0.0, -1.0, math.nan, math.inf])
@@ -310,6 +316,7 @@ def test_upload_mission__ardupilot_normalisation_accepted() -> None:
     assert report.verified
     stored = vehicle.stored_items()
     assert stored[3].frame == 0 and stored[2].param4 == 0.0 and stored[0].x == round(-35.3632621e7)
+    assert stored[5].z == pytest.approx(12.63, abs=1e-5)  # 12.637 m sent, stored as 1263 cm
     assert compare_missions(to_raw_items(mission), stored, "ardupilot")  # differs strictly ...
     assert not compare_missions(to_raw_items(mission), stored, "ardupilot",
                                 expect_ardupilot_normalisation=True)  # ... but only as ArduPilot does
