@@ -161,6 +161,20 @@ def prepare(site: SiteConfig, progress: Progress | None = None, *, refuse_unreac
     return Prepared(site, structure, load_report, space, vis, problem, takeoff, clock)
 
 
+def _plain(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.floating):
+        return float(x)
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return x
+
+
 def check_report(prep: Prepared) -> dict[str, Any]:
     """The `missionplan check` figures, as plain values (printed as a table and written as JSON)."""
     s, sp, v = prep.structure, prep.space, prep.visibility
@@ -174,7 +188,7 @@ def check_report(prep: Prepared) -> dict[str, Any]:
         "faces": s.n_faces,
         "area_m2": total,
         "obstacle_faces": int(len(s.obstacles.faces)) if s.obstacles is not None else 0,
-        "grid_points": int(sp.stats["n_grid"]),
+        "grid_points": int(sp.stats.n_grid),
         "free_viewpoints": int(sp.points_m.shape[0]),
         "edges": int(sp.indices.shape[0] // 2),
         "visible_pairs": int(v.faces.shape[0]),
@@ -186,8 +200,9 @@ def check_report(prep: Prepared) -> dict[str, Any]:
         "never_visible_area_m2": never,
         "never_visible_faces": int((v.view_count == 0).sum()),
         "unreachable_area_m2_by_reason": by_reason,
-        "grid_stats": {k: (int(x) if isinstance(x, (int, np.integer)) else x) for k, x in sp.stats.items()},
-        "visibility_stats": {k: (float(x) if isinstance(x, (float, np.floating)) else x) for k, x in v.stats.items()},
+        "grid_stats": _plain(sp.stats.to_dict()),
+        "visibility_stats": _plain(dict(v.stats)),
+        "visibility_backend": v.backend,
         "load": dataclasses.asdict(prep.load_report) if dataclasses.is_dataclass(prep.load_report) else dict(prep.load_report),
         "takeoff_m": [float(x) for x in prep.takeoff_m],
         "seconds": dict(prep.clock.seconds),

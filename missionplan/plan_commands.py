@@ -90,8 +90,12 @@ def optimise(prep, quiet: bool = True, should_stop: Callable[[], bool] | None = 
         sys.stderr.write("\n")
     history = {"step": [str(s) for s, _ in res.history], "best_length_m": [float(x) for _, x in res.history]}
     lb = res.lower_bound
-    extras = {"n_viewpoints_chosen": int(res.n_viewpoints), "lower_bound": clean_for_json(lb),
-              "timings_s": clean_for_json(res.timings)}
+    import dataclasses as _dc
+
+    lb_dict = _dc.asdict(lb) if _dc.is_dataclass(lb) else lb
+    extras = {"n_viewpoints_chosen": int(res.n_viewpoints), "lower_bound": clean_for_json(lb_dict),
+              "length_lower_bound_m": float(res.length_lower_bound_m),
+              "deterministic": bool(res.deterministic), "timings_s": clean_for_json(dict(res.timings_s))}
     return OptimiserOutcome("cover_tour", np.asarray(res.path, np.int32), history,
                             bool(getattr(res, "interrupted", False)), extras)
 
@@ -129,7 +133,7 @@ def build_plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, f
     wgs_poses = frame.to_wgs84(np.asarray(poses.position_m, float)) if len(poses.node) else np.zeros((0, 3))
     pose_list = []
     for k in range(len(poses.node)):
-        faces = poses.faces_indices[poses.faces_indptr[k]: poses.faces_indptr[k + 1]]
+        faces = poses.faces_of(k)
         pose_list.append({
             "path_index": int(poses.path_index[k]), "node": int(poses.node[k]),
             "local_m": poses.position_m[k], "wgs84": wgs_poses[k],
@@ -202,16 +206,12 @@ def mission_for_plan(plan: dict[str, Any], site, checker, frame, firmware: str |
     import dataclasses
 
     from exporters.build import build_mission
-    from exporters.errors import ValidationError
-    from exporters.validate import validate_mission
+    from exporters.validate import require_valid, validate_mission
 
     cfg = site.mission if firmware is None else dataclasses.replace(site.mission, firmware=firmware)
     mission = build_mission(plan, frame, cfg, checker=checker)
-    report = validate_mission(mission, frame, checker, cfg, np.asarray(plan["takeoff"]["local_m"], float),
-                              min_z_m=site.model.ground_z_m + site.grid.min_height_m)
-    if not report.ok:
-        lines = "\n".join(f"  item {p.index}: {p.reason}" for p in report.problems[:50])
-        raise ValidationError(f"the mission failed validation, nothing was written:\n{lines}")
+    report = validate_mission(mission, frame, checker, cfg, np.asarray(plan["takeoff"]["local_m"], float))
+    require_valid(report)
     return mission, report, cfg
 
 
@@ -254,8 +254,7 @@ def run_plan(args: argparse.Namespace) -> int:
         from exporters.validate import estimated_flight_time_s, min_rtl_alt_m
 
         plan["summary"]["estimated_flight_time_s"] = float(estimated_flight_time_s(mission, mcfg))
-        plan["summary"]["min_rtl_alt_m"] = float(min_rtl_alt_m(prep.structure.top_z_m - prep.takeoff_m[2],
-                                                              site.grid.safety_distance_m))
+        plan["summary"]["min_rtl_alt_m"] = float(min_rtl_alt_m(prep.structure.top_z_m, prep.takeoff_m))
         plan["summary"]["mission_items"] = len(mission)
     timings["total"] = time.perf_counter() - t_all
     plan["timings_s"] = clean_for_json(timings)
@@ -272,6 +271,11 @@ def run_plan(args: argparse.Namespace) -> int:
         written += _write_report(out_dir)
     _print_plan_summary(plan, written, mcfg)
     return 0
+
+
+def _pitch_range(plan: dict[str, Any]) -> tuple[float | None, float | None]:
+    pitches = [p["pitch_deg"] for p in plan["poses"]]
+    return (max(pitches), min(pitches)) if pitches else (None, None)
 
 
 def _write_mission_files(mission, out_dir: Path, formats, plan) -> list[Path]:  # type: ignore[no-untyped-def]
@@ -316,7 +320,8 @@ def _print_plan_summary(plan: dict[str, Any], written: list[Path], mcfg) -> None
     if mcfg is not None:
         from exporters.validate import summary_notes
 
-        notes = summary_notes(mcfg)
+        hi, lo = _pitch_range(plan)
+        notes = summary_notes(mcfg, max_pitch_deg=hi, min_pitch_deg=lo, rtl_alt_m=plan["summary"].get("min_rtl_alt_m"))
         if notes:
             print("\nThe mission assumes these autopilot settings:")
             for n in notes:
@@ -402,8 +407,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from .pipeline import default_takeoff_m
 
     takeoff = np.asarray(site.takeoff.position_m, float) if site.takeoff.position_m else default_takeoff_m(structure)
-    report = validate_mission(mission, frame, checker, site.mission, takeoff,
-                              min_z_m=site.model.ground_z_m + site.grid.min_height_m)
+    report = validate_mission(mission, frame, checker, site.mission, takeoff)
     if report.ok:
         print(f"{args.mission}: {len(mission)} items, no problem found")
         return 0

@@ -180,6 +180,18 @@ class SiteConfig:
             "visibility": VisibilityConfig, "coverage": CoverageConfig, "camera": CameraConfig,
             "optimizer": OptimizerConfig, "mission": MissionConfig, "output": OutputConfig,
         }
+        vis = data.get("visibility")
+        if isinstance(vis, dict):
+            for k in ("pitch_min_deg", "pitch_max_deg"):
+                if k in vis:
+                    raise ConfigError(f"visibility.{k}: gimbal limits are set once, as camera.{k}; "
+                                      f"the visibility then only counts faces a reachable camera direction sees")
+        mis = data.get("mission")
+        if isinstance(mis, dict):
+            for k, where in (("min_height_m", "grid.min_height_m"), ("pitch_min_deg", "camera.pitch_min_deg"),
+                             ("pitch_max_deg", "camera.pitch_max_deg")):
+                if k in mis:
+                    raise ConfigError(f"mission.{k}: set it once, as {where}; the mission export uses the same value")
         for key, tp in types.items():
             if key in data:
                 kw[key] = from_table(tp, data[key], key)
@@ -194,6 +206,11 @@ class SiteConfig:
             if not isinstance(items, list):
                 raise ConfigError(f"no_fly_zones: expected an array of tables ([[no_fly_zones]]), got {items!r}")
             kw["no_fly_zones"] = tuple(zone_from_dict(t, f"no_fly_zones[{i}]") for i, t in enumerate(items))
+        grid = kw.get("grid", GridConfig())
+        camera = kw.get("camera", CameraConfig())
+        kw["mission"] = dataclasses.replace(
+            kw.get("mission", MissionConfig()), min_height_m=grid.min_height_m,
+            pitch_min_deg=camera.pitch_min_deg, pitch_max_deg=camera.pitch_max_deg)
         return cls(base_dir=base_dir, source_path=source_path, **kw)
 
     def to_dict(self) -> dict[str, Any]:
@@ -201,6 +218,8 @@ class SiteConfig:
         out: dict[str, Any] = {"name": self.name, "seed": self.seed}
         for key in self._TABLES:
             out[key] = to_table(getattr(self, key))
+        for k in ("min_height_m", "pitch_min_deg", "pitch_max_deg"):  # derived from grid / camera
+            out["mission"].pop(k, None)
         out["obstacles"] = [to_table(o) for o in self.obstacles]
         out["focus_zones"] = [to_table(z) for z in self.focus_zones]
         out["no_fly_zones"] = [zone_to_dict(z) for z in self.no_fly_zones]
