@@ -35,6 +35,7 @@ import time
 from dataclasses import dataclass
 from typing import Any, Callable, Literal, TypeVar
 
+from exporters import errors as _errors
 from exporters.mission import Mission
 from exporters.raw import Difference, RawItem, compare_missions, to_raw_items
 
@@ -92,8 +93,11 @@ _PER_ITEM_S = 0.05            # default transfer budget per row on top of timeou
 _ABANDONED: list[object] = []
 
 
-class UploadError(Exception):
+class UploadError(_errors.UploadError):
     """The upload failed or could not be verified.
+
+    A subclass of :class:`exporters.errors.UploadError`, so either name catches it; it
+    adds ``seq`` and ``differences`` and always sets ``result`` to a name (str).
 
     Attributes
     ----------
@@ -112,9 +116,9 @@ class UploadError(Exception):
 
     def __init__(self, message: str, *, result: str, origin: str, seq: int | None = None,
                  differences: tuple[Difference, ...] = ()) -> None:
-        super().__init__(message)
-        self.result = result
-        self.origin = origin
+        super().__init__(message, result=result, origin=origin)
+        self.result: str = result
+        self.origin: str = origin
         self.seq = seq
         self.differences = differences
 

@@ -40,6 +40,7 @@ from typing import Iterable, Literal, Sequence
 
 import numpy as np
 
+from exporters.errors import ExportError
 from exporters.mission import HomePosition, Mission, MissionItem
 
 __all__ = [
@@ -78,8 +79,10 @@ _CMD_DO_MOUNT_CONTROL = 205
 _ALT_CM_TOL_M = 0.01 + 1e-5
 
 
-class RawMissionError(ValueError):
+class RawMissionError(ExportError):
     """A mission cannot be expressed as MISSION_ITEM_INT rows (or rows not as a mission).
+
+    An :class:`exporters.errors.ExportError` (hence a ``ValueError``).
 
     The message names the item (seq, command, label), the field, the value and what to do.
     """

@@ -306,3 +306,9 @@ def test_compare_missions__ardupilot_altitude_centimetres() -> None:
     worse = _with(_with(got, 1, z=12.33), 2, param2=1.23)
     diffs = compare_missions(rows, worse, "ardupilot", expect_ardupilot_normalisation=True)
     assert [(d.seq, d.field) for d in diffs] == [(1, "z"), (2, "param2")]
+
+
+def test_raw_mission_error__is_an_export_error() -> None:
+    from exporters.errors import ExportError
+
+    assert issubclass(RawMissionError, ExportError) and issubclass(RawMissionError, ValueError)

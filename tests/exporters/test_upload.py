@@ -390,3 +390,11 @@ def test_upload_mission__missing_serial_device() -> None:
                                           r"is /dev/ttyNOPE0 present") as info:
         _bounded(lambda: upload_mission(_mission(), "serial:///dev/ttyNOPE0:57600", timeout_s=1.0))
     assert info.value.origin == "add_any_connection()"
+
+
+def test_upload_error__is_the_package_upload_error() -> None:
+    import exporters.errors
+
+    err = UploadError("x", result="TIMEOUT", origin="upload_mission()", seq=3)
+    assert isinstance(err, exporters.errors.UploadError)
+    assert (err.result, err.origin, err.seq, err.differences) == ("TIMEOUT", "upload_mission()", 3, ())
