@@ -43,10 +43,16 @@ def ground_plane(bounds: np.ndarray, z: float, margin: float) -> trimesh.Trimesh
 
 def box_girder_structure() -> Structure:
     mesh = trimesh.load(MODEL, force="mesh")
+    mesh.merge_vertices(merge_tex=True, merge_norm=True)  # the OBJ's per-corner normals split its vertices
     mesh.apply_translation([0.0, 0.0, 8.20])
     parts = [p for p in mesh.split(only_watertight=False, repair=False) if p.volume > 0]
     mesh = trimesh.util.concatenate(parts)
-    v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=0.6, max_iter=20)
+    try:  # longest-edge bisection (the model loader's): subdivide_to_size turns slivers into ~2M faces
+        from missionplan.model import refine_to_edge_length
+
+        v, f = refine_to_edge_length(mesh.vertices, mesh.faces, 0.6)
+    except ImportError:
+        v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=0.6, max_iter=20)
     target = trimesh.Trimesh(vertices=v, faces=f, process=False)
     ground = ground_plane(np.asarray(target.bounds), 0.0, 20.0)
     return Structure(target=target, obstacles=ground, face_weight=np.ones(len(target.faces), np.int32),

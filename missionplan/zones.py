@@ -193,9 +193,6 @@ class PrismZone:
         zmax = _num(self.z_max_m, "z_max_m")
         if not zmin < zmax:
             raise ConfigError(f"z_min_m ({zmin}) must be below z_max_m ({zmax})")
-        area2 = float(np.sum(poly[:, 0] * np.roll(poly[:, 1], -1) - np.roll(poly[:, 0], -1) * poly[:, 1]))
-        if area2 == 0.0:
-            raise ConfigError("polygon_m has zero area")
         k = poly.shape[0]
         a = poly
         b = np.roll(poly, -1, axis=0)
@@ -209,6 +206,9 @@ class PrismZone:
             j = (i + 1) % k
             if _orient(*a[i], *b[i], *b[j]) == 0 and np.dot(b[i] - a[i], b[j] - b[i]) < 0:
                 raise ConfigError(f"polygon_m is self-intersecting (edges {i} and {j} overlap)")
+        area2 = float(np.sum(poly[:, 0] * np.roll(poly[:, 1], -1) - np.roll(poly[:, 0], -1) * poly[:, 1]))
+        if area2 == 0.0:
+            raise ConfigError("polygon_m has zero area")
         object.__setattr__(self, "polygon_m", readonly(poly))
         object.__setattr__(self, "z_min_m", zmin)
         object.__setattr__(self, "z_max_m", zmax)

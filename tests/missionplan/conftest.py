@@ -67,3 +67,12 @@ def _warm_jit() -> None:
     tris = np.array([[[0, 0, 0], [1, 0, 0], [0, 1, 0]]], float)
     p = np.array([[0.2, 0.2, 1.0]])
     geo.point_triangle_distance(p, tris)
+
+
+@pytest.fixture(scope="session")
+def geomtools():
+    """The helpers above, for test modules (tests/ is not a package, so no relative imports)."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(box=box, make_structure=make_structure, ground_plane=ground_plane,
+                           brute_point_distance=brute_point_distance, brute_segment_distance=brute_segment_distance)
