@@ -317,7 +317,17 @@ def _run_bounded(fn: Callable[[], T], wall_s: float, what: str,
 
     worker = threading.Thread(target=work, name=f"mavsdk-{what}", daemon=True)
     worker.start()
-    worker.join(wall_s)
+    try:
+        worker.join(wall_s)
+    except BaseException:  # e.g. KeyboardInterrupt: stop the call, never destroy under it
+        if cancel is not None:
+            try:
+                cancel()
+            except Exception as exc:
+                logger.debug("cancel after interrupt failed: %s", exc)
+        if worker.is_alive():
+            _ABANDONED.append(keepalive)
+        raise
     if worker.is_alive():
         if cancel is not None:
             try:

@@ -398,3 +398,13 @@ def test_upload_error__is_the_package_upload_error() -> None:
     err = UploadError("x", result="TIMEOUT", origin="upload_mission()", seq=3)
     assert isinstance(err, exporters.errors.UploadError)
     assert (err.result, err.origin, err.seq, err.differences) == ("TIMEOUT", "upload_mission()", 3, ())
+
+
+@pytest.mark.network
+def test_upload_mission__udpin_port_in_use() -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        busy.bind(("127.0.0.1", 0))
+        url = f"udpin://127.0.0.1:{busy.getsockname()[1]}"
+        with pytest.raises(UploadError, match=rf"could not open {url}: BIND_ERROR: port \d+ is already in use") as info:
+            _bounded(lambda: upload_mission(_mission(), url, timeout_s=1.0))
+    assert info.value.result == "BIND_ERROR"
