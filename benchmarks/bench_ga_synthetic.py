@@ -18,6 +18,7 @@ time and evaluations per second, and the ratio to the 15 s target.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -196,6 +197,7 @@ def main() -> None:
         last[0] = now
 
     t0 = time.perf_counter()
+    c0 = time.process_time()
     state = planner.setup(problem, np.random.default_rng(args.seed))
     t_init = time.perf_counter() - t0
     evals = 0
@@ -206,12 +208,16 @@ def main() -> None:
         planner.tell(state, off)
         cb(state.generation, state.best_length_m, state.best_coverage)
     total = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     lens = state.lens
     g = np.asarray(gen_times)
     print(f"init: {t_init:.2f} s ({cfg.population} individuals)")
     print(f"generations: {len(g)}, per generation mean {1e3 * g.mean():.1f} ms, median {1e3 * np.median(g):.1f} ms, "
           f"max {1e3 * g.max():.1f} ms")
-    print(f"total: {total:.2f} s  (target 15 s: ratio {total / 15.0:.2f})")
+    import numba
+
+    print(f"total: {total:.2f} s wall, {cpu:.2f} s CPU on {numba.get_num_threads()} numba thread(s)  "
+          f"(target 15 s wall: ratio {total / 15.0:.2f}); load average now {os.getloadavg()[0]:.1f}")
     print(f"evaluations: {evals} ({evals / max(total - t_init, 1e-9):.0f} /s in the loop)")
     print(f"best: length {state.best_length_m:.1f} m, coverage {state.best_coverage:.4f}, "
           f"fitness {state.best_fitness:.1f}; final population length mean {lens.mean():.0f} nodes "

@@ -120,7 +120,7 @@ def _common_ref(a: int, b: int, exclude: int, indptr: np.ndarray, indices: np.nd
 
 def _choose(u: float, count: int) -> int:
     """Index in [0, count) from a uniform ``u`` (same rule as the kernels)."""
-    return min(int(u * count), count - 1)
+    return min(int(float(u) * count), count - 1)
 
 
 # --------------------------------------------------------------------------- fitness
@@ -165,6 +165,7 @@ def evaluate_population(X, lens, points, vis_indptr, vis_faces, face_area, face_
     length = np.empty(m, np.float64)
     fitness = np.empty(m, np.float64)
     for r in prange(m):
+        counts = np.zeros(n_faces, np.int32)
         L = lens[r]
         s = 0.0
         for i in range(1, L):
@@ -176,7 +177,6 @@ def evaluate_population(X, lens, points, vis_indptr, vis_faces, face_area, face_
             s += np.sqrt(dx * dx + dy * dy + dz * dz)
         length[r] = s
         nodes = np.sort(X[r, :L])
-        counts = np.zeros(n_faces, np.int32)
         for i in range(L):
             v = nodes[i]
             if i > 0 and v == nodes[i - 1]:
@@ -360,7 +360,7 @@ def mutate_population(X, lens, u, ger, c_change, c_add, cap, indptr, indices):
     ----------
     X : (m, w) int32
     lens : (m,) int32
-    u : (m, k, 3) float64
+    u : (m, k, 3) float32 or float64
         Uniforms; ``k >= lens.max()``.
     ger : float
         Chance per point to mutate.
@@ -442,16 +442,15 @@ def mutate_population_ref(X, lens, u, ger, c_change, c_add, cap, indptr, indices
 
 
 @njit(cache=True)
-def _pairs(A, LA, B, LB, indptr, indices, count_only):
+def _pairs(A, LA, B, LB, indptr, indices, count_only, head):
     """Neighbouring pairs (i, j): ``A[i]`` and ``B[j]`` equal or neighbours.
 
     Returns ``row_ptr`` (LA + 1,) int64 and ``pj`` (P,) int32: the ``j`` of
     row ``i`` are ``pj[row_ptr[i]:row_ptr[i+1]]``, ascending. The rank of a pair
     is its index in ``pj`` (order by i, then j). With ``count_only`` ``pj`` is empty.
+    ``head`` (n_nodes,) int32 is scratch, all -1 on entry and restored on exit.
     """
-    n_nodes = indptr.shape[0] - 1
     # positions of each node in B as linked lists, ascending j
-    head = np.full(n_nodes, -1, np.int32)
     link = np.empty(LB, np.int32)
     for j in range(LB - 1, -1, -1):
         v = B[j]
@@ -472,6 +471,8 @@ def _pairs(A, LA, B, LB, indptr, indices, count_only):
                 j = link[j]
         row_ptr[i + 1] = row_ptr[i] + c
     if count_only:
+        for j in range(LB):
+            head[B[j]] = -1
         return row_ptr, np.zeros(0, np.int32)
     pj = np.empty(row_ptr[LA], np.int32)
     for i in range(LA):
@@ -498,6 +499,8 @@ def _pairs(A, LA, B, LB, indptr, indices, count_only):
                 pj[y + 1] = pj[y]
                 y -= 1
             pj[y + 1] = val
+    for j in range(LB):
+        head[B[j]] = -1
     return row_ptr, pj
 
 
@@ -512,15 +515,16 @@ def count_pairs(X, lens, ia, ib, indptr, indices):
     m = ia.shape[0]
     counts = np.zeros(m, np.int64)
     for c in prange(m):
+        head = np.full(indptr.shape[0] - 1, -1, np.int32)
         a = ia[c]
         b = ib[c]
-        row_ptr, _ = _pairs(X[a], lens[a], X[b], lens[b], indptr, indices, True)
+        row_ptr, _ = _pairs(X[a], lens[a], X[b], lens[b], indptr, indices, True, head)
         counts[c] = row_ptr[lens[a]]
     return counts
 
 
 @njit(cache=True)
-def _cross_one(A, LA, B, LB, u, ger, cap, indptr, indices, out):
+def _cross_one(A, LA, B, LB, u, ger, cap, indptr, indices, out, head):
     """Build one child into ``out``; returns its length.
 
     The child walks parent A from its start; at each point it may switch to
@@ -529,7 +533,7 @@ def _cross_one(A, LA, B, LB, u, ger, cap, indptr, indices, out):
     child continues along the other parent; a junction node equal to the last
     emitted one is not repeated. The child ends with the parent it is on.
     """
-    row_ptr, pj = _pairs(A, LA, B, LB, indptr, indices, False)
+    row_ptr, pj = _pairs(A, LA, B, LB, indptr, indices, False, head)
     P = pj.shape[0]
     # reverse rows: for each j, the (i, rank) sorted by i
     rowb = np.zeros(LB + 1, np.int64)
@@ -595,7 +599,7 @@ def crossover_population(X, lens, ia, ib, u, u_ptr, ger, cap, indptr, indices):
 
     Parameters
     ----------
-    u : (sum(counts),) float64
+    u : (sum(counts),) float32 or float64
         Uniforms, one per neighbouring pair, child ``c`` owns ``u[u_ptr[c]:u_ptr[c+1]]``.
     u_ptr : (m + 1,) int64
         Offsets from :func:`count_pairs`.
@@ -611,10 +615,11 @@ def crossover_population(X, lens, ia, ib, u, u_ptr, ger, cap, indptr, indices):
     Y = np.full((m, cap), -1, np.int32)
     lens_out = np.zeros(m, np.int32)
     for c in prange(m):
+        head = np.full(indptr.shape[0] - 1, -1, np.int32)
         a = ia[c]
         b = ib[c]
         lens_out[c] = _cross_one(X[a], lens[a], X[b], lens[b], u[u_ptr[c] : u_ptr[c + 1]],
-                                 ger, cap, indptr, indices, Y[c])
+                                 ger, cap, indptr, indices, Y[c], head)
     return Y, lens_out
 
 

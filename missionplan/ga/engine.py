@@ -203,15 +203,15 @@ class GeneticPlanner:
         Yc, lc = self.crossover(problem, state.X, state.lens, pa[ie], pb[ie], rng)
         Ym, lm = self.mutation(problem, Yc, lc, rng)
         src = np.concatenate([elites, pa])  # row sources for known rows
-        X = state.X[src].copy()
-        lens = state.lens[src].copy()
+        X = state.X[src]
+        lens = state.lens[src]
         rows = elites.size + ie
         X[rows] = Ym
         lens[rows] = lm
         known = np.ones(pop, bool)
         known[rows] = False
-        return Offspring(X=X, lens=lens, known=known, coverage=state.coverage[src].copy(),
-                         length_m=state.length_m[src].copy(), fitness=state.fitness[src].copy())
+        return Offspring(X=X, lens=lens, known=known, coverage=state.coverage[src],
+                         length_m=state.length_m[src], fitness=state.fitness[src])
 
     def tell(self, state: GAState, off: Offspring) -> None:
         """Evaluate the new rows of ``off`` and make it the population."""

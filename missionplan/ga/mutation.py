@@ -116,7 +116,7 @@ class ChangeAddDeleteMutation(Mutation):
 
     def _do(self, problem, X, lens, rng):
         k = int(lens.max(initial=1))
-        u = rng.random((X.shape[0], k, 3))
+        u = rng.random((X.shape[0], k, 3), dtype=np.float32)
         fn = _k.mutate_population if self.backend == "numba" else _k.mutate_population_ref
         return fn(X, lens, u, self.ger, self.c_change, self.c_add, X.shape[1],
                   problem.nbr_indptr, problem.nbr_indices)

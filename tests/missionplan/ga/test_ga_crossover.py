@@ -101,7 +101,7 @@ def test_crossover__kernel_matches_reference(small_problem, seed):
     ca = K.count_pairs(X, lens, ia, ib, ip, ix)
     np.testing.assert_array_equal(ca, K.count_pairs_ref(X, lens, ia, ib, ip, ix))
     u_ptr = np.concatenate([[0], np.cumsum(ca)])
-    u = rng.random(u_ptr[-1])
+    u = rng.random(u_ptr[-1], dtype=np.float32 if seed % 2 else np.float64)
     cap = int(rng.choice([15, 40]))
     Ya, la = K.crossover_population(X, lens, ia, ib, u, u_ptr, 0.3, cap, ip, ix)
     Yb, lb = K.crossover_population_ref(X, lens, ia, ib, u, u_ptr, 0.3, cap, ip, ix)

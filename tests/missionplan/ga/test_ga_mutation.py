@@ -70,7 +70,7 @@ def test_mutation__kernel_matches_reference_and_keeps_continuity(small_problem, 
     rng = np.random.default_rng(seed)
     paths = random_continuous_paths(small_problem, rng, 40, 30)
     X, lens = pack_paths(paths, width=45)
-    u = rng.random((len(paths), 30, 3))
+    u = rng.random((len(paths), 30, 3), dtype=np.float32 if seed % 2 else np.float64)
     ger = float(rng.choice([0.1, 0.5, 1.0]))
     Ya, la = K.mutate_population(X, lens, u, ger, C1, C2, 45, small_problem.nbr_indptr, small_problem.nbr_indices)
     Yb, lb = K.mutate_population_ref(X, lens, u, ger, C1, C2, 45, small_problem.nbr_indptr, small_problem.nbr_indices)
