@@ -142,9 +142,12 @@ class MissionConfig:
         Returns
         -------
         float
-            Hold in seconds, rounded up to 0.1 s.
+            Hold in WHOLE seconds, rounded up: ArduPilot Copter stores the
+            NAV_WAYPOINT hold (param1) as an integer number of seconds, so a
+            fractional hold would be shortened on the vehicle and fail the
+            upload read-back comparison.
         """
         if self.hold_s is not None:
-            return float(self.hold_s)
+            return float(math.ceil(self.hold_s - 1e-9))
         turn = abs((heading_change_deg + 180.0) % 360.0 - 180.0)
-        return math.ceil((0.5 + turn / self.yaw_rate_deg_s + self.settle_s + 1.0) * 10.0 - 1e-9) / 10.0
+        return float(math.ceil(0.5 + turn / self.yaw_rate_deg_s + self.settle_s + 1.0 - 1e-9))

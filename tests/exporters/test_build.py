@@ -198,8 +198,11 @@ def test_build__merge_refused_when_checker_rejects_the_merged_leg():
 
 def test_build__hold_sized_from_heading_change():
     cfg = MissionConfig()
-    assert cfg.hold_for_turn_s(90.0) == pytest.approx(0.5 + 1.5 + 1.5 + 1.0)
-    assert cfg.hold_for_turn_s(-270.0) == pytest.approx(4.5)      # shortest turn is 90 deg
+    # 0.5 + 90/60 + 1.5 + 1 = 4.5 s, rounded UP to whole seconds (Copter stores the hold as integer seconds)
+    assert cfg.hold_for_turn_s(90.0) == 5.0
+    assert cfg.hold_for_turn_s(-270.0) == 5.0      # shortest turn is 90 deg
+    assert cfg.hold_for_turn_s(0.0) == 3.0
+    assert MissionConfig(hold_s=2.2).hold_for_turn_s(0.0) == 3.0
     assert MissionConfig(hold_s=6.0).hold_for_turn_s(10.0) == 6.0
     m = build_mission(tiny_plan(), tiny_frame(), cfg)
     holds = [it.param1 for it in m if it.command == 16 and it.param1 > 0]
