@@ -442,21 +442,30 @@ def mutate_population_ref(X, lens, u, ger, c_change, c_add, cap, indptr, indices
 
 
 @njit(cache=True)
-def _pairs(A, LA, B, LB, indptr, indices, count_only, head):
-    """Neighbouring pairs (i, j): ``A[i]`` and ``B[j]`` equal or neighbours.
-
-    Returns ``row_ptr`` (LA + 1,) int64 and ``pj`` (P,) int32: the ``j`` of
-    row ``i`` are ``pj[row_ptr[i]:row_ptr[i+1]]``, ascending. The rank of a pair
-    is its index in ``pj`` (order by i, then j). With ``count_only`` ``pj`` is empty.
-    ``head`` (n_nodes,) int32 is scratch, all -1 on entry and restored on exit.
-    """
-    # positions of each node in B as linked lists, ascending j
-    link = np.empty(LB, np.int32)
+def _link(B, LB, head, link):
+    """Positions of each node in ``B`` as linked lists, ascending: ``head[v]`` first, ``link[j]`` next."""
     for j in range(LB - 1, -1, -1):
         v = B[j]
         link[j] = head[v]
         head[v] = j
-    row_ptr = np.zeros(LA + 1, np.int64)
+
+
+@njit(cache=True)
+def _unlink(B, LB, head):
+    """Restore ``head`` to all -1 after :func:`_link`."""
+    for j in range(LB):
+        head[B[j]] = -1
+
+
+@njit(cache=True)
+def _row_counts(A, LA, head, link, indptr, indices, row_ptr):
+    """Row pointers of the neighbouring pairs (i, j): ``A[i]``, ``B[j]`` equal or neighbours.
+
+    ``row_ptr`` (>= LA + 1,) int64 is filled: row ``i`` has
+    ``row_ptr[i + 1] - row_ptr[i]`` pairs. The rank of a pair is its index in
+    the order (i, then j).
+    """
+    row_ptr[0] = 0
     for i in range(LA):
         v0 = A[i]
         c = 0
@@ -470,10 +479,11 @@ def _pairs(A, LA, B, LB, indptr, indices, count_only, head):
                 c += 1
                 j = link[j]
         row_ptr[i + 1] = row_ptr[i] + c
-    if count_only:
-        for j in range(LB):
-            head[B[j]] = -1
-        return row_ptr, np.zeros(0, np.int32)
+
+
+@njit(cache=True)
+def _row_fill(A, LA, head, link, indptr, indices, row_ptr):
+    """The ``j`` of every pair, (P,) int32, row ``i`` in ``pj[row_ptr[i]:row_ptr[i+1]]`` ascending."""
     pj = np.empty(row_ptr[LA], np.int32)
     for i in range(LA):
         v0 = A[i]
@@ -499,32 +509,41 @@ def _pairs(A, LA, B, LB, indptr, indices, count_only, head):
                 pj[y + 1] = pj[y]
                 y -= 1
             pj[y + 1] = val
-    for j in range(LB):
-        head[B[j]] = -1
-    return row_ptr, pj
+    return pj
 
 
 @njit(cache=True, parallel=True)
 def count_pairs(X, lens, ia, ib, indptr, indices):
-    """Number of neighbouring pairs between parents ``X[ia[c]]`` and ``X[ib[c]]``.
+    """Neighbouring pairs between parents ``X[ia[c]]`` and ``X[ib[c]]``.
 
     Returns
     -------
     counts : (m,) int64
+        Pairs per parent couple.
+    rows : (m, k + 1) int64
+        Row pointers per couple (``k = max lens[ia]``): pairs with ``i`` in A
+        have ranks ``rows[c, i]`` to ``rows[c, i + 1] - 1``. Passed on to
+        :func:`crossover_population`.
     """
     m = ia.shape[0]
+    k = 0
+    for c in range(m):
+        k = max(k, lens[ia[c]])
     counts = np.zeros(m, np.int64)
+    rows = np.zeros((m, k + 1), np.int64)
     for c in prange(m):
         head = np.full(indptr.shape[0] - 1, -1, np.int32)
         a = ia[c]
         b = ib[c]
-        row_ptr, _ = _pairs(X[a], lens[a], X[b], lens[b], indptr, indices, True, head)
-        counts[c] = row_ptr[lens[a]]
-    return counts
+        link = np.empty(lens[b], np.int32)
+        _link(X[b], lens[b], head, link)
+        _row_counts(X[a], lens[a], head, link, indptr, indices, rows[c])
+        counts[c] = rows[c, lens[a]]
+    return counts, rows
 
 
 @njit(cache=True)
-def _cross_one(A, LA, B, LB, u, ger, cap, indptr, indices, out, head):
+def _cross_one(A, LA, B, LB, row_ptr, u, ger, cap, indptr, indices, out, head):
     """Build one child into ``out``; returns its length.
 
     The child walks parent A from its start; at each point it may switch to
@@ -533,7 +552,10 @@ def _cross_one(A, LA, B, LB, u, ger, cap, indptr, indices, out, head):
     child continues along the other parent; a junction node equal to the last
     emitted one is not repeated. The child ends with the parent it is on.
     """
-    row_ptr, pj = _pairs(A, LA, B, LB, indptr, indices, False, head)
+    link = np.empty(LB, np.int32)
+    _link(B, LB, head, link)
+    pj = _row_fill(A, LA, head, link, indptr, indices, row_ptr)
+    _unlink(B, LB, head)
     P = pj.shape[0]
     # reverse rows: for each j, the (i, rank) sorted by i
     rowb = np.zeros(LB + 1, np.int64)
@@ -594,11 +616,13 @@ def _cross_one(A, LA, B, LB, u, ger, cap, indptr, indices, out, head):
 
 
 @njit(cache=True, parallel=True)
-def crossover_population(X, lens, ia, ib, u, u_ptr, ger, cap, indptr, indices):
+def crossover_population(X, lens, ia, ib, rows, u, u_ptr, ger, cap, indptr, indices):
     """One child per parent pair ``(X[ia[c]], X[ib[c]])`` (see :func:`_cross_one`).
 
     Parameters
     ----------
+    rows : (m, k + 1) int64
+        Row pointers from :func:`count_pairs`.
     u : (sum(counts),) float32 or float64
         Uniforms, one per neighbouring pair, child ``c`` owns ``u[u_ptr[c]:u_ptr[c+1]]``.
     u_ptr : (m + 1,) int64
@@ -618,7 +642,7 @@ def crossover_population(X, lens, ia, ib, u, u_ptr, ger, cap, indptr, indices):
         head = np.full(indptr.shape[0] - 1, -1, np.int32)
         a = ia[c]
         b = ib[c]
-        lens_out[c] = _cross_one(X[a], lens[a], X[b], lens[b], u[u_ptr[c] : u_ptr[c + 1]],
+        lens_out[c] = _cross_one(X[a], lens[a], X[b], lens[b], rows[c], u[u_ptr[c] : u_ptr[c + 1]],
                                  ger, cap, indptr, indices, Y[c], head)
     return Y, lens_out
 
@@ -631,8 +655,16 @@ def _pairs_ref(A, B, indptr, indices) -> list[tuple[int, int]]:
 
 def count_pairs_ref(X, lens, ia, ib, indptr, indices):
     """NumPy twin of :func:`count_pairs`."""
-    return np.array([len(_pairs_ref(X[a, : lens[a]], X[b, : lens[b]], indptr, indices))
-                     for a, b in zip(ia, ib)], np.int64)
+    m = len(ia)
+    k = int(max((lens[a] for a in ia), default=0))
+    counts = np.zeros(m, np.int64)
+    rows = np.zeros((m, k + 1), np.int64)
+    for c, (a, b) in enumerate(zip(ia, ib)):
+        pairs = _pairs_ref(X[a, : lens[a]], X[b, : lens[b]], indptr, indices)
+        per_row = np.bincount([p[0] for p in pairs], minlength=int(lens[a])) if pairs else np.zeros(int(lens[a]), np.int64)
+        rows[c, 1 : lens[a] + 1] = np.cumsum(per_row)
+        counts[c] = len(pairs)
+    return counts, rows
 
 
 def crossover_one_ref(A, B, u, ger, cap, indptr, indices):
@@ -675,8 +707,8 @@ def crossover_one_ref(A, B, u, ger, cap, indptr, indices):
     return np.asarray(out, np.int32), [tuple(s) for s in segments]
 
 
-def crossover_population_ref(X, lens, ia, ib, u, u_ptr, ger, cap, indptr, indices):
-    """NumPy twin of :func:`crossover_population`."""
+def crossover_population_ref(X, lens, ia, ib, rows, u, u_ptr, ger, cap, indptr, indices):
+    """NumPy twin of :func:`crossover_population` (``rows`` is recomputed, not read)."""
     m = len(ia)
     Y = np.full((m, cap), -1, np.int32)
     lens_out = np.zeros(m, np.int32)

@@ -115,11 +115,11 @@ class NeighbourPairCrossover(Crossover):
     def _do(self, problem, X, lens, ia, ib, rng):
         ip, ix = problem.nbr_indptr, problem.nbr_indices
         if self.backend == "numba":
-            counts = _k.count_pairs(X, lens, ia, ib, ip, ix)
+            counts, rows = _k.count_pairs(X, lens, ia, ib, ip, ix)
         else:
-            counts = _k.count_pairs_ref(X, lens, ia, ib, ip, ix)
+            counts, rows = _k.count_pairs_ref(X, lens, ia, ib, ip, ix)
         u_ptr = np.zeros(ia.size + 1, np.int64)
         np.cumsum(counts, out=u_ptr[1:])
         u = rng.random(int(u_ptr[-1]), dtype=np.float32)
         fn = _k.crossover_population if self.backend == "numba" else _k.crossover_population_ref
-        return fn(X, lens, ia, ib, u, u_ptr, self.ger, X.shape[1], ip, ix)
+        return fn(X, lens, ia, ib, rows, u, u_ptr, self.ger, X.shape[1], ip, ix)

@@ -29,7 +29,7 @@ def _fire(n, ranks):
 def test_crossover__hand_example_one_switch(plane):
     # A = x=0 column, B = x=1 column: pairs (0,0) (0,1) (1,0) (1,1) (1,2) (2,1) (2,2), ranks 0..6
     a, b = np.array([0, 1, 2]), np.array([3, 4, 5])
-    assert K.count_pairs(*pack_paths([a, b]), np.array([0]), np.array([1]), plane.nbr_indptr, plane.nbr_indices)[0] == 7
+    assert K.count_pairs(*pack_paths([a, b]), np.array([0]), np.array([1]), plane.nbr_indptr, plane.nbr_indices)[0][0] == 7
     child, seg = crossover_pair(plane, a, b, _fire(7, []), 0.5)
     assert child.tolist() == [0, 1, 2] and seg == [(0, 0, 3)]
     child, seg = crossover_pair(plane, a, b, _fire(7, [1]), 0.5)
@@ -83,7 +83,7 @@ def test_crossover__junctions_are_neighbouring_pairs(small_problem, seed):
     for _ in range(15):
         a, b = random_continuous_paths(small_problem, rng, 2, 25)
         n_pairs = K.count_pairs(*pack_paths([a, b]), np.array([0]), np.array([1]),
-                                small_problem.nbr_indptr, small_problem.nbr_indices)[0]
+                                small_problem.nbr_indptr, small_problem.nbr_indices)[0][0]
         u = rng.random(n_pairs)
         child, seg = crossover_pair(small_problem, a, b, u, float(rng.choice([0.1, 0.5, 1.0])))
         assert is_continuous(small_problem, child)
@@ -98,13 +98,15 @@ def test_crossover__kernel_matches_reference(small_problem, seed):
     ia = rng.integers(0, 20, 25)
     ib = rng.integers(0, 20, 25)
     ip, ix = small_problem.nbr_indptr, small_problem.nbr_indices
-    ca = K.count_pairs(X, lens, ia, ib, ip, ix)
-    np.testing.assert_array_equal(ca, K.count_pairs_ref(X, lens, ia, ib, ip, ix))
+    ca, rows = K.count_pairs(X, lens, ia, ib, ip, ix)
+    cb, rows_b = K.count_pairs_ref(X, lens, ia, ib, ip, ix)
+    np.testing.assert_array_equal(ca, cb)
+    np.testing.assert_array_equal(rows, rows_b)
     u_ptr = np.concatenate([[0], np.cumsum(ca)])
     u = rng.random(u_ptr[-1], dtype=np.float32 if seed % 2 else np.float64)
     cap = int(rng.choice([15, 40]))
-    Ya, la = K.crossover_population(X, lens, ia, ib, u, u_ptr, 0.3, cap, ip, ix)
-    Yb, lb = K.crossover_population_ref(X, lens, ia, ib, u, u_ptr, 0.3, cap, ip, ix)
+    Ya, la = K.crossover_population(X, lens, ia, ib, rows, u, u_ptr, 0.3, cap, ip, ix)
+    Yb, lb = K.crossover_population_ref(X, lens, ia, ib, rows, u, u_ptr, 0.3, cap, ip, ix)
     np.testing.assert_array_equal(Ya, Yb)
     np.testing.assert_array_equal(la, lb)
     assert la.max() <= cap and la.min() >= 1
