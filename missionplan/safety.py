@@ -125,7 +125,7 @@ class SafetyChecker:
         pa = a[seg] + t0 * d[seg]
         pb = np.where(((k + 1) == m[seg])[:, None], b[seg], a[seg] + t1 * d[seg])
         dist = _geo.segments_mesh_distance(np.ascontiguousarray(pa), np.ascontiguousarray(pb), self._tris,
-                                           *self._hash.kernel_args(), self._hash.radius_m, float(cap_m))
+                                           self._spheres, *self._hash.kernel_args(), self._hash.radius_m, float(cap_m))
         return np.minimum.reduceat(dist, first)
 
     def points_in_zones(self, points_m: NDArray[np.float64]) -> NDArray[np.bool_]:

@@ -32,6 +32,7 @@ logger = logging.getLogger(__name__)
 
 #: Upper bound on the number of cells of one hash; coarser cells are used beyond it.
 MAX_CELLS = 30_000_000
+_CHUNK_ENTRIES = 4_000_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,22 +95,43 @@ def _hash_boxes(lo: NDArray[np.float64], hi: NDArray[np.float64], cell_m: float,
     c1 = np.clip(np.floor((hi + radius_m - origin) / cell_m), 0, dims - 1).astype(np.int64)
     span = c1 - c0 + 1
     count = span[:, 0] * span[:, 1] * span[:, 2]
-    total = int(count.sum())
-    item = np.repeat(np.arange(n, dtype=np.int32), count)
-    first = np.repeat(np.cumsum(count) - count, count)
-    local = np.arange(total, dtype=np.int64) - first
-    syz = np.repeat(span[:, 1] * span[:, 2], count)
-    sz = np.repeat(span[:, 2], count)
-    ii = np.repeat(c0[:, 0], count) + local // syz
-    jj = np.repeat(c0[:, 1], count) + (local // sz) % np.repeat(span[:, 1], count)
-    kk = np.repeat(c0[:, 2], count) + local % sz
-    del local, first, syz, sz
-    cell = (ii * dims[1] + jj) * dims[2] + kk
-    del ii, jj, kk
-    order = np.argsort(cell, kind="stable")  # stable: ids stay ascending within a cell
-    items = item[order]
+    # two passes over chunks of items (counting sort), so that the temporaries
+    # stay small even when the hash holds ~10^8 entries
+    csum = np.cumsum(count)
+    chunks = [0]
+    while chunks[-1] < n:
+        nxt = int(np.searchsorted(csum, (csum[chunks[-1] - 1] if chunks[-1] else 0) + _CHUNK_ENTRIES, side="right"))
+        chunks.append(min(max(nxt, chunks[-1] + 1), n))
+
+    def cells_of(s: int, e: int) -> tuple[NDArray[np.int64], NDArray[np.int32]]:
+        cnt = count[s:e]
+        total = int(cnt.sum())
+        item = np.repeat(np.arange(s, e, dtype=np.int32), cnt)
+        local = np.arange(total, dtype=np.int64) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        sp = span[s:e]
+        syz = np.repeat(sp[:, 1] * sp[:, 2], cnt)
+        sz = np.repeat(sp[:, 2], cnt)
+        ii = np.repeat(c0[s:e, 0], cnt) + local // syz
+        jj = np.repeat(c0[s:e, 1], cnt) + (local // sz) % np.repeat(sp[:, 1], cnt)
+        kk = np.repeat(c0[s:e, 2], cnt) + local % sz
+        return (ii * dims[1] + jj) * dims[2] + kk, item
+
+    per_cell = np.zeros(ncell, np.int64)
+    for s, e in zip(chunks[:-1], chunks[1:]):
+        cell, _item = cells_of(s, e)
+        per_cell += np.bincount(cell, minlength=ncell)
     start = np.zeros(ncell + 1, np.int64)
-    start[1:] = np.cumsum(np.bincount(cell, minlength=ncell))
+    np.cumsum(per_cell, out=start[1:])
+    items = np.empty(int(start[-1]), np.int32)
+    fill = start[:-1].copy()
+    for s, e in zip(chunks[:-1], chunks[1:]):
+        cell, item = cells_of(s, e)
+        order = np.argsort(cell, kind="stable")  # stable: item ids stay ascending within a cell
+        cell, item = cell[order], item[order]
+        first = np.flatnonzero(np.r_[True, cell[1:] != cell[:-1]])
+        rank = np.arange(cell.size) - np.repeat(first, np.diff(np.r_[first, cell.size]))
+        items[fill[cell] + rank] = item
+        fill += np.bincount(cell, minlength=ncell)
     return SpatialHash(readonly(origin), float(cell_m), readonly(dims), readonly(start), readonly(items),
                        float(radius_m), n)
 
