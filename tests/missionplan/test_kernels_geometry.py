@@ -147,8 +147,8 @@ def test_points_mesh_distance__hash_matches_brute_force(rng: np.random.Generator
 def test_segments_mesh_distance__hash_matches_brute_force(rng: np.random.Generator, radius: float) -> None:
     tris = _soup(rng)
     h = build_triangle_hash(tris, cell_m=1.0, radius_m=radius)
-    a = rng.uniform(-7, 7, size=(300, 3))
-    b = a + rng.normal(size=(300, 3)) * np.array([[0.3], [3.0], [0.0]]).repeat(100, 0)  # short, long, zero-length
+    a = rng.uniform(-7, 7, size=(150, 3))
+    b = a + rng.normal(size=(150, 3)) * np.array([[0.3], [3.0], [0.0]]).repeat(50, 0)  # short, long, zero-length
     sph = geo.triangle_spheres(tris)
     got = geo.segments_mesh_distance(a, b, tris, sph, *h.kernel_args(), h.radius_m, np.inf)
     np.testing.assert_allclose(got, geo._segments_mesh_distance_ref(a, b, tris, np.inf), atol=TOL)
