@@ -112,7 +112,8 @@ class NeighbourPairCrossover(Crossover):
         self.ger = float(ger)
         self.backend = backend
 
-    def _do(self, problem, X, lens, ia, ib, rng):
+    def _do(self, problem: CoverageProblem, X: NDArray[np.int32], lens: NDArray[np.int32],
+            ia: NDArray[np.int64], ib: NDArray[np.int64], rng: np.random.Generator) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
         ip, ix = problem.nbr_indptr, problem.nbr_indices
         if self.backend == "numba":
             counts, rows = _k.count_pairs(X, lens, ia, ib, ip, ix)

@@ -114,7 +114,8 @@ class ChangeAddDeleteMutation(Mutation):
         self.c_add = float((w[0] + w[1]) / w.sum())
         self.backend = backend
 
-    def _do(self, problem, X, lens, rng):
+    def _do(self, problem: CoverageProblem, X: NDArray[np.int32], lens: NDArray[np.int32],
+            rng: np.random.Generator) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
         k = int(lens.max(initial=1))
         u = rng.random((X.shape[0], k, 3), dtype=np.float32)
         fn = _k.mutate_population if self.backend == "numba" else _k.mutate_population_ref

@@ -33,6 +33,8 @@ def test_shortest_path__hand_example_straight_and_diagonal():
     assert path.tolist() == [at[(0, 0, 0)], at[(1, 1, 0)], at[(2, 2, 0)], at[(3, 3, 0)]]
     assert path_length_m(p, path) == pytest.approx(3 * np.sqrt(2))
     assert shortest_path_nodes(p, 5, 5).tolist() == [5]
+    assert shortest_path_nodes_astar(p, 5, 5).tolist() == [5]
+    assert K.astar_path_ref(5, 5, p.points_m, p.nbr_indptr, p.nbr_indices).tolist() == [5]
 
 
 def test_shortest_path__around_a_wall():
@@ -45,7 +47,8 @@ def test_shortest_path__around_a_wall():
 
 def test_shortest_path__unreachable_gives_empty():
     p, at = _grid((3, 1, 1), removed=[(1, 0, 0)])
-    for fn in (shortest_path_nodes, shortest_path_nodes_astar):
+    ref = lambda q, a, b: K.astar_path_ref(a, b, q.points_m, q.nbr_indptr, q.nbr_indices)  # noqa: E731
+    for fn in (shortest_path_nodes, shortest_path_nodes_astar, ref):
         out = fn(p, at[(0, 0, 0)], at[(2, 0, 0)])
         assert out.dtype == np.int32 and out.size == 0
     paths, dist = shortest_paths_from(p, at[(0, 0, 0)], np.array([at[(2, 0, 0)], at[(0, 0, 0)]]))
