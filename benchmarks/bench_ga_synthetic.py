@@ -12,7 +12,11 @@ Usage::
     /work/venv/bin/python benchmarks/bench_ga_synthetic.py [--population 250] [--generations 500]
 
 Prints the problem size, the JIT warm-up time, time per generation, total
-time and evaluations per second, and the ratio to the 15 s target.
+time (wall and CPU) and evaluations per second, and the ratio to the 15 s target.
+
+On a busy machine numba's default OpenMP layer spin-waits and loses badly to
+other processes; ``NUMBA_THREADING_LAYER=workqueue`` (or
+``OMP_WAIT_POLICY=passive``) keeps the 2-thread run near half the CPU time.
 """
 
 from __future__ import annotations
@@ -216,7 +220,8 @@ def main() -> None:
           f"max {1e3 * g.max():.1f} ms")
     import numba
 
-    print(f"total: {total:.2f} s wall, {cpu:.2f} s CPU on {numba.get_num_threads()} numba thread(s)  "
+    print(f"total: {total:.2f} s wall, {cpu:.2f} s CPU on {numba.get_num_threads()} numba thread(s), "
+          f"threading layer {numba.threading_layer()}  "
           f"(target 15 s wall: ratio {total / 15.0:.2f}); load average now {os.getloadavg()[0]:.1f}")
     print(f"evaluations: {evals} ({evals / max(total - t_init, 1e-9):.0f} /s in the loop)")
     print(f"best: length {state.best_length_m:.1f} m, coverage {state.best_coverage:.4f}, "
