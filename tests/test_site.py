@@ -7,6 +7,7 @@ checks the settings.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import sys
 from pathlib import Path
@@ -164,8 +165,9 @@ def test_load_site__out_of_range_value_named(key: str, value: Any, pattern: str)
 
 
 def test_load_site__every_table_sampled() -> None:
-    tables = {k.split(".")[0] for k, _, _ in BAD_VALUES} | {"obstacles", "focus_zones", "no_fly_zones"}
-    assert tables >= set(SiteConfig._TABLES) | set(SiteConfig._ARRAYS) | {"name", "seed"}
+    sampled = {k.split(".")[0] for k, _, _ in BAD_VALUES} | {"obstacles", "focus_zones", "no_fly_zones"}
+    keys = {f.name for f in dataclasses.fields(SiteConfig) if f.init} - {"base_dir", "source_path"}
+    assert sampled >= keys, f"no out-of-range sample for: {sorted(keys - sampled)}"
 
 
 @pytest.mark.parametrize(
