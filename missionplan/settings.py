@@ -146,6 +146,11 @@ def from_table(cls: type[T], table: dict[str, Any], prefix: str) -> T:
                 f"unknown key '{full}'{hint}; valid keys of [{prefix or 'top level'}]: {', '.join(sorted(fields))}"
             )
         kwargs[key] = _convert(value, hints[key], full)
+    missing = [name for name, f in fields.items()
+               if name not in kwargs and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    if missing:
+        where = f"{prefix}." if prefix else ""
+        raise ConfigError(f"{', '.join(where + m for m in missing)}: required but missing in [{prefix or 'top level'}]")
     try:
         return cls(**kwargs)
     except ConfigError:

@@ -220,6 +220,8 @@ class SiteConfig:
             out[key] = to_table(getattr(self, key))
         for k in ("min_height_m", "pitch_min_deg", "pitch_max_deg"):  # derived from grid / camera
             out["mission"].pop(k, None)
+        for k in ("pitch_min_deg", "pitch_max_deg"):  # derived from camera
+            out["visibility"].pop(k, None)
         out["obstacles"] = [to_table(o) for o in self.obstacles]
         out["focus_zones"] = [to_table(z) for z in self.focus_zones]
         out["no_fly_zones"] = [zone_to_dict(z) for z in self.no_fly_zones]

@@ -175,8 +175,8 @@ def test_load_site__every_table_sampled() -> None:
     [
         ("[[obstacles]]\nsource = 'a.obj'\nscale = 0.0\n", r"obstacles.scale = 0.0 is out of range"),
         ("[[obstacles]]\nsource = 'builtin'\n", r"obstacles.source = 'builtin' is not allowed"),
-        ("[[obstacles]]\nunits = 'm'\n", r"obstacles\[0\].*missing .*'source'"),
-        ("[[focus_zones]]\nweight = 2\n", r"focus_zones\[0\].*missing .*'min_m' and 'max_m'"),
+        ("[[obstacles]]\nunits = 'm'\n", r"obstacles\[0\].source: required but missing"),
+        ("[[focus_zones]]\nweight = 2\n", r"focus_zones\[0\].min_m, focus_zones\[0\].max_m: required but missing"),
         ("[[focus_zones]]\nmin_m = [0, 0, 0]\nmax_m = [1, 1, 1]\nweight = 0\n",
          r"focus_zones.weight = 0 is out of range; allowed an integer in \[1, 100\]"),
         ("[[focus_zones]]\nmin_m = [0, 0, 2]\nmax_m = [1, 1, 1]\n", r"focus_zones.min_m = .* must be below focus_zones.max_m"),
@@ -358,10 +358,7 @@ def test_load_site__empty_file_is_the_default(tmp_path: Path) -> None:
 def test_site_config__to_dict_round_trips() -> None:
     site = load_site(EXAMPLES / "beamslab.toml", {"grid.margin_m": 2.0, "mission.hold_s": 3.0})
     data = site.to_dict()
-    # KNOWN GAP: to_dict() keeps visibility.pitch_min_deg / pitch_max_deg, which from_dict refuses
-    # (they are derived from [camera]); drop them until site.py pops them as it does for [mission].
-    for k in ("pitch_min_deg", "pitch_max_deg"):
-        data["visibility"].pop(k, None)
+    assert "pitch_min_deg" not in data["visibility"] and "min_height_m" not in data["mission"]
     again = SiteConfig.from_dict(data, base_dir=site.base_dir, source_path=site.source_path)
     assert again.to_dict() == site.to_dict()
     assert again == site
