@@ -59,34 +59,12 @@ def _adj_or_eq(a, b, indptr, indices):
 
 
 @njit(cache=True)
-def _common_count(a, b, exclude, indptr, indices):
-    """Number of common neighbours of ``a`` and ``b`` other than ``exclude``.
+def _common(a, b, exclude, k, indptr, indices):
+    """Common neighbours of ``a`` and ``b`` other than ``exclude`` (sorted-row merge).
 
-    With ``a == b`` this is the number of neighbours of ``a`` other than ``exclude``.
+    With ``k < 0`` returns their number; otherwise the ``k``-th of them in
+    ascending order (-1 if there are fewer). With ``a == b`` the neighbours of ``a``.
     """
-    i = indptr[a]
-    ie = indptr[a + 1]
-    j = indptr[b]
-    je = indptr[b + 1]
-    c = 0
-    while i < ie and j < je:
-        x = indices[i]
-        y = indices[j]
-        if x < y:
-            i += 1
-        elif x > y:
-            j += 1
-        else:
-            if x != exclude:
-                c += 1
-            i += 1
-            j += 1
-    return c
-
-
-@njit(cache=True)
-def _common_pick(a, b, exclude, k, indptr, indices):
-    """The ``k``-th (ascending) common neighbour of ``a`` and ``b`` other than ``exclude``."""
     i = indptr[a]
     ie = indptr[a + 1]
     j = indptr[b]
@@ -106,7 +84,7 @@ def _common_pick(a, b, exclude, k, indptr, indices):
                 c += 1
             i += 1
             j += 1
-    return -1
+    return c if k < 0 else -1
 
 
 def _adj_or_eq_ref(a: int, b: int, indptr: np.ndarray, indices: np.ndarray) -> bool:
@@ -318,22 +296,22 @@ def _mutate_one(path, L, u, ger, c_change, c_add, cap, indptr, indices, out):
             else:
                 a = node
                 b = node
-            cnt = _common_count(a, b, node, indptr, indices)
+            cnt = _common(a, b, node, -1, indptr, indices)
             new = node
             if cnt > 0:
                 k = min(np.int64(u[i, 2] * cnt), cnt - 1)
-                new = _common_pick(a, b, node, k, indptr, indices)
+                new = _common(a, b, node, k, indptr, indices)
             out[n] = new
             n += 1
         elif t < c_add:
             out[n] = node
             n += 1
             b = nxt if nxt >= 0 else node
-            cnt = _common_count(node, b, -1, indptr, indices)
+            cnt = _common(node, b, -1, -1, indptr, indices)
             if cnt > 0:
                 if n < cap:
                     k = min(np.int64(u[i, 2] * cnt), cnt - 1)
-                    out[n] = _common_pick(node, b, -1, k, indptr, indices)
+                    out[n] = _common(node, b, -1, k, indptr, indices)
                     n += 1
             else:
                 # detour: out to a neighbour and back
