@@ -235,6 +235,12 @@ def _user_errors() -> tuple[type[BaseException], ...]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``missionplan`` console command; returns the exit code."""
+    import os
+
+    # numba's default OpenMP layer spin-waits between parallel regions, which made the GA 3-4x
+    # slower on a loaded 2-core machine; the work-queue layer gives identical results (set
+    # before numba is first imported; a user's own setting wins).
+    os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")
     parser = _build_parser()
     args = parser.parse_args(argv)
     _setup_logging(args)
