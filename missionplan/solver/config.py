@@ -74,6 +74,11 @@ class CoverTourConfig:
     move_candidates : int
         Replacement nodes tried per viewpoint in the move operator (>= 1),
         the ones with the shortest detour first.
+    lns_iterations : int
+        Ruin-and-recreate iterations after the local search (>= 0; the
+        iteration count is the deterministic stop).
+    lns_max_remove : int
+        Most viewpoints removed per ruin-and-recreate iteration (>= 1).
     seed_covers : int
         Randomised greedy covers built besides the deterministic one (>= 0);
         each is toured cheaply and the shortest seeds the local search.
@@ -89,6 +94,8 @@ class CoverTourConfig:
     tour_solution_limit: int = 300
     local_search_rounds: int = 20
     move_candidates: int = 24
+    lns_iterations: int = 150
+    lns_max_remove: int = 4
     seed_covers: int = 2
 
     def __post_init__(self) -> None:
@@ -104,6 +111,8 @@ class CoverTourConfig:
         _check_int("tour_solution_limit", self.tour_solution_limit, 1)
         _check_int("local_search_rounds", self.local_search_rounds, 0)
         _check_int("move_candidates", self.move_candidates, 1)
+        _check_int("lns_iterations", self.lns_iterations, 0)
+        _check_int("lns_max_remove", self.lns_max_remove, 1)
         _check_int("seed_covers", self.seed_covers, 0)
 
     @classmethod

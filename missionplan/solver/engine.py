@@ -11,7 +11,10 @@ Pipeline of :func:`solve_cover_tour`:
 5. every cover is toured cheaply (nearest neighbour + 2-opt on shortest graph
    distances) and the shortest is ordered by OR-Tools guided local search;
 6. local search on the expanded path (drop / move / 2-opt / Or-opt), then one
-   more OR-Tools solve on the reduced set and, if it helped, local search again.
+   more OR-Tools solve on the reduced set (repaired if its new connectors lose
+   coverage) and, if it helped, local search again;
+7. ruin-and-recreate (remove a few viewpoints, re-insert greedily by credit
+   per detour metre, drop, 2-opt), then local search again if it helped.
 
 What ``inspection_length_m`` measures: the sum of the Euclidean steps of
 ``path``, the continuous inspection path from the first to the last viewpoint
@@ -55,7 +58,7 @@ from .cover import (
     view_counts,
 )
 from .expand import expand_order, path_length_m
-from .local_search import PathEvaluator, improve_order
+from .local_search import PathEvaluator, improve_order, repair_order, ruin_and_recreate, visibility_matrix
 from .tour import DistanceOracle, nearest_neighbour_order, solve_tsp, tour_cost, two_opt
 
 __all__ = ["CoverTourResult", "ProgressCallback", "plain_greedy_tour", "solve_cover_tour"]
@@ -351,13 +354,35 @@ def solve_cover_tour(
             solution_limit=cfg.tour_solution_limit, initial_order=np.arange(1, nodes.size),
         )
         deterministic &= not tsp.hit_time_limit
-        trial = [int(nodes[k]) for k in tsp.order]
+        trial: list[int] | None = [int(nodes[k]) for k in tsp.order]
         ev = PathEvaluator(problem, oracle, closed=closed)
-        if tsp.cost_m < best_len - 1e-7 and ev.feasible(trial):
+        if not ev.feasible(trial):
+            # the new order has other connectors: put back viewpoints until the target holds
+            trial = repair_order(ev, trial, visibility_matrix(problem))
+        if trial is not None and ev.objective(trial) < best_len - 1e-7:
             best_order, best_len = trial, ev.objective(trial)
-            history.append(("retour:or-tools", best_len))
+            history.append(("retour:or-tools+repair", best_len))
         else:
             break
+    if cfg.lns_iterations > 0 and not stop() and left() > 0.05 and best_order:
+        lns = ruin_and_recreate(
+            problem, oracle, np.asarray(best_order), rng, closed=closed, iterations=cfg.lns_iterations,
+            max_remove=cfg.lns_max_remove, deadline_s=deadline, should_stop=should_stop, on_pass=on_pass,
+        )
+        if lns.hit_time_limit and not stop():
+            deterministic = False
+        if lns.objective_m < best_len + 1e-9:
+            best_order, best_len = [int(v) for v in lns.order], lns.objective_m
+        if lns.history and cfg.local_search_rounds > 0 and not stop() and left() > 0.05:
+            ls = improve_order(
+                problem, oracle, np.asarray(best_order), closed=closed, max_rounds=cfg.local_search_rounds,
+                move_candidates=cfg.move_candidates, deadline_s=deadline, should_stop=should_stop,
+                on_pass=on_pass,
+            )
+            if ls.hit_time_limit and not stop():
+                deterministic = False
+            if ls.objective_m < best_len + 1e-9:
+                best_order, best_len = [int(v) for v in ls.order], ls.objective_m
     timings["local_search"] = time.perf_counter() - t
 
     interrupted = stop()

@@ -34,7 +34,7 @@ from .cover import covered_area_m2, target_area_m2, view_counts
 from .expand import expand_order
 from .tour import DistanceOracle
 
-__all__ = ["LocalSearchResult", "PathEvaluator", "improve_order"]
+__all__ = ["LocalSearchResult", "PathEvaluator", "improve_order", "ruin_and_recreate", "repair_order", "visibility_matrix"]
 
 logger = logging.getLogger(__name__)
 
@@ -118,6 +118,12 @@ class LocalSearchResult:
 
 class _Stop(Exception):
     pass
+
+
+def visibility_matrix(problem: CoverageProblem) -> sp.csr_matrix:
+    """(n, f) float64 0/1 CSR visibility matrix of the problem."""
+    n, f = problem.n_nodes, problem.n_faces
+    return sp.csr_matrix((np.ones(problem.vis_faces.size), problem.vis_faces, problem.vis_indptr), shape=(n, f))
 
 
 def _seq_nodes(ev: PathEvaluator, order: list[int]) -> tuple[list[int], NDArray[np.float64]]:
@@ -212,7 +218,21 @@ def _move(
     return order, improved
 
 
-def _two_opt(ev: PathEvaluator, order: list[int], check: Callable[[], None]) -> tuple[list[int], bool]:
+def _feasible_or_repaired(
+    ev: PathEvaluator, trial: list[int], current: list[int], vis: sp.csr_matrix, check: Callable[[], None]
+) -> list[int] | None:
+    """``trial`` if feasible; else its repair if that still beats ``current``; else None."""
+    if ev.feasible(trial):
+        return trial
+    rep = repair_order(ev, trial, vis, check)
+    if rep is not None and ev.objective(rep) < ev.objective(current) - _EPS_M:
+        return rep
+    return None
+
+
+def _two_opt(
+    ev: PathEvaluator, order: list[int], vis: sp.csr_matrix, check: Callable[[], None]
+) -> tuple[list[int], bool]:
     improved = False
     rejected: set[tuple[int, int]] = set()
     while len(order) > 2:
@@ -235,7 +255,8 @@ def _two_opt(ev: PathEvaluator, order: list[int], check: Callable[[], None]) -> 
             break
         _, i, j = best
         trial = order[: i - 1] + order[i - 1 : j][::-1] + order[j:]
-        if ev.feasible(trial):
+        trial = _feasible_or_repaired(ev, trial, order, vis, check)
+        if trial is not None:
             order = trial
             improved = found = True
         else:
@@ -245,7 +266,9 @@ def _two_opt(ev: PathEvaluator, order: list[int], check: Callable[[], None]) -> 
     return order, improved
 
 
-def _or_opt(ev: PathEvaluator, order: list[int], check: Callable[[], None]) -> tuple[list[int], bool]:
+def _or_opt(
+    ev: PathEvaluator, order: list[int], vis: sp.csr_matrix, check: Callable[[], None]
+) -> tuple[list[int], bool]:
     improved = False
     rejected: set[tuple[int, int, int, bool]] = set()
     while len(order) > 2:
@@ -283,8 +306,8 @@ def _or_opt(ev: PathEvaluator, order: list[int], check: Callable[[], None]) -> t
         rest = rest_before + rest_after
         # insertion after sequence position tpos (0 = depot): index in `rest`
         ins = tpos if tpos < i else tpos - seg_len
-        trial = rest[:ins] + seg + rest[ins:]
-        if ev.feasible(trial):
+        trial = _feasible_or_repaired(ev, rest[:ins] + seg + rest[ins:], order, vis, check)
+        if trial is not None:
             order = trial
             improved = True
         else:
@@ -293,6 +316,71 @@ def _or_opt(ev: PathEvaluator, order: list[int], check: Callable[[], None]) -> t
                 break
     return order, improved
 
+
+
+def repair_order(
+    ev: PathEvaluator,
+    order: list[int],
+    vis: sp.csr_matrix,
+    check: Callable[[], None] | None = None,
+    forbidden: list[int] | None = None,
+) -> list[int] | None:
+    """Insert viewpoints into ``order`` until its expanded path meets the target.
+
+    Each step inserts the node with the best ratio of new credit
+    ``sum(area_j / w_j)`` over still-incomplete faces to cheapest insertion
+    detour (over every gap of the sequence, the takeoff legs included when
+    closed, the free ends when open). Deterministic (ties: lowest node id).
+
+    ``forbidden`` nodes are not inserted (the ones a ruin step just removed).
+
+    Returns
+    -------
+    list of int or None
+        The repaired order, or None when no allowed node adds credit.
+    """
+    problem = ev.problem
+    order = list(order)
+    w = problem.face_weight
+    area = problem.face_area_m2
+    n = problem.n_nodes
+    while True:
+        if check is not None:
+            check()
+        path = ev.path(order) if order else np.zeros(0, dtype=np.int32)
+        counts = view_counts(problem, path)
+        if order and covered_area_m2(problem, counts) >= ev.target_m2:
+            return order
+        credit = np.where(counts < w, area / np.maximum(w, 1), 0.0)
+        gain = np.asarray(vis @ credit).ravel()
+        gain[path] = 0.0
+        if forbidden:
+            gain[np.asarray(forbidden, dtype=np.int64)] = 0.0
+        # cheapest insertion of every node into every gap
+        gaps: list[tuple[int | None, int | None]] = []
+        seq: list[int | None] = ([ev.takeoff] if ev.closed else [None]) + order + ([ev.takeoff] if ev.closed else [None])
+        for a, b in zip(seq[:-1], seq[1:]):
+            gaps.append((a, b))
+        best_cost = np.full(n, np.inf)
+        best_gap = np.zeros(n, dtype=np.int64)
+        for g, (a, b) in enumerate(gaps):
+            if a is None and b is None:
+                c = np.zeros(n)
+            elif a is None:
+                c = ev.oracle.dist(b).copy()
+            elif b is None:
+                c = ev.oracle.dist(a).copy()
+            else:
+                c = ev.oracle.dist(a) + ev.oracle.dist(b) - ev.d(a, b)
+            better = c < best_cost
+            best_cost[better] = c[better]
+            best_gap[better] = g
+        score = np.where((gain > 0) & np.isfinite(best_cost), gain / (np.maximum(best_cost, 0.0) + 1e-3), -np.inf)
+        u = int(np.argmax(score))
+        if not np.isfinite(score[u]):
+            return None
+        ev.oracle.ensure([u])
+        order.insert(int(best_gap[u]), u)
 
 def improve_order(
     problem: CoverageProblem,
@@ -335,10 +423,7 @@ def improve_order(
     ev = PathEvaluator(problem, oracle, closed=closed)
     cur = [int(v) for v in np.asarray(order).ravel()]
     oracle.ensure(cur + [ev.takeoff])
-    n, f = problem.n_nodes, problem.n_faces
-    vis = sp.csr_matrix(
-        (np.ones(problem.vis_faces.size), problem.vis_faces, problem.vis_indptr), shape=(n, f)
-    )
+    vis = visibility_matrix(problem)
     history: list[tuple[str, float]] = []
     best = ev.objective(cur)
     hit = False
@@ -351,8 +436,8 @@ def improve_order(
     ops: list[tuple[str, Callable[[list[int]], tuple[list[int], bool]]]] = [
         ("drop", lambda o: _drop(ev, o, check)),
         ("move", lambda o: _move(ev, o, move_candidates, vis, check)),
-        ("2-opt", lambda o: _two_opt(ev, o, check)),
-        ("or-opt", lambda o: _or_opt(ev, o, check)),
+        ("2-opt", lambda o: _two_opt(ev, o, vis, check)),
+        ("or-opt", lambda o: _or_opt(ev, o, vis, check)),
     ]
     try:
         for rounds in range(1, max_rounds + 1):
@@ -379,5 +464,88 @@ def improve_order(
         objective_m=float(best),
         rounds=int(rounds),
         hit_time_limit=hit,
+        history=tuple(history),
+    )
+
+
+def ruin_and_recreate(
+    problem: CoverageProblem,
+    oracle: DistanceOracle,
+    order: NDArray[np.integer],
+    rng: np.random.Generator,
+    *,
+    closed: bool,
+    iterations: int,
+    max_remove: int,
+    deadline_s: float,
+    should_stop: Callable[[], bool] | None = None,
+    on_pass: Callable[[str, float], None] | None = None,
+) -> LocalSearchResult:
+    """Large-neighbourhood search: remove viewpoints, re-insert greedily, keep improvements.
+
+    Each iteration removes 1..``max_remove`` viewpoints (a run of consecutive
+    ones or a random set, drawn with ``rng``), repairs the order with
+    :func:`repair_order` (the removed nodes forbidden), then applies drop and
+    2-opt; the result replaces the current order when its objective is lower.
+
+    Parameters
+    ----------
+    order : (m,) int
+        Feasible visiting order.
+    rng : numpy.random.Generator
+        The only source of randomness (same state, same result).
+    iterations : int
+        Iteration limit (deterministic stop).
+    max_remove : int
+        Largest number of viewpoints removed per iteration (>= 1).
+    deadline_s : float
+        ``time.perf_counter()`` wall-clock safety stop.
+
+    Returns
+    -------
+    LocalSearchResult
+        ``rounds`` is the number of iterations run.
+    """
+    ev = PathEvaluator(problem, oracle, closed=closed)
+    vis = visibility_matrix(problem)
+    cur = [int(v) for v in np.asarray(order).ravel()]
+    oracle.ensure(cur + [ev.takeoff])
+    best = ev.objective(cur)
+    history: list[tuple[str, float]] = []
+    hit = False
+    it = 0
+
+    def check() -> None:
+        if time.perf_counter() >= deadline_s or (should_stop is not None and should_stop()):
+            raise _Stop
+
+    try:
+        for it in range(1, iterations + 1):
+            check()
+            m = len(cur)
+            k = int(rng.integers(1, min(max_remove, m) + 1))
+            if rng.random() < 0.5:
+                s0 = int(rng.integers(0, m - k + 1))
+                pos = list(range(s0, s0 + k))
+            else:
+                pos = sorted(int(x) for x in rng.choice(m, size=k, replace=False))
+            removed = [cur[q] for q in pos]
+            trial = [v for q, v in enumerate(cur) if q not in set(pos)]
+            rep = repair_order(ev, trial, vis, check, forbidden=removed)
+            if rep is None:
+                continue
+            rep, _ = _drop(ev, rep, check)
+            rep, _ = _two_opt(ev, rep, vis, check)
+            val = ev.objective(rep)
+            if val < best - _EPS_M:
+                cur, best = rep, val
+                history.append(("ruin-recreate", best))
+                if on_pass is not None:
+                    on_pass("ruin-recreate", best)
+    except _Stop:
+        hit = True
+    logger.info("ruin-and-recreate: %d iterations, objective %.2f m, %d viewpoints", it, best, len(cur))
+    return LocalSearchResult(
+        order=np.asarray(cur, dtype=np.int32), objective_m=float(best), rounds=int(it), hit_time_limit=hit,
         history=tuple(history),
     )
