@@ -87,7 +87,7 @@ class CoverTourConfig:
     time_limit_s: float = 60.0
     closed_tour: bool = True
     ilp: bool = True
-    ilp_time_limit_s: float = 20.0
+    ilp_time_limit_s: float = 10.0
     ilp_max_nodes: int = 2000
     lp_time_limit_s: float = 10.0
     tour_time_limit_s: float = 20.0
