@@ -1,0 +1,652 @@
+"""Bad input on the ``missionplan`` command line: one ``error:`` line, exit code 2, nothing written.
+
+Each case runs the installed console script in a subprocess with the working
+directory in its own temporary folder. The contract checked every time
+(:func:`e2e_util.assert_user_error`): no traceback, exit code 2 (``validate``:
+1 when the mission has problems), exactly one stderr line (logged warnings
+aside) that starts with ``error:`` and says what is wrong (the regexes of the
+case); and (:func:`e2e_util.assert_unchanged`) no file added, removed or
+modified in the output folder, where a user file placed beforehand must
+survive untouched.
+
+The cases are a table (``CASES``): each has a setup function that writes its
+files into a fresh folder and returns the command line. A module fixture runs
+every selected case concurrently (start-up of the interpreter, ~1 s of CPU,
+dominates each run), then one test per case checks its result.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import socket
+import struct
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import pytest
+import trimesh
+
+from e2e_util import (
+    FAST_PLAN_SETS,
+    CliPool,
+    Run,
+    assert_unchanged,
+    assert_user_error,
+    cli_command,
+    describe,
+    frame_of_plan,
+    load_plan,
+    run_cli,
+    snapshot,
+    tiny_site,
+    write_boxes_mesh,
+)
+
+USER_FILE = "my-notes.txt"
+
+
+# ----------------------------------------------------------------------------------------------
+# case table
+
+
+@dataclass(frozen=True)
+class Case:
+    """One refused command.
+
+    ``setup(folder) -> argv``: writes what the case needs into ``folder`` (the
+    cwd of the run; ``folder / "out"`` already holds a user file) and returns
+    the arguments after ``missionplan``. ``needs_plan``: ``folder`` is a copy of
+    a planned tiny site (site.toml, tiny.obj, out/plan.json, out/mission.*).
+    ``extra(run, folder, line)``: more assertions.
+    """
+
+    name: str
+    setup: Callable[[Path], list[Any]]
+    patterns: tuple[str, ...] = ()
+    code: int = 2
+    needs_plan: bool = False
+    needs_site: bool = False
+    xfail: str | None = None
+    extra: Callable[[Run, Path, str], None] | None = None
+    watch: str = "out"
+    one_line: bool = True
+    slow: bool = False
+
+
+CASES: list[Case] = []
+
+
+def case(name: str, *patterns: str, **kw: Any) -> Callable[[Callable[[Path], list[Any]]], Callable[[Path], list[Any]]]:
+    def deco(fn: Callable[[Path], list[Any]]) -> Callable[[Path], list[Any]]:
+        CASES.append(Case(name, fn, tuple(patterns), **kw))
+        return fn
+
+    return deco
+
+
+def _site_with_mesh(d: Path, mesh_name: str, **model: object) -> Path:
+    lines = [f'source = "{mesh_name}"'] + [f"{k} = {json.dumps(v)}" for k, v in model.items()]
+    s = d / "s.toml"
+    s.write_text("[model]\n" + "\n".join(lines) + "\n")
+    return s
+
+
+# -- the site file ------------------------------------------------------------------------------
+
+case("site-missing", r"nosuch\.toml", r"does not exist|not found")(lambda d: ["check", "nosuch.toml", "-q"])
+
+
+@case("site-is-a-folder", r"adir", r"folder|directory")
+def _(d: Path) -> list[Any]:
+    (d / "adir").mkdir()
+    return ["check", "adir", "-q"]
+
+
+for _name, _text in [("double-equals", b"this is = = not toml\n"), ("open-bracket", b"[grid\ninterval_m = 1\n"),
+                     ("unterminated-string", b"name = 'unterminated\n"), ("binary", b"\x00\x01\x02binary\xff\xfe")]:
+    def _mk(text: bytes) -> Callable[[Path], list[Any]]:
+        def setup(d: Path) -> list[Any]:
+            (d / "bad.toml").write_bytes(text)
+            return ["check", "bad.toml", "-q"]
+        return setup
+
+    case(f"site-not-toml-{_name}", r"bad\.toml", r"TOML|cannot be read|UTF-8|decode")(_mk(_text))
+
+for _toml, _wrong, _right in [
+    ("[grid]\ninterval = 1.0\n", "grid.interval", "grid.interval_m"),
+    ("[gird]\ninterval_m = 1.0\n", "gird", "grid"),
+    ("[optimizer.ga]\npopulaton = 20\n", "optimizer.ga.populaton", "optimizer.ga.population"),
+    ("[camera]\nfov = 90\n", "camera.fov", "camera.fov_deg"),
+    ("[takeoff]\nposition = [0, 0, 0]\n", "takeoff.position", "takeoff.position_m"),
+]:
+    def _mk2(toml: str) -> Callable[[Path], list[Any]]:
+        def setup(d: Path) -> list[Any]:
+            (d / "s.toml").write_text(toml)
+            return ["check", "s.toml", "-q"]
+        return setup
+
+    case(f"site-misspelt-{_wrong}", re.escape(f"'{_wrong}'"), re.escape(f"did you mean '{_right}'"))(_mk2(_toml))
+
+case("set-misspelt-key", re.escape("'grid.intervall_m'"), re.escape("did you mean 'grid.interval_m'"),
+     needs_site=True)(lambda d: ["plan", "site.toml", "--out", "out", "-q", "--set", "grid.intervall_m=1"])
+case("set-without-equals", r"--set", r"TABLE\.KEY=VALUE|table\.key=value",
+     needs_site=True)(lambda d: ["plan", "site.toml", "--out", "out", "-q", "--set", "grid.interval_m"])
+case("set-string-for-number", r"grid\.interval_m", r"number",
+     needs_site=True)(lambda d: ["plan", "site.toml", "--out", "out", "-q", "--set", "grid.interval_m=abc"])
+case("set-nan", r"grid\.safety_distance_m", r"finite|range",
+     needs_site=True)(lambda d: ["plan", "site.toml", "--out", "out", "-q", "--set", "grid.safety_distance_m=nan"])
+
+# -- the mesh file ------------------------------------------------------------------------------
+
+
+@case("mesh-missing", r"nope\.obj", r"does not exist")
+def _(d: Path) -> list[Any]:
+    return ["check", _site_with_mesh(d, "nope.obj"), "-q"]
+
+
+def _garbage(kind: str) -> Callable[[Path], list[Any]]:
+    def setup(d: Path) -> list[Any]:
+        p = d / kind
+        if kind == "text.stl":
+            p.write_text("solid nonsense\n this is not a mesh at all\nendsolid\n")
+        elif kind == "bad.ply":
+            p.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 100\nproperty float x\nend_header\n"
+                          + b"\x00" * 10)
+        elif kind == "bad-index.obj":
+            p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n")
+        elif kind == "folder.obj":
+            p.mkdir()
+        elif kind == "points.xyz":
+            p.write_text("0 0 0\n1 0 0\n")
+        elif kind == "bad.glb":
+            p.write_bytes(b"glTF\x02\x00\x00\x00" + b"\xff" * 40)
+        elif kind == "random-bytes.obj":
+            p.write_bytes(np.random.default_rng(0).bytes(3000))
+        elif kind in ("truncated.stl", "header-claims-more.stl"):
+            raw = trimesh.exchange.stl.export_stl(trimesh.creation.box(extents=[4, 2, 3]))
+            p.write_bytes(raw[:84 + 50 * 5 + 20] if kind == "truncated.stl"
+                          else raw[:80] + struct.pack("<I", 1000) + raw[84:])
+        else:
+            raise AssertionError(kind)
+        return ["check", _site_with_mesh(d, kind), "-q"]
+
+    return setup
+
+
+def _no_module_blame(run: Run, d: Path, line: str) -> None:
+    assert "No module named" not in line and "ModuleNotFoundError" not in line, \
+        "the message blames a missing Python module instead of the file: " + line
+
+
+for _kind in ["text.stl", "bad.ply", "bad-index.obj", "folder.obj", "points.xyz", "bad.glb"]:
+    case(f"mesh-garbage-{_kind}", re.escape(_kind), extra=_no_module_blame)(_garbage(_kind))
+
+_CHARSET_BUG = ("a binary mesh file that is not valid (random bytes as .obj, a truncated binary STL, an STL whose "
+                "header claims more triangles than it holds) is reported as 'cannot be read as OBJ/STL: "
+                "ModuleNotFoundError: No module named 'charset_normalizer'': trimesh falls back to text decoding "
+                "with charset_normalizer, which is not installed; the message blames a missing module instead of "
+                "saying the file is corrupt or truncated")
+for _kind in ["random-bytes.obj", "truncated.stl", "header-claims-more.stl"]:
+    case(f"mesh-garbage-{_kind}", re.escape(_kind), extra=_no_module_blame, xfail=_CHARSET_BUG)(_garbage(_kind))
+
+for _name, _content in [("zero-bytes", ""), ("comment-only", "# nothing here\n"),
+                        ("vertices-only", "v 0 0 0\nv 1 0 0\nv 0 1 0\n")]:
+    def _mk3(content: str) -> Callable[[Path], list[Any]]:
+        def setup(d: Path) -> list[Any]:
+            (d / "e.obj").write_text(content)
+            return ["check", _site_with_mesh(d, "e.obj"), "-q"]
+        return setup
+
+    case(f"mesh-empty-{_name}", r"e\.obj", r"no (triangle )?faces|empty")(_mk3(_content))
+
+
+def _non_finite(bad: str, fmt: str) -> Callable[[Path], list[Any]]:
+    def setup(d: Path) -> list[Any]:
+        box = trimesh.creation.box(extents=[4, 2, 3])
+        v = np.array(box.vertices)
+        v[2, 1] = float(bad)
+        name = f"m.{fmt}"
+        if fmt == "obj":
+            lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in v.tolist()]
+            lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in box.faces.tolist()]
+            (d / name).write_text("\n".join(lines) + "\n")
+        else:
+            with np.errstate(all="ignore"):
+                trimesh.Trimesh(v, box.faces, process=False).export(str(d / name))
+        return ["check", _site_with_mesh(d, name), "-q"]
+
+    return setup
+
+
+_WARNINGS_BUG = ("a binary STL with an infinite vertex coordinate: numpy prints 8 lines of 'RuntimeWarning: invalid "
+                 "value encountered in multiply' (trimesh computing normals while loading) on stderr before the "
+                 "error line; the user should see the one error line only")
+for _bad in ["nan", "inf", "-inf"]:
+    for _fmt in ["obj", "stl"]:
+        case(f"mesh-{_bad}-vertex-{_fmt}", rf"m\.{_fmt}", r"NaN|infinite|finite",
+             xfail=_WARNINGS_BUG if (_fmt == "stl" and "inf" in _bad) else None)(_non_finite(_bad, _fmt))
+
+
+def _absurd(extent_m: float, units: str) -> Callable[[Path], list[Any]]:
+    def setup(d: Path) -> list[Any]:
+        trimesh.creation.box(extents=[extent_m, extent_m * 0.35, extent_m * 0.2]).export(str(d / "bridge.obj"))
+        return ["check", _site_with_mesh(d, "bridge.obj", units=units), "-q"]
+
+    return setup
+
+
+# a 25 m bridge exported in mm and declared metres is 25 km long
+case("mesh-25km-bridge-in-m", r"bridge\.obj", r"extent", r"units", r'units = "mm"|millimetres')(_absurd(25_000.0, "m"))
+case("mesh-2.5km-bridge-in-m", r"bridge\.obj", r"extent", r'units = "cm"|centimetres')(_absurd(2_530.0, "m"))
+case("mesh-2.5cm-bridge-in-mm", r"bridge\.obj", r"extent", r'units = "m"|metres')(_absurd(25.3, "mm"))
+
+# -- takeoff ------------------------------------------------------------------------------------
+
+for _cmd in ["check", "plan"]:
+    case(f"takeoff-inside-structure-{_cmd}", r"takeoff", r"inside", re.escape("[0.0, 0.0, 1.0]"), needs_site=True)(
+        (lambda c: lambda d: [c, "site.toml", "-q", "--set", "takeoff.position_m=[0.0, 0.0, 1.0]"]
+         + (["--out", "out"] if c == "plan" else []))(_cmd))
+
+for _name, _zone in [
+    ("box", '{type = "box", center_m = [-6.0, 0.0, 2.0], size_m = [2.0, 2.0, 4.0]}'),
+    ("prism", '{type = "prism", polygon_m = [[-7.0, -1.0], [-5.0, -1.0], [-6.0, 1.0]], z_min_m = 0.0, z_max_m = 5.0}'),
+]:
+    case(f"takeoff-in-no-fly-{_name}", r"takeoff", r"no-fly zone", needs_site=True)(
+        (lambda z: lambda d: ["plan", "site.toml", "--out", "out", "-q", "--set", f"no_fly_zones=[{z}]"])(_zone))
+
+# -- settings out of range (command line) --------------------------------------------------------
+
+for _name, _args, _pats in [
+    ("population-0", ["--set", "optimizer.ga.population=0"], [r"optimizer\.ga\.population", r"\b0\b"]),
+    ("population-negative", ["--set", "optimizer.ga.population=-5"], [r"optimizer\.ga\.population", r"-5"]),
+    ("flag-population-0", ["--population", "0"], [r"population", r"\b0\b"]),
+    ("ger-1.5", ["--set", "optimizer.ga.ger=1.5"], [r"optimizer\.ga\.ger", r"1\.5", r"\[0, 1\]"]),
+    ("ger-negative", ["--set", "optimizer.ga.ger=-0.1"], [r"optimizer\.ga\.ger", r"-0\.1"]),
+    ("flag-ger-2", ["--ger", "2"], [r"ger", r"\b2(\.0)?\b"]),
+    ("tournament-above-population", ["--set", "optimizer.ga.population=20", "--set", "optimizer.ga.tournament=25"],
+     [r"optimizer\.ga\.tournament", r"25", r"population"]),
+    ("flag-tournament-above-population", ["--population", "10", "--tournament", "11"], [r"tournament", r"11"]),
+    ("fov-0", ["--set", "camera.fov_deg=0"], [r"camera\.fov_deg", r"\b0(\.0)?\b", r"180"]),
+    ("fov-181", ["--set", "camera.fov_deg=181"], [r"camera\.fov_deg", r"181"]),
+    ("cover-tour-time-limit-0", ["--set", "optimizer.cover_tour.time_limit_s=0"],
+     [r"optimizer\.cover_tour\.time_limit_s", r"\b0(\.0)?\b"]),
+    ("lat-95", ["--set", "geo.lat_deg=95"], [r"geo\.lat_deg", r"95", r"globe|\[-90, 90\]"]),
+    ("lon-minus-200", ["--set", "geo.lon_deg=-200"], [r"geo\.lon_deg", r"-200"]),
+    ("method-unknown", ["--set", 'optimizer.method="annealing"'], [r"optimizer\.method", r"annealing"]),
+    ("flag-coverage-1.5", ["--coverage", "1.5"], [r"coverage\.target", r"1\.5"]),
+]:
+    case(f"setting-{_name}", *_pats, needs_site=True)(
+        (lambda a: lambda d: ["plan", "site.toml", "--out", "out", "-q", *a])(_args))
+
+# -- the same, written in the site file ----------------------------------------------------------
+
+for _name, _table, _pats in [
+    ("population-0", "[optimizer.ga]\npopulation = 0\n", [r"optimizer\.ga\.population"]),
+    ("ger-1.2", "[optimizer.ga]\nger = 1.2\n", [r"optimizer\.ga\.ger"]),
+    ("fov-181", "[camera]\nfov_deg = 181\n", [r"camera\.fov_deg"]),
+    ("lat-95", "[geo]\nlat_deg = 95.0\n", [r"geo\.lat_deg", r"95"]),
+    ("time-limit-0", "[optimizer.cover_tour]\ntime_limit_s = 0\n", [r"optimizer\.cover_tour\.time_limit_s"]),
+]:
+    def _mk4(table: str) -> Callable[[Path], list[Any]]:
+        def setup(d: Path) -> list[Any]:
+            s = d / "site.toml"
+            text = s.read_text()
+            head = table.split("\n", 1)[0]
+            s.write_text(text.replace(head + "\n", table, 1) if head + "\n" in text else text + "\n" + table)
+            return ["plan", "site.toml", "--out", "out", "-q"]
+        return setup
+
+    case(f"site-file-{_name}", *_pats, needs_site=True)(_mk4(_table))
+
+
+# -- grid and coverage --------------------------------------------------------------------------
+
+
+def _site_100m(d: Path) -> Path:
+    write_boxes_mesh(d / "long.obj", [((0.0, 0.0, 3.0), (100.0, 10.0, 6.0))])
+    s = d / "s.toml"
+    s.write_text('[model]\nsource = "long.obj"\n[takeoff]\nposition_m = [-60.0, 0.0, 0.0]\n')
+    return s
+
+
+_RSS_WRAPPER = (
+    "import json, resource, subprocess, sys\n"
+    "lim = json.loads(sys.argv[1])\n"
+    "def pre():\n"
+    "    if lim: resource.setrlimit(resource.RLIMIT_AS, (lim, lim))\n"
+    "p = subprocess.run(json.loads(sys.argv[2]), capture_output=True, text=True, preexec_fn=pre, stdin=subprocess.DEVNULL)\n"
+    "sys.stdout.write(p.stdout); sys.stderr.write(p.stderr)\n"
+    "print('PEAK_RSS_KB', resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)\n"
+    "sys.exit(p.returncode)\n"
+)
+
+
+def _child_peak_rss_mb(args: list[Any], cwd: Path, as_limit_bytes: int = 0) -> tuple[subprocess.CompletedProcess[str], float]:
+    """Run the CLI from a fresh wrapper interpreter; its RUSAGE_CHILDREN peak RSS is the CLI's alone."""
+    cmd = [*cli_command(), *map(str, args)]
+    proc = subprocess.run([sys.executable, "-c", _RSS_WRAPPER, json.dumps(as_limit_bytes), json.dumps(cmd)],
+                          cwd=str(cwd), capture_output=True, text=True, timeout=600, stdin=subprocess.DEVNULL)
+    m = re.search(r"PEAK_RSS_KB (\d+)", proc.stdout)
+    assert m, proc.stdout + proc.stderr
+    proc.stdout = proc.stdout[:m.start()]
+    return proc, int(m.group(1)) / 1024.0
+
+
+# -- output folder -------------------------------------------------------------------------------
+
+
+@case("out-is-an-existing-file", r"afile", r"not a folder|is a file|exists|directory", needs_site=True, watch="afile",
+      xfail=("`plan --out FILE` where FILE is an existing regular file: the whole plan runs, then write_atomic's "
+             "mkdir raises FileExistsError: traceback, exit code 1 (should be refused up front with one error line)"))
+def _(d: Path) -> list[Any]:
+    (d / "afile").write_text("keep me\n")
+    return ["plan", "site.toml", "--out", "afile", "-q", "--no-report", *FAST_PLAN_SETS]
+
+
+case("mission-over-item-limit", r"item", r"\b10\b", r"mission\.split|split", needs_site=True)(
+    lambda d: ["plan", "site.toml", "--out", "out", "-q", "--no-report", *FAST_PLAN_SETS, "--set", "mission.max_items=10"])
+
+# -- export / upload / validate / view / save-bridge --------------------------------------------
+
+case("export-folder-without-plan-json", r"plan\.json", r"does not exist|missionplan plan")(
+    lambda d: ["export", "out", "--format", "all"])
+case("export-missing-folder", r"nowhere", r"does not exist")(lambda d: ["export", "nowhere", "--format", "all"])
+case("view-folder-without-plan-json", r"plan\.json")(lambda d: ["view", "out"])
+
+
+def _edit_plan(change: dict[str, Any]) -> Callable[[Path], list[Any]]:
+    def setup(d: Path) -> list[Any]:
+        plan = load_plan(d / "out")
+        plan.update(change)
+        (d / "out" / "plan.json").write_text(json.dumps(plan))
+        return ["export", "out", "--format", "all"]
+
+    return setup
+
+
+case("export-format-version-99", r"format_version", r"\b99\b", needs_plan=True)(_edit_plan({"format_version": 99}))
+case("export-format-version-0", r"format_version", needs_plan=True)(_edit_plan({"format_version": 0}))
+case("export-other-format", r"format", needs_plan=True)(_edit_plan({"format": "something.else"}))
+
+
+@case("export-plan-json-truncated", r"plan\.json", needs_plan=True)
+def _(d: Path) -> list[Any]:
+    (d / "out" / "plan.json").write_text('{"format": "missionplan.plan", "format_version": 1, ')
+    return ["export", "out", "--format", "all"]
+
+
+def _move_path_point_inside(plan_dir: Path, k: int, where_m: tuple[float, float, float]) -> None:
+    """Hand-edit plan.json: path point k (local_m and the matching wgs84 entry, and its poses) moved to ``where_m``."""
+    plan = load_plan(plan_dir)
+    frame = frame_of_plan(plan)
+    wgs = frame.to_wgs84(np.array([where_m], float))[0].tolist()
+    plan["path"]["local_m"][k] = list(where_m)
+    plan["path"]["wgs84"][k] = wgs
+    for pose in plan["poses"]:
+        if pose["path_index"] == k:
+            pose["local_m"] = list(where_m)
+            pose["wgs84"] = wgs
+    (plan_dir / "plan.json").write_text(json.dumps(plan))
+
+
+for _fw in ["ardupilot", "px4"]:
+    def _mk5(fw: str) -> Callable[[Path], list[Any]]:
+        def setup(d: Path) -> list[Any]:
+            k = len(load_plan(d / "out")["path"]["local_m"]) // 2
+            _move_path_point_inside(d / "out", k, (0.0, 0.0, 1.5))     # centre of the 4 x 2 x 3 m block
+            return ["export", "out", "--format", "all", "--firmware", fw]
+        return setup
+
+    case(f"export-waypoint-inside-structure-{_fw}", r"item \d+", r"inside|clearance|safety|too close",
+         needs_plan=True)(_mk5(_fw))
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _upload_time(run: Run, d: Path, line: str) -> None:
+    assert run.seconds < 3 + 20, f"took {run.seconds:.1f} s with --timeout 3 ({line})"
+
+
+case("upload-no-vehicle", r"vehicle|autopilot|heartbeat", r"\b3(\.0)? ?s\b|second|time(d)? ?out|within",
+     needs_plan=True, extra=_upload_time)(
+    lambda d: ["upload", "out", "--connect", f"udpout://127.0.0.1:{_free_udp_port()}", "--timeout", "3"])
+for _url in ["notaurl", "udp://", "udpout://127.0.0.1", "udpout://127.0.0.1:99999", "http://127.0.0.1:14550"]:
+    case(f"upload-malformed-url-{_url}", r"url|connect|address|port", needs_plan=True, extra=_upload_time)(
+        (lambda u: lambda d: ["upload", "out", "--connect", u, "--timeout", "3"])(_url))
+case("upload-without-connect", r"--connect", needs_plan=True)(lambda d: ["upload", "out"])
+
+
+def _edit_waypoints_item_inside(path: Path, frame: Any, where_m: tuple[float, float, float]) -> int:
+    """Move the middle NAV_WAYPOINT of a .waypoints file to ``where_m``; return its seq (first column)."""
+    lines = path.read_text().splitlines()
+    home_amsl = float(lines[1].split("\t")[10])
+    wps = [(i, ln.split("\t")) for i, ln in enumerate(lines) if i >= 2 and ln.split("\t")[3] == "16"]
+    i, r = wps[len(wps) // 2]
+    lat, lon, amsl = frame.to_wgs84(np.array([where_m], float))[0]
+    alt = amsl - home_amsl if r[2] == "3" else amsl
+    r[8], r[9], r[10] = f"{lat:.8f}", f"{lon:.8f}", f"{alt:.6f}"
+    lines[i] = "\t".join(r)
+    path.write_text("\n".join(lines) + "\n")
+    return int(r[0])
+
+
+@case("validate-waypoint-inside-structure", code=1, needs_plan=True, one_line=False)
+def _validate_setup(d: Path) -> list[Any]:
+    shutil.copy2(d / "out" / "mission.waypoints", d / "edited.waypoints")
+    seq = _edit_waypoints_item_inside(d / "edited.waypoints", frame_of_plan(load_plan(d / "out")), (0.0, 0.0, 1.5))
+    (d / "edited-seq.txt").write_text(str(seq))
+    return ["validate", "edited.waypoints", "site.toml"]
+
+
+for _name, _content, _pats in [
+    ("missing", None, [r"nope\.waypoints", r"No such file|does not exist|cannot read"]),
+    ("no-header", "garbage\n", [r"QGC WPL 110"]),
+    ("bad-number", "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\tabc\t0\t0\t1\n", [r"line|row|number|abc"]),
+]:
+    def _mk6(content: str | None) -> Callable[[Path], list[Any]]:
+        def setup(d: Path) -> list[Any]:
+            if content is not None:
+                (d / "nope.waypoints").write_text(content)
+            return ["validate", "nope.waypoints", "site.toml"]
+        return setup
+
+    case(f"validate-unreadable-{_name}", *_pats, needs_site=True)(_mk6(_content))
+
+
+@case("save-bridge-existing-file", r"--overwrite", xfail=(
+    "save-bridge onto an existing file says '(pass overwrite=True to replace it)': the Python keyword, not "
+    "the command-line flag --overwrite"))
+def _(d: Path) -> list[Any]:
+    (d / "out" / "b.obj").write_text("user data\n")
+    return ["save-bridge", "out/b.obj", "-q"]
+
+
+case("save-bridge-unknown-format", r"xyz", r"obj")(lambda d: ["save-bridge", "out/b.xyz", "-q"])
+case("save-bridge-out-of-range", r"model\.bridge\.deck_width_m", r"-3")(
+    lambda d: ["save-bridge", "out/b.obj", "--set", "deck_width_m=-3", "-q"])
+case("save-bridge-misspelt", r"deck_widht_m")(lambda d: ["save-bridge", "out/b.obj", "--set", "deck_widht_m=10", "-q"])
+
+CASE_BY_NAME = {c.name: c for c in CASES}
+assert len(CASE_BY_NAME) == len(CASES), "duplicate case names"
+
+
+# ----------------------------------------------------------------------------------------------
+# running the table
+
+
+def _copy_tree(src: Path, dst: Path) -> None:
+    for p in src.iterdir():
+        if p.is_dir():
+            shutil.copytree(p, dst / p.name)
+        else:
+            shutil.copy2(p, dst / p.name)
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A planned tiny site (cover_tour, 5 s): site.toml, tiny.obj, out/ with plan.json and the mission files."""
+    base = tmp_path_factory.mktemp("planned")
+    tiny_site(base)
+    proc = run_cli(["plan", "site.toml", "--out", "out", "-q", "--no-report", *FAST_PLAN_SETS], cwd=base)
+    assert proc.returncode == 0, "the tiny plan failed" + describe(proc)
+    return base
+
+
+@pytest.fixture(scope="module")
+def runs(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """Set up and run every selected case concurrently; name -> Run (or the exception of its setup)."""
+    selected = [it.callspec.params["name"] for it in request.session.items
+                if getattr(it, "originalname", "") == "test_cli__user_error" and hasattr(it, "callspec")]
+    pool = CliPool(workers=3)
+    out: dict[str, Any] = {}
+    plan_base: Path | None = None
+
+    def start(c: Case) -> None:
+        nonlocal plan_base
+        d = tmp_path_factory.mktemp(re.sub(r"[^A-Za-z0-9_-]", "_", c.name)[:40])
+        try:
+            if c.needs_plan:
+                if plan_base is None:
+                    plan_base = request.getfixturevalue("planned")
+                _copy_tree(plan_base, d)
+                plan = load_plan(d / "out")
+                plan["site_file"] = str(d / "site.toml")
+                (d / "out" / "plan.json").write_text(json.dumps(plan))
+            elif c.needs_site:
+                tiny_site(d)
+            (d / "out").mkdir(exist_ok=True)
+            (d / "out" / USER_FILE).write_text("the user's own file; must survive\n")
+            args = c.setup(d)
+        except Exception as exc:  # reported by the case's test
+            out[c.name] = exc
+            return
+        pool.submit(c.name, args, cwd=d, folder=d / c.watch)
+
+    try:
+        for c in CASES:
+            if c.name in selected and not c.needs_plan:
+                start(c)
+        for c in CASES:
+            if c.name in selected and c.needs_plan:
+                start(c)
+        for name in selected:
+            if name not in out:
+                out[name] = pool.get(name)
+    finally:
+        pool.close()
+    return out
+
+
+#: the first variant of each case of the brief runs by default; the other variants are marked slow.
+DEFAULT_CASES = {
+    "site-missing", "site-not-toml-double-equals", "site-misspelt-grid.interval", "site-misspelt-gird",
+    "mesh-missing", "mesh-garbage-text.stl", "mesh-garbage-random-bytes.obj", "mesh-garbage-truncated.stl",
+    "mesh-empty-zero-bytes", "mesh-nan-vertex-obj", "mesh-inf-vertex-stl", "mesh-25km-bridge-in-m",
+    "takeoff-inside-structure-plan", "takeoff-in-no-fly-box",
+    "setting-population-0", "setting-population-negative", "setting-ger-1.5", "setting-ger-negative",
+    "setting-tournament-above-population", "setting-fov-0", "setting-fov-181", "setting-cover-tour-time-limit-0",
+    "setting-lat-95", "out-is-an-existing-file", "mission-over-item-limit",
+    "export-folder-without-plan-json", "export-format-version-99", "export-waypoint-inside-structure-ardupilot",
+    "upload-no-vehicle", "upload-malformed-url-notaurl", "validate-waypoint-inside-structure",
+    "save-bridge-existing-file",
+}
+assert DEFAULT_CASES <= set(CASE_BY_NAME), sorted(DEFAULT_CASES - set(CASE_BY_NAME))
+
+
+def _param(c: Case) -> Any:
+    marks = [pytest.mark.xfail(strict=True, reason=c.xfail)] if c.xfail else []
+    if c.name not in DEFAULT_CASES:
+        marks.append(pytest.mark.slow)
+    return pytest.param(c.name, id=c.name, marks=marks)
+
+
+@pytest.mark.parametrize("name", [_param(c) for c in CASES])
+def test_cli__user_error(name: str, runs: dict[str, Any]) -> None:
+    c = CASE_BY_NAME[name]
+    run = runs[name]
+    if isinstance(run, Exception):
+        raise run
+    if c.one_line:
+        line = assert_user_error(run.proc, *c.patterns, code=c.code)
+    else:
+        info = describe(run.proc)
+        assert "Traceback" not in run.proc.stderr, info
+        assert run.proc.returncode == c.code, info
+        line = run.proc.stdout
+    assert_unchanged(run.before, run.folder)
+    assert (run.cwd / "out" / USER_FILE).read_text() == "the user's own file; must survive\n"
+    if c.watch == "out":
+        assert not (run.cwd / "out" / "plan.json").exists() or c.needs_plan, "plan.json written by a refused command"
+    if c.extra is not None:
+        c.extra(run, run.cwd, line)
+    if c.name == "validate-waypoint-inside-structure":
+        seq = int((run.cwd / "edited-seq.txt").read_text())
+        found = dict((int(a), b) for a, b in re.findall(r"item (\d+): (.*)", run.proc.stdout))
+        info = describe(run.proc)
+        assert found, "no 'item N: reason' line" + info
+        assert seq in found, f"the edited item (seq {seq} in the file) is not named" + info
+        assert re.search(r"inside|clearance|safety|too close", found[seq], re.IGNORECASE), info
+
+
+# ----------------------------------------------------------------------------------------------
+# cases with their own measurements
+
+
+def test_grid__too_fine_is_refused_before_allocating(tmp_path: Path) -> None:
+    s = _site_100m(tmp_path)
+    (tmp_path / "out").mkdir()
+    before = snapshot(tmp_path / "out")
+    proc, peak_mb = _child_peak_rss_mb(["plan", s, "--out", "out", "-q", "--set", "grid.interval_m=0.001"], tmp_path)
+    line = assert_user_error(proc, r"grid\.interval_m", r"grid\.max_points|points")
+    assert_unchanged(before, tmp_path / "out")
+    # the planner's imports alone are ~190 MB (numba, trimesh, scipy); a 1.4e13-point grid would be terabytes
+    assert peak_mb < 600, f"child peak RSS {peak_mb:.0f} MB: the grid was allocated before the refusal ({line})"
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "grid.max_points may be raised to 2e9 but no memory estimate guards the allocation: a 2.1e8-point grid "
+    "(100 m model, grid.interval_m = 0.04, ~12 GB of lattice arrays) is allocated until the address-space "
+    "limit (4 GB here; on a bare 24 GB machine the OOM killer) stops it: peak RSS ~2.7 GB before the "
+    "catch-all 'error: out of memory'"))
+def test_grid__raised_max_points_still_refused_before_allocating(tmp_path: Path) -> None:
+    s = _site_100m(tmp_path)
+    proc, peak_mb = _child_peak_rss_mb(
+        ["check", s, "-q", "--set", "grid.interval_m=0.04", "--set", "grid.max_points=2000000000"], tmp_path,
+        as_limit_bytes=4 << 30)
+    assert_user_error(proc, r"grid\.interval_m")
+    assert peak_mb < 600, f"child peak RSS {peak_mb:.0f} MB before the refusal"
+
+
+def test_coverage__unreachable_absolute_target_states_the_maximum(tmp_path: Path) -> None:
+    site = tiny_site(tmp_path)
+    chk = run_cli(["check", site, "-q", "--out", "chk"], cwd=tmp_path)
+    assert chk.returncode == 0, describe(chk)
+    achievable = json.loads((tmp_path / "chk" / "check.json").read_text())["achievable_coverage"]
+    assert 0.5 < achievable < 0.99
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / USER_FILE).write_text("x\n")
+    before = snapshot(tmp_path / "out")
+    # a GA that would run for hours if it started: the refusal must come before optimising
+    t0 = time.monotonic()
+    proc = run_cli(["plan", site, "--out", "out", "-q", "--method", "ga", "--set", "coverage.target=0.995",
+                    "--set", "optimizer.ga.generations=1000000", "--set", "optimizer.ga.population=500"], cwd=tmp_path)
+    elapsed = time.monotonic() - t0
+    line = assert_user_error(proc, r"coverage\.target", r"cannot be reached|unreachable|above")
+    assert_unchanged(before, tmp_path / "out")
+    assert elapsed < 60, f"the refusal came after {elapsed:.0f} s: after optimising?"
+    shares = [float(x) / 100 for x in re.findall(r"(\d+(?:\.\d+)?)\s*%", line)]
+    fracs = [float(x) for x in re.findall(r"(?<![\d.])(0\.\d+)(?![\d%])", line)]
+    assert any(abs(x - achievable) < 1e-4 for x in shares + fracs), \
+        f"the message does not state the achievable maximum {achievable:.4f}: {line}"

@@ -1,0 +1,410 @@
+"""Safety invariants of planned missions, checked with independent brute-force float64 geometry.
+
+DESIGN.md, "Safety invariants": no path point, and no point on any straight leg
+between consecutive mission positions (takeoff and return legs too), is closer
+than ``grid.safety_distance_m`` to any mesh or inside a no-fly zone; the
+mission starts with a takeoff at the takeoff point and ends with a landing
+there, never RTL.
+
+How it is checked here (tests/e2e_util.py; nothing of missionplan's geometry
+engine is used):
+
+* the TRUTH is the input geometry, not the planner's processed copy: the boxes
+  this file generates (or the example's mesh file with the site file's
+  transform applied by this file, or the built-in bridge's generator output),
+  plus the ground as the infinite plane ``z = ground_z_m``;
+* exact point-triangle and segment-triangle distances over ALL triangles
+  (bounding-sphere pruning only skips triangles whose exact lower bound
+  already clears the threshold; no sampling);
+* no-fly zones: exact segment-vs-yawed-box (slab clipping) and
+  segment-vs-prism (z clip, then 2-D polygon containment / edge crossing);
+* "inside a closed mesh": exact box containment for generated boxes,
+  ray-parity (three random rays, majority) over the watertight parts of a
+  mesh file;
+* what is checked: every plan.json path point and transit point; every leg
+  between consecutive path points and transit points; every leg of the
+  mission the vehicle flies, read back from mission.waypoints with pymavlink's
+  MAVWPLoader and converted to the local frame with geo.LocalFrame (home ->
+  top of the vertical takeoff climb -> each waypoint -> above the landing
+  point -> vertical descent to the ground).
+* EXEMPTION, exactly: on the two vertical legs at the takeoff point (the
+  takeoff climb and the landing descent), clearance to the GROUND PLANE is
+  not required (the vehicle stands on it). Their clearance to every other
+  mesh and the no-fly zones are checked over the whole leg. Both legs must be
+  vertical (horizontal offset < 1 cm), or the exemption does not apply.
+* tolerance: positions read back from mission.waypoints carry the file's
+  quantisation (8 decimals of a degree, ~1.1 mm; altitude 1 um), so mission
+  legs get 2 mm of slack; plan.json points are checked with none.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import pytest
+
+from e2e_util import (
+    FAST_PLAN_SETS,
+    CliPool,
+    Triangles,
+    box_triangles,
+    closed_components,
+    describe,
+    frame_of_plan,
+    load_plan,
+    points_inside,
+    read_flown_mission,
+    segment_hits_zone,
+    to_toml,
+)
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+FILE_SLACK_M = 2e-3
+
+
+# ----------------------------------------------------------------------------------------------
+# the independent truth of a scene
+
+
+@dataclass
+class Truth:
+    """Input geometry of a scene in the local frame (independent of the planner's processing)."""
+
+    name: str
+    meshes: Triangles                       # target + obstacles, ground excluded
+    boxes: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)   # closed solids: (lo, hi)
+    solids: list[Triangles] = field(default_factory=list)                      # closed solids: triangle soups
+    zones: list[dict[str, Any]] = field(default_factory=list)
+    ground_z_m: float | None = 0.0
+    safety_m: float = 0.5
+
+    def inside(self, pts: np.ndarray) -> np.ndarray:
+        pts = np.asarray(pts, float).reshape(-1, 3)
+        out = np.zeros(len(pts), bool)
+        for lo, hi in self.boxes:
+            out |= np.all((pts > lo) & (pts < hi), axis=1)
+        for s in self.solids:
+            out |= points_inside(pts, s)
+        return out
+
+
+def _violations_points(truth: Truth, pts: np.ndarray, what: str, slack_m: float = 0.0) -> list[str]:
+    pts = np.asarray(pts, float).reshape(-1, 3)
+    bad: list[str] = []
+    s = truth.safety_m - slack_m
+    d = truth.meshes.point_distance(pts, cap_m=truth.safety_m + 1.0)
+    for i in np.flatnonzero(d < s):
+        bad.append(f"{what} {i} at {pts[i].round(4).tolist()}: {d[i]:.4f} m from the structure (< {truth.safety_m})")
+    if truth.ground_z_m is not None:
+        h = pts[:, 2] - truth.ground_z_m
+        for i in np.flatnonzero(h < s):
+            bad.append(f"{what} {i} at {pts[i].round(4).tolist()}: {h[i]:.4f} m above the ground (< {truth.safety_m})")
+    for zi, z in enumerate(truth.zones):
+        for i in np.flatnonzero(segment_hits_zone(pts, pts, z)):
+            bad.append(f"{what} {i} at {pts[i].round(4).tolist()}: inside no-fly zone {zi}")
+    for i in np.flatnonzero(truth.inside(pts)):
+        bad.append(f"{what} {i} at {pts[i].round(4).tolist()}: inside a closed mesh")
+    return bad
+
+
+def _violations_legs(truth: Truth, a: np.ndarray, b: np.ndarray, what: str, slack_m: float = 0.0,
+                     ground_exempt: Sequence[int] = ()) -> list[str]:
+    a = np.asarray(a, float).reshape(-1, 3)
+    b = np.asarray(b, float).reshape(-1, 3)
+    bad: list[str] = []
+    s = truth.safety_m - slack_m
+    d = truth.meshes.segment_distance(a, b, cap_m=truth.safety_m + 1.0)
+    for i in np.flatnonzero(d < s):
+        bad.append(f"{what} {i} {a[i].round(3).tolist()} -> {b[i].round(3).tolist()}: {d[i]:.4f} m from the structure")
+    if truth.ground_z_m is not None:
+        h = np.minimum(a[:, 2], b[:, 2]) - truth.ground_z_m
+        for i in np.flatnonzero(h < s):
+            if i not in ground_exempt:
+                bad.append(f"{what} {i} {a[i].round(3).tolist()} -> {b[i].round(3).tolist()}: {h[i]:.4f} m above ground")
+    for zi, z in enumerate(truth.zones):
+        for i in np.flatnonzero(segment_hits_zone(a, b, z)):
+            bad.append(f"{what} {i} {a[i].round(3).tolist()} -> {b[i].round(3).tolist()}: crosses no-fly zone {zi}")
+    return bad
+
+
+def check_output_folder(out: Path, truth: Truth) -> list[str]:
+    """Every safety violation of a planned output folder (empty list = safe)."""
+    plan = load_plan(out)
+    bad: list[str] = []
+    path = np.asarray(plan["path"]["local_m"], float)
+    outbound = np.asarray(plan["transit"]["outbound_local_m"], float)
+    ret = np.asarray(plan["transit"]["return_local_m"], float)
+    takeoff = np.asarray(plan["takeoff"]["local_m"], float)
+    assert len(path) >= 1
+    # plan.json: points and legs (the first outbound leg and the last return leg are the vertical ones)
+    bad += _violations_points(truth, path, "path point")
+    bad += _violations_legs(truth, path[:-1], path[1:], "path leg")
+    bad += _violations_points(truth, outbound[1:], "outbound point")
+    bad += _violations_points(truth, ret[:-1], "return point")
+    for name, poly, vert in (("outbound leg", outbound, 0), ("return leg", ret, len(ret) - 2)):
+        if len(poly) >= 2:
+            v = poly[vert + 1] - poly[vert]
+            if np.hypot(v[0], v[1]) > 0.01:
+                bad.append(f"{name} {vert} at the takeoff point is not vertical: {poly[vert].tolist()} -> {poly[vert + 1].tolist()}")
+            bad += _violations_legs(truth, poly[:-1], poly[1:], name, ground_exempt=[vert])
+    if np.linalg.norm(outbound[0] - takeoff) > 1e-6 or np.linalg.norm(ret[-1] - takeoff) > 1e-6:
+        bad.append(f"transit does not start / end at the takeoff point {takeoff.tolist()}")
+    if np.linalg.norm(outbound[-1] - path[0]) > 1e-6 or np.linalg.norm(ret[0] - path[-1]) > 1e-6:
+        bad.append("transit does not join the inspection path")
+
+    # the mission as flown, from mission.waypoints
+    wp = out / "mission.waypoints"
+    if not wp.exists():
+        bad.append("no mission.waypoints")
+        return bad
+    fm = read_flown_mission(wp, frame_of_plan(plan))
+    nav = [c for c in fm.commands if c in (16, 17, 18, 19, 20, 21, 22, 82)]
+    if not nav or nav[0] != 22:
+        bad.append(f"the mission does not start with NAV_TAKEOFF: first NAV command {nav[:1]}")
+    if not nav or nav[-1] != 21:
+        bad.append(f"the mission does not end with NAV_LAND: last NAV command {nav[-1:]}")
+    if 20 in fm.commands:
+        bad.append("the mission uses RTL")
+    if np.linalg.norm(fm.home_m[:2] - takeoff[:2]) > 0.01 or abs(fm.home_m[2] - takeoff[2]) > 0.01:
+        bad.append(f"home {fm.home_m.round(4).tolist()} is not the takeoff point {takeoff.tolist()}")
+    home_ll = frame_of_plan(plan).to_wgs84(fm.home_m[None])[0]
+    for label, ll in (("takeoff", fm.takeoff_latlon), ("land", fm.land_latlon)):
+        if not (ll == (0.0, 0.0) or (abs(ll[0] - home_ll[0]) < 2e-7 and abs(ll[1] - home_ll[1]) < 2e-7)):
+            bad.append(f"{label} item at {ll}, not at the takeoff point {home_ll[:2].tolist()}")
+    poly = fm.polyline_m
+    if np.linalg.norm(poly[-1] - fm.home_m) > 0.01:
+        bad.append(f"the mission ends at {poly[-1].round(3).tolist()}, not on the takeoff point")
+    last = len(poly) - 2
+    for k in (0, last):
+        v = poly[k + 1] - poly[k]
+        if np.hypot(v[0], v[1]) > 0.01:
+            bad.append(f"mission leg {k} at the takeoff point is not vertical")
+    bad += _violations_points(truth, poly[1:-1], "mission position", slack_m=FILE_SLACK_M)
+    bad += _violations_legs(truth, poly[:-1], poly[1:], "mission leg", slack_m=FILE_SLACK_M, ground_exempt=[0, last])
+    # the mission passes through every inspection path point (merged points lie on the merged legs)
+    a, b = poly[:-1], poly[1:]
+    for i, p in enumerate(path):
+        ab = b - a
+        L2 = np.einsum("ij,ij->i", ab, ab)
+        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(L2 > 0, L2, 1), 0, 1)
+        dmin = float(np.min(np.linalg.norm(a + t[:, None] * ab - p, axis=1)))
+        if dmin > 0.01:
+            bad.append(f"path point {i} {p.tolist()} is not on the flown mission ({dmin:.3f} m away)")
+            break
+    return bad
+
+
+# ----------------------------------------------------------------------------------------------
+# random scenes
+
+
+@dataclass
+class RandomScene:
+    seed: int
+    target_boxes: list[tuple[tuple[float, ...], tuple[float, ...]]]
+    obstacle_boxes: list[tuple[tuple[float, ...], tuple[float, ...]]]
+    zones: list[dict[str, Any]]
+    takeoff_m: tuple[float, float, float]
+    method: str = "cover_tour"
+
+    @classmethod
+    def generate(cls, seed: int, method: str = "cover_tour") -> "RandomScene":
+        """3-6 boxes of random sizes on the ground (some overlap), a floating deck slab, random no-fly zones."""
+        rng = np.random.default_rng(seed)
+        boxes = []
+        for _ in range(int(rng.integers(3, 7))):
+            sx, sy = rng.uniform(0.8, 3.5, 2)
+            sz = rng.uniform(1.0, 4.5)
+            cx, cy = rng.uniform(-5, 5), rng.uniform(-2.0, 2.0)
+            boxes.append(((float(cx), float(cy), float(sz / 2)), (float(sx), float(sy), float(sz))))
+        L, W, T = rng.uniform(8, 13), rng.uniform(2.5, 4.5), rng.uniform(0.3, 0.6)
+        zc = rng.uniform(3.8, 5.5)
+        boxes.append(((float(rng.uniform(-1, 1)), float(rng.uniform(-0.5, 0.5)), float(zc)), (float(L), float(W), float(T))))
+        lo = np.min([np.array(c) - np.array(s) / 2 for c, s in boxes], axis=0)
+        hi = np.max([np.array(c) + np.array(s) / 2 for c, s in boxes], axis=0)
+        obstacles = []
+        if rng.random() < 0.6:      # a pole beside the structure
+            side = 1 if rng.random() < 0.5 else -1
+            obstacles.append(((float(rng.uniform(-3, 3)), float(side * (hi[1] + rng.uniform(1.0, 2.0))), 2.5),
+                              (0.4, 0.4, 5.0)))
+        zones: list[dict[str, Any]] = []
+        side = 1 if rng.random() < 0.5 else -1
+        zones.append({"type": "box", "center_m": [float(rng.uniform(-3, 4)), float(side * (hi[1] + rng.uniform(1.0, 2.5))),
+                                                   float(rng.uniform(1.5, 4.0))],
+                      "size_m": [float(rng.uniform(1.5, 3.0)), float(rng.uniform(1.0, 2.0)), float(rng.uniform(2.0, 4.0))],
+                      "yaw_deg": float(rng.uniform(0, 90))})
+        if rng.random() < 0.7:
+            x0 = float(hi[0] + rng.uniform(0.5, 2.0))
+            y0 = float(rng.uniform(-2, 2))
+            zones.append({"type": "prism", "polygon_m": [[x0, y0 - 1.5], [x0 + 2.0, y0], [x0, y0 + 1.5]],
+                          "z_min_m": 0.0, "z_max_m": float(rng.uniform(3.0, 8.0))})
+        takeoff = (float(lo[0] - rng.uniform(3.5, 5.0)), float(rng.uniform(-2, 2)), 0.0)
+        return cls(seed, boxes, obstacles, zones, takeoff, method)
+
+    def write(self, folder: Path) -> Path:
+        from e2e_util import write_boxes_mesh
+
+        folder.mkdir(parents=True, exist_ok=True)
+        write_boxes_mesh(folder / "target.obj", self.target_boxes)
+        data: dict[str, Any] = {
+            "name": f"random scene {self.seed}",
+            "seed": self.seed,
+            "model": {"source": "target.obj", "remesh_max_edge_m": 0.8, "segments": 2},
+            "takeoff": {"position_m": list(self.takeoff_m)},
+            "grid": {"interval_m": 1.0},
+            "coverage": {"target": 0.6, "mode": "relative"},
+            "optimizer": {"method": self.method},
+            "no_fly_zones": self.zones,
+        }
+        if self.obstacle_boxes:
+            write_boxes_mesh(folder / "pole.stl", self.obstacle_boxes)
+            data["obstacles"] = [{"source": "pole.stl"}]
+        (folder / "site.toml").write_text(to_toml(data))
+        return folder / "site.toml"
+
+    def truth(self) -> Truth:
+        tris = [box_triangles(c, s) for c, s in self.target_boxes + self.obstacle_boxes]
+        boxes = [(np.array(c) - np.array(s) / 2, np.array(c) + np.array(s) / 2)
+                 for c, s in self.target_boxes + self.obstacle_boxes]
+        return Truth(f"random-{self.seed}", Triangles.of(np.concatenate(tris)), boxes=boxes, zones=self.zones)
+
+
+GA_SETS = ("--method", "ga", "--set", "optimizer.ga.population=20", "--set", "optimizer.ga.generations=10",
+           "--set", "optimizer.ga.tournament=4")
+
+DEFAULT_SEEDS = [(101, "cover_tour"), (102, "cover_tour"), (103, "cover_tour"), (104, "cover_tour"), (105, "ga")]
+SLOW_SEEDS = [(s, "cover_tour") for s in range(201, 211)] + [(211, "ga"), (212, "ga"), (213, "ga")]
+
+
+def _plan_args(method: str) -> list[str]:
+    sets = list(GA_SETS) if method == "ga" else list(FAST_PLAN_SETS)
+    return ["plan", "site.toml", "--out", "out", "-q", "--no-report", *sets]
+
+
+@pytest.fixture(scope="module")
+def random_runs(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> dict[int, Any]:
+    """Plan every selected random scene concurrently; seed -> (scene, Run)."""
+    wanted = {it.callspec.params["seed"] for it in request.session.items
+              if getattr(it, "originalname", "") == "test_safety__random_structure" and hasattr(it, "callspec")}
+    pool = CliPool(workers=3)
+    scenes: dict[int, RandomScene] = {}
+    try:
+        for seed, method in DEFAULT_SEEDS + SLOW_SEEDS:
+            if seed not in wanted:
+                continue
+            sc = RandomScene.generate(seed, method)
+            d = tmp_path_factory.mktemp(f"random{seed}")
+            sc.write(d)
+            scenes[seed] = sc
+            pool.submit(str(seed), _plan_args(method), cwd=d)
+        return {seed: (sc, pool.get(str(seed))) for seed, sc in scenes.items()}
+    finally:
+        pool.close()
+
+
+@pytest.mark.parametrize("seed", [pytest.param(s, id=f"{s}-{m}") for s, m in DEFAULT_SEEDS]
+                         + [pytest.param(s, id=f"{s}-{m}", marks=pytest.mark.slow) for s, m in SLOW_SEEDS])
+def test_safety__random_structure(seed: int, random_runs: dict[int, Any]) -> None:
+    scene, run = random_runs[seed]
+    assert run.proc.returncode == 0, f"plan failed on random scene {seed}" + describe(run.proc)
+    out = run.cwd / "out"
+    plan = load_plan(out)
+    # the zones the planner used are the ones this file wrote
+    assert len(plan["no_fly_zones"]) == len(scene.zones)
+    for mine, theirs in zip(scene.zones, plan["no_fly_zones"]):
+        assert mine["type"] == theirs["type"]
+        for k, v in mine.items():
+            if k != "type":
+                np.testing.assert_allclose(np.asarray(theirs[k], float), np.asarray(v, float), atol=1e-12)
+    bad = check_output_folder(out, scene.truth())
+    assert not bad, f"random scene {seed} ({scene.method}): {len(bad)} violation(s):\n" + "\n".join(bad[:30])
+
+
+# ----------------------------------------------------------------------------------------------
+# the examples (slow)
+
+
+def _mesh_file_truth(name: str, path: Path, rotate_z_deg: float, translate_m: Sequence[float]) -> Truth:
+    import trimesh
+
+    m = trimesh.load(str(path), process=False, force="mesh")
+    v = np.asarray(m.vertices, float)
+    a = math.radians(rotate_z_deg)
+    R = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+    v = v @ R.T + np.asarray(translate_m, float)
+    f = np.asarray(m.faces, np.int64)
+    return Truth(name, Triangles.from_mesh(v, f), solids=closed_components(v, f))
+
+
+def _builtin_truth() -> Truth:
+    from missionplan.bridge import BridgeParams, build_reference_bridge
+
+    b = build_reference_bridge(BridgeParams())
+    v, f = np.asarray(b.target.vertices, float), np.asarray(b.target.faces, np.int64)
+    return Truth("builtin", Triangles.from_mesh(v, f), solids=closed_components(v, f))
+
+
+def _example_truth(which: str) -> Truth:
+    import tomllib
+
+    if which == "builtin":
+        return _builtin_truth()
+    site = tomllib.loads((EXAMPLES / f"{which}.toml").read_text())
+    m = site["model"]
+    assert m.get("units", "m") == "m" and m.get("scale", 1.0) == 1.0 and m.get("up_axis", "z") == "z"
+    return _mesh_file_truth(which, EXAMPLES / m["source"], m.get("rotate_z_deg", 0.0), m.get("translate_m", [0, 0, 0]))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("which, limit_s", [("builtin", 15), ("truss", 20), ("beamslab", 60)])
+def test_safety__example(which: str, limit_s: int, tmp_path: Path) -> None:
+    from e2e_util import run_cli
+
+    args = ["plan", "--out", "out", "-q", "--no-report", "--method", "cover_tour",
+            "--set", f"optimizer.cover_tour.time_limit_s={limit_s}", "--set", "coverage.mode=relative",
+            "--set", "coverage.target=0.9"]
+    if which != "builtin":
+        shutil.copy2(EXAMPLES / f"{which}.toml", tmp_path / f"{which}.toml")
+        shutil.copytree(EXAMPLES / "models", tmp_path / "models")
+        args.insert(1, f"{which}.toml")
+    proc = run_cli(args, cwd=tmp_path, timeout_s=1800)
+    assert proc.returncode == 0, describe(proc)
+    bad = check_output_folder(tmp_path / "out", _example_truth(which))
+    assert not bad, f"{which}: {len(bad)} violation(s):\n" + "\n".join(bad[:30])
+
+
+# ----------------------------------------------------------------------------------------------
+# the checker itself: hand-worked cases (so a silent checker cannot pass everything)
+
+
+def test_checker__flags_hand_made_violations() -> None:
+    truth = Truth("unit", Triangles.of(box_triangles([0, 0, 1.5], [2, 2, 3])),
+                  boxes=[(np.array([-1, -1, 0.0]), np.array([1, 1, 3.0]))],
+                  zones=[{"type": "box", "center_m": [5, 0, 2], "size_m": [2, 2, 2], "yaw_deg": 45.0},
+                         {"type": "prism", "polygon_m": [[-5, -1], [-3, 0], [-5, 1]], "z_min_m": 0, "z_max_m": 4}])
+    pts = np.array([
+        [1.4, 0.0, 1.0],     # 0.4 m from the x = 1 wall: too close
+        [1.6, 0.0, 1.0],     # 0.6 m: fine
+        [0.0, 0.0, 1.5],     # inside the box (1 m from every wall... and inside)
+        [5.0, 1.3, 2.0],     # inside the yawed zone (its corner reaches y = 1.414)
+        [5.0, 1.5, 2.0],     # outside it
+        [-4.0, 0.0, 2.0],    # inside the prism
+        [0.0, 3.0, 0.3],     # too low above the ground
+    ])
+    msgs = _violations_points(truth, pts, "p")
+    flagged = sorted({int(m.split()[1]) for m in msgs})
+    assert flagged == [0, 2, 3, 5, 6], msgs
+    # legs: one grazes the box edge at 0.3 m, one passes the prism between its samples, one is clean
+    a = np.array([[1.3, -3.0, 3.2], [-6.0, 0.0, 3.9], [3.0, 3.0, 1.0]])
+    b = np.array([[1.3, 3.0, 3.2], [-2.0, 0.0, 3.9], [3.0, -3.0, 1.0]])
+    legs = _violations_legs(truth, a, b, "leg")
+    assert any(m.startswith("leg 0 ") and "from the structure" in m for m in legs), legs
+    assert any(m.startswith("leg 1 ") and "no-fly zone 1" in m for m in legs), legs
+    assert not any(m.startswith("leg 2 ") for m in legs), legs
+    np.testing.assert_allclose(truth.meshes.segment_distance(a[:1], b[:1]), [math.hypot(0.3, 0.2)], rtol=1e-12)
