@@ -89,7 +89,7 @@ class MissionConfig:
     yaw_rate_deg_s: float = 60.0
     merge_collinear: bool = True
     max_items: int | None = None
-    split: bool = False
+    split: bool = True
     min_height_m: float = 2.0
     pitch_min_deg: float = -90.0
     pitch_max_deg: float = 90.0

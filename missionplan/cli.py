@@ -73,6 +73,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--firmware", choices=["ardupilot", "px4"])
     p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the vehicle and each step")
     p.add_argument("--dry-run", action="store_true", help="build and validate the mission without connecting")
+    p.add_argument("--part", type=int, help="which flight to upload when the plan is split into several (1-based)")
     p.add_argument("--quiet", "-q", action="store_true")
     p.add_argument("--verbose", "-v", action="store_true")
 

@@ -23,7 +23,7 @@ from .planfile import FORMAT, FORMAT_VERSION, OptimiserOutcome, clean_for_json, 
 
 log = logging.getLogger(__name__)
 
-__all__ = ["run_plan", "optimise", "build_plan_dict", "mission_for_plan"]
+__all__ = ["run_plan", "optimise", "build_plan_dict", "missions_for_plan", "mission_file_names"]
 
 
 class _StopFlag:
@@ -201,18 +201,34 @@ def _checker_for(prep):  # type: ignore[no-untyped-def]
     return SafetyChecker.from_structure(prep.structure, prep.site.no_fly_zones, prep.site.grid.safety_distance_m)
 
 
-def mission_for_plan(plan: dict[str, Any], site, checker, frame, firmware: str | None = None):  # type: ignore[no-untyped-def]
-    """Build the mission of a plan and validate it; raise on any problem (nothing is written)."""
+def missions_for_plan(plan: dict[str, Any], site, checker, frame, firmware: str | None = None):  # type: ignore[no-untyped-def]
+    """Build the mission(s) of a plan and validate each; raise on any problem (nothing is written).
+
+    Over the firmware's capacity the plan is split into several complete flights
+    (``mission.split``, the default) or refused.
+    """
     import dataclasses
 
-    from exporters.build import build_mission
+    from exporters.build import build_missions
     from exporters.validate import require_valid, validate_mission
 
     cfg = site.mission if firmware is None else dataclasses.replace(site.mission, firmware=firmware)
-    mission = build_mission(plan, frame, cfg, checker=checker)
-    report = validate_mission(mission, frame, checker, cfg, np.asarray(plan["takeoff"]["local_m"], float))
-    require_valid(report)
-    return mission, report, cfg
+    missions = build_missions(plan, frame, cfg, checker=checker)
+    takeoff = np.asarray(plan["takeoff"]["local_m"], float)
+    reports = []
+    for m in missions:
+        rep = validate_mission(m, frame, checker, cfg, takeoff)
+        require_valid(rep)
+        reports.append(rep)
+    return missions, reports, cfg
+
+
+def mission_file_names(n_parts: int, fmt: str) -> list[str]:
+    """``mission.plan`` for one flight, ``mission_part1of3.plan`` ... for several."""
+    ext = {"plan": "plan", "waypoints": "waypoints"}[fmt]
+    if n_parts == 1:
+        return [f"mission.{ext}"]
+    return [f"mission_part{i + 1}of{n_parts}.{ext}" for i in range(n_parts)]
 
 
 def run_plan(args: argparse.Namespace) -> int:
@@ -247,15 +263,16 @@ def run_plan(args: argparse.Namespace) -> int:
     timings["optimise"] = time.perf_counter() - t0
     plan = build_plan_dict(prep, outcome, frame, timings)
     out_dir = site.output_dir()
-    mission = report = mcfg = None
+    missions = mcfg = None
     if not args.no_export:
         checker = _checker_for(prep)
-        mission, report, mcfg = mission_for_plan(plan, site, checker, frame)
+        missions, _, mcfg = missions_for_plan(plan, site, checker, frame)
         from exporters.validate import estimated_flight_time_s, min_rtl_alt_m
 
-        plan["summary"]["estimated_flight_time_s"] = float(estimated_flight_time_s(mission, mcfg))
+        plan["summary"]["estimated_flight_time_s"] = float(sum(estimated_flight_time_s(m, mcfg) for m in missions))
         plan["summary"]["min_rtl_alt_m"] = float(min_rtl_alt_m(prep.structure.top_z_m, prep.takeoff_m))
-        plan["summary"]["mission_items"] = len(mission)
+        plan["summary"]["mission_items"] = int(sum(len(m) for m in missions))
+        plan["summary"]["mission_parts"] = len(missions)
     timings["total"] = time.perf_counter() - t_all
     plan["timings_s"] = clean_for_json(timings)
     written = [write_json_atomic(out_dir / "plan.json", plan)]
@@ -265,8 +282,8 @@ def run_plan(args: argparse.Namespace) -> int:
     written.append(write_npz_atomic(out_dir / "scene.npz", target_vertices_m=np.asarray(s.target.vertices, float),
                                     target_faces=np.asarray(s.target.faces, np.int32), obstacle_vertices_m=obst_v,
                                     obstacle_faces=obst_f, face_weight=np.asarray(s.face_weight, np.int32)))
-    if mission is not None:
-        written += _write_mission_files(mission, out_dir, site.output.formats, plan)
+    if missions is not None:
+        written += _write_mission_files(missions, out_dir, site.output.formats, plan)
     if site.output.report and not args.no_report:
         written += _write_report(out_dir)
     _print_plan_summary(plan, written, mcfg)
@@ -278,14 +295,13 @@ def _pitch_range(plan: dict[str, Any]) -> tuple[float | None, float | None]:
     return (max(pitches), min(pitches)) if pitches else (None, None)
 
 
-def _write_mission_files(mission, out_dir: Path, formats, plan) -> list[Path]:  # type: ignore[no-untyped-def]
+def _write_mission_files(missions, out_dir: Path, formats, plan) -> list[Path]:  # type: ignore[no-untyped-def]
     from exporters import export
 
     paths = []
     for fmt in formats:
-        ext = {"plan": "mission.plan", "waypoints": "mission.waypoints"}[fmt]
-        paths.append(Path(export(mission, out_dir / ext, file_type=fmt, no_fly_zones=plan.get("no_fly_zones"),
-                                 anchor=plan["anchor"])))
+        for m, name in zip(missions, mission_file_names(len(missions), fmt)):
+            paths.append(Path(export(m, out_dir / name, file_type=fmt)))
     return paths
 
 
@@ -310,7 +326,8 @@ def _print_plan_summary(plan: dict[str, Any], written: list[Path], mcfg) -> None
         ("viewpoints / poses", f"{sm['n_viewpoints']} / {sm['n_poses']}"),
     ]
     if "estimated_flight_time_s" in sm:
-        rows.append(("estimated flight", f"{sm['estimated_flight_time_s'] / 60:.1f} min ({sm['mission_items']} mission items)"))
+        rows.append(("estimated flight", f"{sm['estimated_flight_time_s'] / 60:.1f} min ({sm['mission_items']} mission items"
+                                         f" in {sm['mission_parts']} flight(s))"))
         rows.append(("min RTL altitude", f"{sm['min_rtl_alt_m']:.1f} m above home (the mission itself never uses RTL)"))
     for k, v in plan["timings_s"].items():
         rows.append((f"time {k}", f"{v:.2f} s"))
@@ -350,14 +367,16 @@ def cmd_export(args: argparse.Namespace) -> int:
     from .safety import SafetyChecker
 
     checker = SafetyChecker.from_structure(structure, site.no_fly_zones, site.grid.safety_distance_m)
-    mission, report, mcfg = mission_for_plan(plan, site, checker, frame, firmware=args.firmware)
+    missions, _, mcfg = missions_for_plan(plan, site, checker, frame, firmware=args.firmware)
     formats = ("plan", "waypoints") if args.format == "all" else (args.format,)
-    paths = _write_mission_files(mission, out_dir, formats, plan)
+    paths = _write_mission_files(missions, out_dir, formats, plan)
     from exporters.validate import estimated_flight_time_s
 
     for p in paths:
         print(f"wrote {p}")
-    print(f"{len(mission)} items, firmware {mcfg.firmware}, estimated flight time {estimated_flight_time_s(mission, mcfg) / 60:.1f} min")
+    t = sum(estimated_flight_time_s(m, mcfg) for m in missions)
+    print(f"{sum(len(m) for m in missions)} items in {len(missions)} flight(s), firmware {mcfg.firmware}, "
+          f"estimated flight time {t / 60:.1f} min")
     return 0
 
 
@@ -370,9 +389,20 @@ def cmd_upload(args: argparse.Namespace) -> int:
     frame = _frame_for(site)
     structure = prepare_structure_only(site)
     checker = SafetyChecker.from_structure(structure, site.no_fly_zones, site.grid.safety_distance_m)
-    mission, report, mcfg = mission_for_plan(plan, site, checker, frame, firmware=args.firmware)
+    missions, _, mcfg = missions_for_plan(plan, site, checker, frame, firmware=args.firmware)
+    if args.part is not None and not 1 <= args.part <= len(missions):
+        from exporters.errors import ExportError
+
+        raise ExportError(f"--part {args.part}: the mission has {len(missions)} flight(s); give 1..{len(missions)}")
+    if len(missions) > 1 and args.part is None and not args.dry_run:
+        from exporters.errors import ExportError
+
+        raise ExportError(f"the plan is split into {len(missions)} flights (over the firmware's item capacity); "
+                          f"upload one at a time with --part 1 .. --part {len(missions)}")
+    mission = missions[(args.part or 1) - 1]
     if args.dry_run:
-        print(f"dry run: {len(mission)} items for {mcfg.firmware} validated; nothing was sent")
+        print(f"dry run: {sum(len(m) for m in missions)} items in {len(missions)} flight(s) for {mcfg.firmware} "
+              f"validated; nothing was sent")
         return 0
     if not args.connect:
         from exporters.errors import ExportError
