@@ -29,7 +29,7 @@ import os
 import shutil
 import subprocess
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -893,3 +893,129 @@ def strip_timings(obj: Any) -> Any:
     if isinstance(obj, list):
         return [strip_timings(v) for v in obj]
     return obj
+
+
+# ----------------------------------------------------------------------------------------------
+# safety checks against an independent truth
+
+#: mission.waypoints quantisation (8 decimals of a degree ~1.1 mm, altitude 1 um): slack for read-back positions
+FILE_SLACK_M = 2e-3
+
+
+@dataclass
+class Truth:
+    """Input geometry of a scene in the local frame (independent of the planner's processing)."""
+
+    name: str
+    meshes: Triangles                       # target + obstacles, ground excluded
+    boxes: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)   # closed solids: (lo, hi)
+    solids: list[Triangles] = field(default_factory=list)                      # closed solids: triangle soups
+    zones: list[dict[str, Any]] = field(default_factory=list)
+    ground_z_m: float | None = 0.0
+    safety_m: float = 0.5
+
+    def inside(self, pts: np.ndarray) -> np.ndarray:
+        pts = np.asarray(pts, float).reshape(-1, 3)
+        out = np.zeros(len(pts), bool)
+        for lo, hi in self.boxes:
+            out |= np.all((pts > lo) & (pts < hi), axis=1)
+        for s in self.solids:
+            out |= points_inside(pts, s)
+        return out
+
+
+def truth_of_boxes(name: str, boxes: Sequence[tuple[Sequence[float], Sequence[float]]],
+                   zones: Sequence[Mapping[str, Any]] = (), safety_m: float = 0.5) -> Truth:
+    """The truth of a scene of axis-aligned boxes ``(center, size)`` on the ground plane z = 0."""
+    tris = np.concatenate([box_triangles(c, sz) for c, sz in boxes])
+    solids = [(np.asarray(c, float) - np.asarray(sz, float) / 2, np.asarray(c, float) + np.asarray(sz, float) / 2)
+              for c, sz in boxes]
+    return Truth(name, Triangles.of(tris), boxes=solids, zones=[dict(z) for z in zones], safety_m=safety_m)
+
+
+def violations_points(truth: Truth, pts: np.ndarray, what: str, slack_m: float = 0.0) -> list[str]:
+    """One message per point closer than the safety distance to a mesh or the ground, in a zone, or inside a solid."""
+    pts = np.asarray(pts, float).reshape(-1, 3)
+    bad: list[str] = []
+    s = truth.safety_m - slack_m
+    d = truth.meshes.point_distance(pts, cap_m=truth.safety_m + 1.0)
+    for i in np.flatnonzero(d < s):
+        bad.append(f"{what} {i} at {pts[i].round(4).tolist()}: {d[i]:.4f} m from the structure (< {truth.safety_m})")
+    if truth.ground_z_m is not None:
+        h = pts[:, 2] - truth.ground_z_m
+        for i in np.flatnonzero(h < s):
+            bad.append(f"{what} {i} at {pts[i].round(4).tolist()}: {h[i]:.4f} m above the ground (< {truth.safety_m})")
+    for zi, z in enumerate(truth.zones):
+        for i in np.flatnonzero(segment_hits_zone(pts, pts, z)):
+            bad.append(f"{what} {i} at {pts[i].round(4).tolist()}: inside no-fly zone {zi}")
+    for i in np.flatnonzero(truth.inside(pts)):
+        bad.append(f"{what} {i} at {pts[i].round(4).tolist()}: inside a closed mesh")
+    return bad
+
+
+def violations_legs(truth: Truth, a: np.ndarray, b: np.ndarray, what: str, slack_m: float = 0.0,
+                    ground_exempt: Sequence[int] = ()) -> list[str]:
+    """One message per leg a->b closer than the safety distance to a mesh or the ground, or touching a zone.
+
+    ``ground_exempt``: leg indices whose ground clearance is not required (the vertical takeoff / landing legs).
+    """
+    a = np.asarray(a, float).reshape(-1, 3)
+    b = np.asarray(b, float).reshape(-1, 3)
+    bad: list[str] = []
+    s = truth.safety_m - slack_m
+    d = truth.meshes.segment_distance(a, b, cap_m=truth.safety_m + 1.0)
+    for i in np.flatnonzero(d < s):
+        bad.append(f"{what} {i} {a[i].round(3).tolist()} -> {b[i].round(3).tolist()}: {d[i]:.4f} m from the structure")
+    if truth.ground_z_m is not None:
+        h = np.minimum(a[:, 2], b[:, 2]) - truth.ground_z_m
+        for i in np.flatnonzero(h < s):
+            if i not in ground_exempt:
+                bad.append(f"{what} {i} {a[i].round(3).tolist()} -> {b[i].round(3).tolist()}: {h[i]:.4f} m above ground")
+    for zi, z in enumerate(truth.zones):
+        for i in np.flatnonzero(segment_hits_zone(a, b, z)):
+            bad.append(f"{what} {i} {a[i].round(3).tolist()} -> {b[i].round(3).tolist()}: crosses no-fly zone {zi}")
+    return bad
+
+
+def check_flown_mission(wp: Path, plan: Mapping[str, Any], truth: "Truth", path_m: NDArray[np.float64] | None = None) -> list[str]:
+    """Safety violations of one mission file as flown (see tests/test_safety_invariants.py for the rules).
+
+    ``path_m``: inspection points the mission must pass through (within 1 cm); None skips that check.
+    """
+    bad: list[str] = []
+    takeoff = np.asarray(plan["takeoff"]["local_m"], float)
+    fm = read_flown_mission(wp, frame_of_plan(plan))
+    nav = [c for c in fm.commands if c in (16, 17, 18, 19, 20, 21, 22, 82)]
+    if not nav or nav[0] != 22:
+        bad.append(f"the mission does not start with NAV_TAKEOFF: first NAV command {nav[:1]}")
+    if not nav or nav[-1] != 21:
+        bad.append(f"the mission does not end with NAV_LAND: last NAV command {nav[-1:]}")
+    if 20 in fm.commands:
+        bad.append("the mission uses RTL")
+    if np.linalg.norm(fm.home_m[:2] - takeoff[:2]) > 0.01 or abs(fm.home_m[2] - takeoff[2]) > 0.01:
+        bad.append(f"home {fm.home_m.round(4).tolist()} is not the takeoff point {takeoff.tolist()}")
+    home_ll = frame_of_plan(plan).to_wgs84(fm.home_m[None])[0]
+    for label, ll in (("takeoff", fm.takeoff_latlon), ("land", fm.land_latlon)):
+        if not (ll == (0.0, 0.0) or (abs(ll[0] - home_ll[0]) < 2e-7 and abs(ll[1] - home_ll[1]) < 2e-7)):
+            bad.append(f"{label} item at {ll}, not at the takeoff point {home_ll[:2].tolist()}")
+    poly = fm.polyline_m
+    if np.linalg.norm(poly[-1] - fm.home_m) > 0.01:
+        bad.append(f"the mission ends at {poly[-1].round(3).tolist()}, not on the takeoff point")
+    last = len(poly) - 2
+    for k in (0, last):
+        v = poly[k + 1] - poly[k]
+        if np.hypot(v[0], v[1]) > 0.01:
+            bad.append(f"mission leg {k} at the takeoff point is not vertical")
+    bad += violations_points(truth, poly[1:-1], "mission position", slack_m=FILE_SLACK_M)
+    bad += violations_legs(truth, poly[:-1], poly[1:], "mission leg", slack_m=FILE_SLACK_M, ground_exempt=[0, last])
+    # the mission passes through every inspection path point (merged points lie on the merged legs)
+    a, b = poly[:-1], poly[1:]
+    for i, p in enumerate(path_m if path_m is not None else []):
+        ab = b - a
+        L2 = np.einsum("ij,ij->i", ab, ab)
+        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(L2 > 0, L2, 1), 0, 1)
+        dmin = float(np.min(np.linalg.norm(a + t[:, None] * ab - p, axis=1)))
+        if dmin > 0.01:
+            bad.append(f"path point {i} {p.tolist()} is not on the flown mission ({dmin:.3f} m away)")
+            break
+    return bad

@@ -350,7 +350,10 @@ def _(d: Path) -> list[Any]:
     return ["plan", "site.toml", "--out", "afile", "-q", "--no-report", *FAST_PLAN_SETS]
 
 
-case("mission-over-item-limit", r"item", r"\b10\b", r"mission\.split|split", needs_site=True)(
+case("mission-over-item-limit", r"item", r"\b40\b", r"mission\.split|split", needs_site=True)(
+    lambda d: ["plan", "site.toml", "--out", "out", "-q", "--no-report", *FAST_PLAN_SETS, "--set", "mission.max_items=40",
+               "--set", "mission.split=false"])
+case("mission-max-items-below-one-viewpoint", r"mission\.max_items", needs_site=True)(
     lambda d: ["plan", "site.toml", "--out", "out", "-q", "--no-report", *FAST_PLAN_SETS, "--set", "mission.max_items=10"])
 
 # -- export / upload / validate / view / save-bridge --------------------------------------------
@@ -405,7 +408,10 @@ for _fw in ["ardupilot", "px4"]:
         return setup
 
     case(f"export-waypoint-inside-structure-{_fw}", r"item \d+", r"inside|clearance|safety|too close",
-         needs_plan=True)(_mk5(_fw))
+         needs_plan=True, xfail=(
+             "the refusal is 1 + N lines ('error: the mission failed validation, nothing was written:' then one "
+             "'item K: ...' line per problem) and every problem is printed twice, first as a 'WARNING "
+             "exporters.validate:' log line: not one error line"))(_mk5(_fw))
 
 
 def _free_udp_port() -> int:
@@ -441,7 +447,11 @@ def _edit_waypoints_item_inside(path: Path, frame: Any, where_m: tuple[float, fl
     return int(r[0])
 
 
-@case("validate-waypoint-inside-structure", code=1, needs_plan=True, one_line=False)
+@case("validate-waypoint-inside-structure", code=1, needs_plan=True, one_line=False, xfail=(
+    "validate of a .waypoints file with a waypoint moved inside the structure: traceback in cmd_validate "
+    "(plan_commands.py: print(f'  item {p.index}: {p.reason}') -> AttributeError: 'tuple' object has no attribute "
+    "'reason'), exit code 1 by accident; and the logged warning numbers the item three ways ('mission item 46: "
+    "the leg to item 46 (item 47 (line 49 of edited.waypoints))'): the user's file says seq 47"))
 def _validate_setup(d: Path) -> list[Any]:
     shutil.copy2(d / "out" / "mission.waypoints", d / "edited.waypoints")
     seq = _edit_waypoints_item_inside(d / "edited.waypoints", frame_of_plan(load_plan(d / "out")), (0.0, 0.0, 1.5))
@@ -557,7 +567,7 @@ DEFAULT_CASES = {
     "setting-population-0", "setting-population-negative", "setting-ger-1.5", "setting-ger-negative",
     "setting-tournament-above-population", "setting-fov-0", "setting-fov-181", "setting-cover-tour-time-limit-0",
     "setting-lat-95", "out-is-an-existing-file", "mission-over-item-limit",
-    "export-folder-without-plan-json", "export-format-version-99", "export-waypoint-inside-structure-ardupilot",
+    "mission-max-items-below-one-viewpoint", "export-folder-without-plan-json", "export-format-version-99", "export-waypoint-inside-structure-ardupilot",
     "upload-no-vehicle", "upload-malformed-url-notaurl", "validate-waypoint-inside-structure",
     "save-bridge-existing-file",
 }

@@ -53,84 +53,22 @@ from e2e_util import (
     FAST_PLAN_SETS,
     CliPool,
     Triangles,
+    Truth,
     box_triangles,
+    check_flown_mission,
     closed_components,
     describe,
-    frame_of_plan,
     load_plan,
-    points_inside,
-    read_flown_mission,
-    segment_hits_zone,
     to_toml,
+    violations_legs,
+    violations_points,
 )
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-FILE_SLACK_M = 2e-3
 
 
 # ----------------------------------------------------------------------------------------------
-# the independent truth of a scene
-
-
-@dataclass
-class Truth:
-    """Input geometry of a scene in the local frame (independent of the planner's processing)."""
-
-    name: str
-    meshes: Triangles                       # target + obstacles, ground excluded
-    boxes: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)   # closed solids: (lo, hi)
-    solids: list[Triangles] = field(default_factory=list)                      # closed solids: triangle soups
-    zones: list[dict[str, Any]] = field(default_factory=list)
-    ground_z_m: float | None = 0.0
-    safety_m: float = 0.5
-
-    def inside(self, pts: np.ndarray) -> np.ndarray:
-        pts = np.asarray(pts, float).reshape(-1, 3)
-        out = np.zeros(len(pts), bool)
-        for lo, hi in self.boxes:
-            out |= np.all((pts > lo) & (pts < hi), axis=1)
-        for s in self.solids:
-            out |= points_inside(pts, s)
-        return out
-
-
-def _violations_points(truth: Truth, pts: np.ndarray, what: str, slack_m: float = 0.0) -> list[str]:
-    pts = np.asarray(pts, float).reshape(-1, 3)
-    bad: list[str] = []
-    s = truth.safety_m - slack_m
-    d = truth.meshes.point_distance(pts, cap_m=truth.safety_m + 1.0)
-    for i in np.flatnonzero(d < s):
-        bad.append(f"{what} {i} at {pts[i].round(4).tolist()}: {d[i]:.4f} m from the structure (< {truth.safety_m})")
-    if truth.ground_z_m is not None:
-        h = pts[:, 2] - truth.ground_z_m
-        for i in np.flatnonzero(h < s):
-            bad.append(f"{what} {i} at {pts[i].round(4).tolist()}: {h[i]:.4f} m above the ground (< {truth.safety_m})")
-    for zi, z in enumerate(truth.zones):
-        for i in np.flatnonzero(segment_hits_zone(pts, pts, z)):
-            bad.append(f"{what} {i} at {pts[i].round(4).tolist()}: inside no-fly zone {zi}")
-    for i in np.flatnonzero(truth.inside(pts)):
-        bad.append(f"{what} {i} at {pts[i].round(4).tolist()}: inside a closed mesh")
-    return bad
-
-
-def _violations_legs(truth: Truth, a: np.ndarray, b: np.ndarray, what: str, slack_m: float = 0.0,
-                     ground_exempt: Sequence[int] = ()) -> list[str]:
-    a = np.asarray(a, float).reshape(-1, 3)
-    b = np.asarray(b, float).reshape(-1, 3)
-    bad: list[str] = []
-    s = truth.safety_m - slack_m
-    d = truth.meshes.segment_distance(a, b, cap_m=truth.safety_m + 1.0)
-    for i in np.flatnonzero(d < s):
-        bad.append(f"{what} {i} {a[i].round(3).tolist()} -> {b[i].round(3).tolist()}: {d[i]:.4f} m from the structure")
-    if truth.ground_z_m is not None:
-        h = np.minimum(a[:, 2], b[:, 2]) - truth.ground_z_m
-        for i in np.flatnonzero(h < s):
-            if i not in ground_exempt:
-                bad.append(f"{what} {i} {a[i].round(3).tolist()} -> {b[i].round(3).tolist()}: {h[i]:.4f} m above ground")
-    for zi, z in enumerate(truth.zones):
-        for i in np.flatnonzero(segment_hits_zone(a, b, z)):
-            bad.append(f"{what} {i} {a[i].round(3).tolist()} -> {b[i].round(3).tolist()}: crosses no-fly zone {zi}")
-    return bad
+# one output folder
 
 
 def check_output_folder(out: Path, truth: Truth) -> list[str]:
@@ -143,16 +81,16 @@ def check_output_folder(out: Path, truth: Truth) -> list[str]:
     takeoff = np.asarray(plan["takeoff"]["local_m"], float)
     assert len(path) >= 1
     # plan.json: points and legs (the first outbound leg and the last return leg are the vertical ones)
-    bad += _violations_points(truth, path, "path point")
-    bad += _violations_legs(truth, path[:-1], path[1:], "path leg")
-    bad += _violations_points(truth, outbound[1:], "outbound point")
-    bad += _violations_points(truth, ret[:-1], "return point")
+    bad += violations_points(truth, path, "path point")
+    bad += violations_legs(truth, path[:-1], path[1:], "path leg")
+    bad += violations_points(truth, outbound[1:], "outbound point")
+    bad += violations_points(truth, ret[:-1], "return point")
     for name, poly, vert in (("outbound leg", outbound, 0), ("return leg", ret, len(ret) - 2)):
         if len(poly) >= 2:
             v = poly[vert + 1] - poly[vert]
             if np.hypot(v[0], v[1]) > 0.01:
                 bad.append(f"{name} {vert} at the takeoff point is not vertical: {poly[vert].tolist()} -> {poly[vert + 1].tolist()}")
-            bad += _violations_legs(truth, poly[:-1], poly[1:], name, ground_exempt=[vert])
+            bad += violations_legs(truth, poly[:-1], poly[1:], name, ground_exempt=[vert])
     if np.linalg.norm(outbound[0] - takeoff) > 1e-6 or np.linalg.norm(ret[-1] - takeoff) > 1e-6:
         bad.append(f"transit does not start / end at the takeoff point {takeoff.tolist()}")
     if np.linalg.norm(outbound[-1] - path[0]) > 1e-6 or np.linalg.norm(ret[0] - path[-1]) > 1e-6:
@@ -163,40 +101,7 @@ def check_output_folder(out: Path, truth: Truth) -> list[str]:
     if not wp.exists():
         bad.append("no mission.waypoints")
         return bad
-    fm = read_flown_mission(wp, frame_of_plan(plan))
-    nav = [c for c in fm.commands if c in (16, 17, 18, 19, 20, 21, 22, 82)]
-    if not nav or nav[0] != 22:
-        bad.append(f"the mission does not start with NAV_TAKEOFF: first NAV command {nav[:1]}")
-    if not nav or nav[-1] != 21:
-        bad.append(f"the mission does not end with NAV_LAND: last NAV command {nav[-1:]}")
-    if 20 in fm.commands:
-        bad.append("the mission uses RTL")
-    if np.linalg.norm(fm.home_m[:2] - takeoff[:2]) > 0.01 or abs(fm.home_m[2] - takeoff[2]) > 0.01:
-        bad.append(f"home {fm.home_m.round(4).tolist()} is not the takeoff point {takeoff.tolist()}")
-    home_ll = frame_of_plan(plan).to_wgs84(fm.home_m[None])[0]
-    for label, ll in (("takeoff", fm.takeoff_latlon), ("land", fm.land_latlon)):
-        if not (ll == (0.0, 0.0) or (abs(ll[0] - home_ll[0]) < 2e-7 and abs(ll[1] - home_ll[1]) < 2e-7)):
-            bad.append(f"{label} item at {ll}, not at the takeoff point {home_ll[:2].tolist()}")
-    poly = fm.polyline_m
-    if np.linalg.norm(poly[-1] - fm.home_m) > 0.01:
-        bad.append(f"the mission ends at {poly[-1].round(3).tolist()}, not on the takeoff point")
-    last = len(poly) - 2
-    for k in (0, last):
-        v = poly[k + 1] - poly[k]
-        if np.hypot(v[0], v[1]) > 0.01:
-            bad.append(f"mission leg {k} at the takeoff point is not vertical")
-    bad += _violations_points(truth, poly[1:-1], "mission position", slack_m=FILE_SLACK_M)
-    bad += _violations_legs(truth, poly[:-1], poly[1:], "mission leg", slack_m=FILE_SLACK_M, ground_exempt=[0, last])
-    # the mission passes through every inspection path point (merged points lie on the merged legs)
-    a, b = poly[:-1], poly[1:]
-    for i, p in enumerate(path):
-        ab = b - a
-        L2 = np.einsum("ij,ij->i", ab, ab)
-        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(L2 > 0, L2, 1), 0, 1)
-        dmin = float(np.min(np.linalg.norm(a + t[:, None] * ab - p, axis=1)))
-        if dmin > 0.01:
-            bad.append(f"path point {i} {p.tolist()} is not on the flown mission ({dmin:.3f} m away)")
-            break
+    bad += check_flown_mission(wp, plan, truth, path_m=path)
     return bad
 
 
@@ -397,13 +302,13 @@ def test_checker__flags_hand_made_violations() -> None:
         [-4.0, 0.0, 2.0],    # inside the prism
         [0.0, 3.0, 0.3],     # too low above the ground
     ])
-    msgs = _violations_points(truth, pts, "p")
+    msgs = violations_points(truth, pts, "p")
     flagged = sorted({int(m.split()[1]) for m in msgs})
     assert flagged == [0, 2, 3, 5, 6], msgs
     # legs: one grazes the box edge at 0.3 m, one passes the prism between its samples, one is clean
     a = np.array([[1.3, -3.0, 3.2], [-6.0, 0.0, 3.9], [3.0, 3.0, 1.0]])
     b = np.array([[1.3, 3.0, 3.2], [-2.0, 0.0, 3.9], [3.0, -3.0, 1.0]])
-    legs = _violations_legs(truth, a, b, "leg")
+    legs = violations_legs(truth, a, b, "leg")
     assert any(m.startswith("leg 0 ") and "from the structure" in m for m in legs), legs
     assert any(m.startswith("leg 1 ") and "no-fly zone 1" in m for m in legs), legs
     assert not any(m.startswith("leg 2 ") for m in legs), legs
