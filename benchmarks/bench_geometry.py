@@ -41,7 +41,7 @@ def ground_plane(bounds: np.ndarray, z: float, margin: float) -> trimesh.Trimesh
     return trimesh.Trimesh(vertices=v, faces=[[0, 1, 2], [0, 2, 3]], process=False)
 
 
-def box_girder_structure() -> Structure:
+def box_girder_structure(max_edge_m: float = 0.6) -> Structure:
     mesh = trimesh.load(MODEL, force="mesh")
     mesh.merge_vertices(merge_tex=True, merge_norm=True)  # the OBJ's per-corner normals split its vertices
     mesh.apply_translation([0.0, 0.0, 8.20])
@@ -50,9 +50,9 @@ def box_girder_structure() -> Structure:
     try:  # longest-edge bisection (the model loader's): subdivide_to_size turns slivers into ~2M faces
         from missionplan.model import refine_to_edge_length
 
-        v, f = refine_to_edge_length(mesh.vertices, mesh.faces, 0.6)
+        v, f = refine_to_edge_length(mesh.vertices, mesh.faces, max_edge_m)
     except ImportError:
-        v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=0.6, max_iter=20)
+        v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=max_edge_m, max_iter=20)
     target = trimesh.Trimesh(vertices=v, faces=f, process=False)
     ground = ground_plane(np.asarray(target.bounds), 0.0, 20.0)
     return Structure(target=target, obstacles=ground, face_weight=np.ones(len(target.faces), np.int32),
@@ -117,6 +117,7 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--skip-big", action="store_true")
     ap.add_argument("--no-exact", action="store_true", help="skip the exact backend where embree exists")
+    ap.add_argument("--max-edge", type=float, default=0.6, help="refinement of the 130 m bridge, metres")
     args = ap.parse_args()
     t0 = time.perf_counter()
     warm_up()
@@ -129,7 +130,7 @@ def main() -> int:
         print("missionplan.bridge.build_reference_bridge not importable: skipped the 25 m bridge")
     if not args.skip_big:
         t0 = time.perf_counter()
-        big = box_girder_structure()
+        big = box_girder_structure(args.max_edge)
         print(f"\nloaded + subdivided the 130 m bridge in {time.perf_counter() - t0:.1f} s")
         b = big.target.bounds
         run(big, np.array([b[0, 0] - 2.0, 0.5 * (b[0, 1] + b[1, 1]), 0.0]), not args.no_exact)

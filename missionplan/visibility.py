@@ -367,8 +367,10 @@ def compute_visibility(
     bounds = np.stack([allp.min(axis=0), allp.max(axis=0)]) if allp.size else np.zeros((2, 3))
     pad = 0.01 * max(float(np.max(bounds[1] - bounds[0])), 1.0)
     bounds = bounds + np.array([[-pad], [pad]])
-    edge = float(np.median(np.linalg.norm(tris[:f, 1] - tris[:f, 0], axis=1))) if f else D
-    cell = min(max(2.0 * edge, D / 8.0), D)
+    # ray-walk cells holding ~8 target triangles each on average (sqrt(8 * mean face area)),
+    # within [D/8, D]: big cells make every ray test hundreds of triangles
+    mean_area = float(area.mean()) if f else D * D
+    cell = min(max(math.sqrt(8.0 * mean_area), D / 8.0), D)
     caster = _Caster(tris, centroids, backend, bounds, cell)
     seconds["ray_setup"] = time.perf_counter() - t0
 
