@@ -104,7 +104,7 @@ class CoverageConfig:
 class OptimizerConfig:
     """``[optimizer]``: which path optimiser runs, with its own sub-table."""
 
-    method: Literal["ga", "cover_tour"] = "ga"
+    method: Literal["ga", "cover_tour"] = "cover_tour"
     ga: GAConfig = field(default_factory=GAConfig)
     cover_tour: CoverTourConfig = field(default_factory=CoverTourConfig)
 

@@ -112,7 +112,7 @@ class VisibilityConfig:
         Gimbal pitch range, degrees in [-90, 90] (+ up), min <= max.
     """
 
-    visible_distance_m: float = 3.0
+    visible_distance_m: float = 5.0
     max_incidence_deg: float = 45.0
     backend: Backend = "auto"
     pitch_min_deg: float = -90.0
