@@ -254,6 +254,11 @@ def compare_site(spec: str, overrides: list[str], seeds: int, quick: bool, out_d
                "ga_mean_seconds": ga_t, "solver_coverage": ctr["coverage_by_points"],
                "pass_ga": r_ga <= 0.45, "pass_greedy": r_pg <= 0.9, "pass_time": ctr["seconds"] < ga_t,
                "pass_coverage": bool(ctr["met_target"] and ctr["coverage_by_points"] >= 0.95 - 1e-12)}
+        acc["ga_runs_meeting_target"] = int(ga_met)
+        acc["same_coverage"] = bool(ga_met == len(ga_rows))
+        if ga_met < len(ga_rows):
+            log(f"note: only {ga_met}/{len(ga_rows)} GA runs reached the coverage target (mean "
+                f"{agg['coverage_by_points'] * 100:.2f} %): the ratios to the GA compare plans at DIFFERENT coverage")
         log(f"acceptance (issue 6): solver / GA mean = {r_ga:.3f} (<= 0.45: {'pass' if acc['pass_ga'] else 'FAIL'}); "
             f"solver / plain greedy = {r_pg:.3f} (<= 0.9: {'pass' if acc['pass_greedy'] else 'FAIL'}); "
             f"solver {ctr['seconds']:.1f} s vs one GA run {ga_t:.1f} s "

@@ -510,7 +510,7 @@ def layered_orbit(
     if s > checker.safety_distance_m + 1e-12:
         raise PlannerError(f"safety_distance_m = {s} exceeds the checker's safety distance "
                            f"{checker.safety_distance_m} (its search radius); build the checker with at least {s}")
-    all_zones = tuple(checker.zones) + tuple(z for z in zones if z not in checker.zones)
+    all_zones = tuple(checker.zones) + tuple(z for z in zones if not any(z is c for c in checker.zones))
 
     verts = np.asarray(structure.target.vertices, np.float64)
     if isinstance(footprint, str):

@@ -14,6 +14,7 @@ from missionplan.errors import PlannerError
 from missionplan.safety import SafetyChecker
 from missionplan.structure import Structure
 from missionplan.visibility import VisibilityConfig, embree_available
+from missionplan.zones import BoxZone
 
 SAFETY = 0.5
 BACKENDS = ["exact"] + (["embree"] if embree_available() else [])
@@ -106,6 +107,18 @@ def test_layered_orbit__small_footprint_drops_and_flags(box_setup) -> None:
     assert np.all(kept >= SAFETY) and np.all(gone < SAFETY)
     # the remaining points are joined across the gap: those legs cut the box and are counted, not repaired
     assert o.unsafe_legs > 0 and not o.is_safe
+
+
+def test_layered_orbit__no_fly_zone_points_dropped(box_setup) -> None:
+    s, _ = box_setup
+    zone = BoxZone(center_m=[0.0, 2.5, 2.0], size_m=[2.0, 1.0, 1.0])  # across the +y side, layer z = 2 only
+    chk = SafetyChecker.from_structure(s, [zone], SAFETY)
+    o = layered_orbit(s, chk, CameraConfig(), 1.5, 1.0, 0.0, SAFETY, [zone], evaluate=False)
+    inside = (np.abs(o.dropped_positions_m[:, 0]) <= 1.0) & (np.abs(o.dropped_positions_m[:, 1] - 2.5) <= 0.5)
+    assert o.dropped_by_reason["no_fly_zone"] == o.n_dropped > 0 and np.all(inside)
+    assert np.all(o.dropped_positions_m[:, 2] == 2.0)
+    assert not zone.contains(o.positions_m).any()
+    assert o.unsafe_legs >= 1  # the chord across the gap still crosses the zone: flagged
 
 
 def test_layered_orbit__top_layer_nadir_above_the_top(box_setup) -> None:
