@@ -37,14 +37,15 @@ from __future__ import annotations
 import logging
 import math
 import os
-import tempfile
 from dataclasses import dataclass, fields
+from typing import Any
 from pathlib import Path
 
 import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
+from .io import write_atomic
 from .errors import ConfigError, MeshError
 from .problem import readonly
 
@@ -440,19 +441,14 @@ def save_mesh(mesh: trimesh.Trimesh, path: str | os.PathLike[str], *, overwrite:
         raise MeshError(f"cannot save mesh to {dest}: the file exists (pass overwrite=True to replace it)")
     if not dest.parent.is_dir():
         raise MeshError(f"cannot save mesh to {dest}: folder {dest.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent)
+    def write(fh: Any) -> None:
+        data = mesh.export(file_type=fmt)
+        fh.write(data.encode("utf-8") if isinstance(data, str) else data)
+
     try:
-        with os.fdopen(fd, "wb") as fh:
-            data = mesh.export(file_type=fmt)
-            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, dest)
-    except BaseException as exc:
-        Path(tmp).unlink(missing_ok=True)
-        if isinstance(exc, Exception):
-            raise MeshError(f"cannot save mesh to {dest}: {type(exc).__name__}: {exc}") from exc
-        raise
+        write_atomic(dest, write, binary=True)
+    except Exception as exc:
+        raise MeshError(f"cannot save mesh to {dest}: {type(exc).__name__}: {exc}") from exc
     return dest
 
 

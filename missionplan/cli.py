@@ -8,7 +8,6 @@ traceback, no partial file.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import sys
 from pathlib import Path
@@ -110,7 +109,6 @@ def _load_site(args: argparse.Namespace, extra: dict[str, Any] | None = None):  
     from .site import load_site
 
     overrides: dict[str, Any] = {}
-    from .site import apply_overrides  # noqa: F401  (same parsing as the site file)
     from .settings import parse_value
 
     for item in args.overrides:

@@ -17,6 +17,13 @@ import numpy as np
 __all__ = ["write_atomic", "write_text_atomic", "write_json_atomic", "write_npz_atomic"]
 
 
+def _default_mode() -> int:
+    """File mode an ordinary ``open(..., "w")`` would give (0o666 less the umask)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def write_atomic(path: Path | str, write: Callable[[Any], None], *, binary: bool = False) -> Path:
     """Write through ``write(fileobj)`` into a temp file beside ``path``, then rename it into place."""
     path = Path(path)
@@ -27,6 +34,7 @@ def write_atomic(path: Path | str, write: Callable[[Any], None], *, binary: bool
             write(fh)
             fh.flush()
             os.fsync(fh.fileno())
+        os.chmod(tmp, _default_mode())  # mkstemp makes 0600 files; outputs are ordinary files
         os.replace(tmp, path)
     except BaseException:
         try:

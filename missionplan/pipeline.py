@@ -19,7 +19,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .camera import CameraConfig, half_vertical_fov_deg
+from .camera import half_vertical_fov_deg
 from .errors import InfeasiblePlanError
 from .grid import ViewpointSpace, build_viewpoint_space
 from .model import LoadReport, load_structure

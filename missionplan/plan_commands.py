@@ -421,7 +421,6 @@ def cmd_upload(args: argparse.Namespace) -> int:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    import dataclasses
 
     from exporters.readers import read_mission_file
     from exporters.validate import validate_mission

@@ -258,18 +258,95 @@ def random_walks_ref(starts, u, indptr, indices):
 
 
 # --------------------------------------------------------------------------- mutation
+#
+# The mutation keeps the face view counts of the path it is rewriting (distinct
+# nodes, Eq. 2) so that "add" and "change" can aim at faces the path leaves
+# uncovered while it is below the coverage target. ``mult[v]`` is how many
+# times node ``v`` occurs in the current path (rewritten part + original rest),
+# ``counts[f]`` the number of distinct path nodes seeing face ``f`` and
+# ``state[0]`` the covered area (faces with counts >= weight). Float sums run in
+# a fixed order, the same in the kernel and its twin.
 
 
 @njit(cache=True)
-def _mutate_one(path, L, u, ger, c_change, c_add, cap, indptr, indices, out):
+def _enter(v, mult, counts, state, vis_indptr, vis_faces, face_area, face_weight):
+    """Node ``v`` joins the path once more (its faces count when it is new)."""
+    if mult[v] == 0:
+        for e in range(vis_indptr[v], vis_indptr[v + 1]):
+            f = vis_faces[e]
+            counts[f] += 1
+            if counts[f] == face_weight[f]:
+                state[0] += face_area[f]
+    mult[v] += 1
+
+
+@njit(cache=True)
+def _leave(v, mult, counts, state, vis_indptr, vis_faces, face_area, face_weight):
+    """One occurrence of node ``v`` leaves the path (its faces stop counting at the last one)."""
+    mult[v] -= 1
+    if mult[v] == 0:
+        for e in range(vis_indptr[v], vis_indptr[v + 1]):
+            f = vis_faces[e]
+            if counts[f] == face_weight[f]:
+                state[0] -= face_area[f]
+            counts[f] -= 1
+
+
+@njit(cache=True)
+def _gain(v, mult, counts, vis_indptr, vis_faces, face_area, face_weight):
+    """Area of still-uncovered faces that node ``v`` would add (0 when ``v`` is on the path)."""
+    g = 0.0
+    if mult[v] > 0:
+        return g
+    for e in range(vis_indptr[v], vis_indptr[v + 1]):
+        f = vis_faces[e]
+        if counts[f] < face_weight[f]:
+            g += face_area[f]
+    return g
+
+
+@njit(cache=True)
+def _loss(v, mult, counts, vis_indptr, vis_faces, face_area, face_weight):
+    """Area that drops below its weight when one occurrence of ``v`` leaves the path."""
+    g = 0.0
+    if mult[v] != 1:
+        return g
+    for e in range(vis_indptr[v], vis_indptr[v + 1]):
+        f = vis_faces[e]
+        if counts[f] == face_weight[f]:
+            g += face_area[f]
+    return g
+
+
+@njit(cache=True)
+def _mutate_one(path, L, u, ger, c_change, c_add, cap, indptr, indices, vis_indptr, vis_faces, face_area,
+                face_weight, target_area, hops, out, mult, counts, stamp, parent, queue, depth):
     """Stream ``path`` into ``out`` applying change / add / delete; returns the new length.
 
     Point ``i`` mutates when ``u[i, 0] < ger``; the kind is change when
     ``u[i, 1] < c_change``, add when ``< c_add``, delete otherwise; ``u[i, 2]``
-    chooses among the candidate nodes. The neighbours considered are those of
-    the path as already rewritten (``out``) on the left and of the original on
-    the right, so every emitted node is equal to or a neighbour of its predecessor.
+    chooses among the candidate nodes when the choice is random. The neighbours
+    considered are those of the path as already rewritten (``out``) on the left
+    and of the original on the right, so every emitted node is equal to or a
+    neighbour of its predecessor.
+
+    While the path's covered area is below ``target_area``:
+
+    * change takes the common neighbour with the largest positive net gain
+      (uncovered area it adds minus area lost with the replaced node); the
+      random choice when none gains;
+    * add makes an excursion ``node, r1, .., x, .., r1, node`` along a
+      fewest-hop route to the node ``x`` within ``hops`` hops that sees the
+      largest uncovered area (first in breadth-first order on ties); the plain
+      add when no node within reach sees anything new.
+
+    ``mult``, ``counts``, ``stamp`` (all 0), ``parent``, ``queue``, ``depth``
+    are scratch arrays of sizes n, f, n, n, n, n.
     """
+    state = np.zeros(1, np.float64)
+    for i in range(L):
+        _enter(path[i], mult, counts, state, vis_indptr, vis_faces, face_area, face_weight)
+    tag = 0
     n = 0
     for i in range(L):
         if n >= cap:
@@ -282,6 +359,7 @@ def _mutate_one(path, L, u, ger, c_change, c_add, cap, indptr, indices, out):
             n += 1
             continue
         t = u[i, 1]
+        directed = state[0] < target_area
         if t < c_change:
             # replace by a node adjacent to both sides (only one side at an end)
             if prev >= 0 and nxt >= 0:
@@ -299,31 +377,93 @@ def _mutate_one(path, L, u, ger, c_change, c_add, cap, indptr, indices, out):
             cnt = _common(a, b, node, -1, indptr, indices)
             new = node
             if cnt > 0:
-                k = min(np.int64(u[i, 2] * cnt), cnt - 1)
-                new = _common(a, b, node, k, indptr, indices)
+                best = -1
+                if directed:
+                    lost = _loss(node, mult, counts, vis_indptr, vis_faces, face_area, face_weight)
+                    best_net = 0.0
+                    for k in range(cnt):
+                        x = _common(a, b, node, k, indptr, indices)
+                        net = _gain(x, mult, counts, vis_indptr, vis_faces, face_area, face_weight) - lost
+                        if net > best_net:
+                            best_net = net
+                            best = x
+                if best >= 0:
+                    new = best
+                else:
+                    k = min(np.int64(u[i, 2] * cnt), cnt - 1)
+                    new = _common(a, b, node, k, indptr, indices)
+                _leave(node, mult, counts, state, vis_indptr, vis_faces, face_area, face_weight)
+                _enter(new, mult, counts, state, vis_indptr, vis_faces, face_area, face_weight)
             out[n] = new
             n += 1
         elif t < c_add:
             out[n] = node
             n += 1
-            b = nxt if nxt >= 0 else node
-            cnt = _common(node, b, -1, -1, indptr, indices)
-            if cnt > 0:
-                if n < cap:
-                    k = min(np.int64(u[i, 2] * cnt), cnt - 1)
-                    out[n] = _common(node, b, -1, k, indptr, indices)
-                    n += 1
+            best = -1
+            bd = 0
+            if directed and hops > 0:
+                # breadth-first search up to `hops` hops for the best excursion target
+                tag += 1
+                stamp[node] = tag
+                queue[0] = node
+                depth[0] = 0
+                qh = 0
+                qt = 1
+                bg = 0.0
+                while qh < qt:
+                    v = queue[qh]
+                    dv = depth[qh]
+                    qh += 1
+                    if dv > 0:
+                        g = _gain(v, mult, counts, vis_indptr, vis_faces, face_area, face_weight)
+                        if g > bg:
+                            bg = g
+                            best = v
+                            bd = dv
+                    if dv == hops:
+                        continue
+                    for e in range(indptr[v], indptr[v + 1]):
+                        w = indices[e]
+                        if stamp[w] != tag:
+                            stamp[w] = tag
+                            parent[w] = v
+                            queue[qt] = w
+                            depth[qt] = dv + 1
+                            qt += 1
+            if best >= 0 and n + 2 * bd <= cap:
+                v = best
+                for s in range(bd - 1, -1, -1):
+                    out[n + s] = v
+                    v = parent[v]
+                for s in range(bd - 1):
+                    out[n + bd + s] = out[n + bd - 2 - s]
+                out[n + 2 * bd - 1] = node
+                for s in range(2 * bd):
+                    _enter(out[n + s], mult, counts, state, vis_indptr, vis_faces, face_area, face_weight)
+                n += 2 * bd
             else:
-                # detour: out to a neighbour and back
-                deg = indptr[node + 1] - indptr[node]
-                if deg > 0 and n + 1 < cap:
-                    k = min(np.int64(u[i, 2] * deg), deg - 1)
-                    out[n] = indices[indptr[node] + k]
-                    out[n + 1] = node
-                    n += 2
+                b = nxt if nxt >= 0 else node
+                cnt = _common(node, b, -1, -1, indptr, indices)
+                if cnt > 0:
+                    if n < cap:
+                        k = min(np.int64(u[i, 2] * cnt), cnt - 1)
+                        out[n] = _common(node, b, -1, k, indptr, indices)
+                        _enter(out[n], mult, counts, state, vis_indptr, vis_faces, face_area, face_weight)
+                        n += 1
+                else:
+                    # detour: out to a neighbour and back
+                    deg = indptr[node + 1] - indptr[node]
+                    if deg > 0 and n + 1 < cap:
+                        k = min(np.int64(u[i, 2] * deg), deg - 1)
+                        out[n] = indices[indptr[node] + k]
+                        out[n + 1] = node
+                        _enter(out[n], mult, counts, state, vis_indptr, vis_faces, face_area, face_weight)
+                        _enter(node, mult, counts, state, vis_indptr, vis_faces, face_area, face_weight)
+                        n += 2
         else:
             remaining = n + (L - i - 1)
             if remaining >= 1 and (prev < 0 or nxt < 0 or _adj_or_eq(prev, nxt, indptr, indices)):
+                _leave(node, mult, counts, state, vis_indptr, vis_faces, face_area, face_weight)
                 continue
             out[n] = node
             n += 1
@@ -331,7 +471,8 @@ def _mutate_one(path, L, u, ger, c_change, c_add, cap, indptr, indices, out):
 
 
 @njit(cache=True, parallel=True)
-def mutate_population(X, lens, u, ger, c_change, c_add, cap, indptr, indices):
+def mutate_population(X, lens, u, ger, c_change, c_add, cap, indptr, indices, vis_indptr, vis_faces,
+                      face_area, face_weight, target_area, hops):
     """Change / add / delete mutation of every row (see :func:`_mutate_one`).
 
     Parameters
@@ -346,6 +487,16 @@ def mutate_population(X, lens, u, ger, c_change, c_add, cap, indptr, indices):
         Cumulative shares of change and change+add among mutations.
     cap : int
         Maximum path length (nodes); the output width.
+    indptr, indices : CSR graph.
+    vis_indptr : (n + 1,) int64
+    vis_faces : (nnz,) int32
+        CSR visibility.
+    face_area : (f,) float64, square metres
+    face_weight : (f,) int32
+    target_area : float
+        Covered area (square metres) below which add and change aim at uncovered faces.
+    hops : int
+        Reach of the directed add (0: plain adds only).
 
     Returns
     -------
@@ -353,16 +504,106 @@ def mutate_population(X, lens, u, ger, c_change, c_add, cap, indptr, indices):
     lens_out : (m,) int32
     """
     m = X.shape[0]
+    n_nodes = indptr.shape[0] - 1
+    n_faces = face_area.shape[0]
     Y = np.full((m, cap), -1, np.int32)
     lens_out = np.zeros(m, np.int32)
     for r in prange(m):
-        lens_out[r] = _mutate_one(X[r], lens[r], u[r], ger, c_change, c_add, cap, indptr, indices, Y[r])
+        mult = np.zeros(n_nodes, np.int32)
+        counts = np.zeros(n_faces, np.int32)
+        stamp = np.zeros(n_nodes, np.int32)
+        parent = np.empty(n_nodes, np.int32)
+        queue = np.empty(n_nodes, np.int32)
+        depth = np.empty(n_nodes, np.int32)
+        lens_out[r] = _mutate_one(X[r], lens[r], u[r], ger, c_change, c_add, cap, indptr, indices, vis_indptr,
+                                  vis_faces, face_area, face_weight, target_area, hops, Y[r], mult, counts,
+                                  stamp, parent, queue, depth)
     return Y, lens_out
 
 
-def mutate_one_ref(path, u, ger, c_change, c_add, cap, indptr, indices) -> np.ndarray:
+class _Cover:
+    """Reference twin of the kernel's path coverage state (``mult``, ``counts``, covered area)."""
+
+    def __init__(self, path, vis_indptr, vis_faces, face_area, face_weight):
+        self.vi, self.vf, self.area, self.w = vis_indptr, vis_faces, face_area, face_weight
+        self.mult: dict[int, int] = {}
+        self.counts = np.zeros(face_area.shape[0], np.int64)
+        self.covered = 0.0
+        for v in path:
+            self.enter(int(v))
+
+    def faces(self, v: int) -> np.ndarray:
+        return self.vf[self.vi[v] : self.vi[v + 1]]
+
+    def enter(self, v: int) -> None:
+        if self.mult.get(v, 0) == 0:
+            for f in self.faces(v):
+                self.counts[f] += 1
+                if self.counts[f] == self.w[f]:
+                    self.covered += float(self.area[f])
+        self.mult[v] = self.mult.get(v, 0) + 1
+
+    def leave(self, v: int) -> None:
+        self.mult[v] -= 1
+        if self.mult[v] == 0:
+            for f in self.faces(v):
+                if self.counts[f] == self.w[f]:
+                    self.covered -= float(self.area[f])
+                self.counts[f] -= 1
+
+    def gain(self, v: int) -> float:
+        g = 0.0
+        if self.mult.get(v, 0) > 0:
+            return g
+        for f in self.faces(v):
+            if self.counts[f] < self.w[f]:
+                g += float(self.area[f])
+        return g
+
+    def loss(self, v: int) -> float:
+        g = 0.0
+        if self.mult.get(v, 0) != 1:
+            return g
+        for f in self.faces(v):
+            if self.counts[f] == self.w[f]:
+                g += float(self.area[f])
+        return g
+
+
+def excursion_ref(cover: _Cover, node: int, hops: int, indptr, indices) -> list[int]:
+    """Route ``[r1, .., x]`` to the best excursion target within ``hops`` hops (empty when none gains)."""
+    parent = {node: -1}
+    level = [node]
+    best, best_gain, best_route = -1, 0.0, []
+    order: list[tuple[int, int]] = []  # breadth-first order (node, depth)
+    for d in range(1, hops + 1):
+        nxt_level = []
+        for v in level:
+            for w in indices[indptr[v] : indptr[v + 1]]:
+                w = int(w)
+                if w not in parent:
+                    parent[w] = v
+                    nxt_level.append(w)
+                    order.append((w, d))
+        level = nxt_level
+    for v, d in order:
+        g = cover.gain(v)
+        if g > best_gain:
+            best, best_gain = v, g
+    if best < 0:
+        return best_route
+    v = best
+    while v != node:
+        best_route.append(v)
+        v = parent[v]
+    return best_route[::-1]
+
+
+def mutate_one_ref(path, u, ger, c_change, c_add, cap, indptr, indices, vis_indptr, vis_faces, face_area,
+                   face_weight, target_area, hops) -> np.ndarray:
     """Reference twin of the single-path mutation; returns the new path (k,) int32."""
     L = len(path)
+    cover = _Cover(path, vis_indptr, vis_faces, face_area, face_weight)
     out: list[int] = []
     for i in range(L):
         if len(out) >= cap:
@@ -374,6 +615,7 @@ def mutate_one_ref(path, u, ger, c_change, c_add, cap, indptr, indices) -> np.nd
             out.append(node)
             continue
         t = u[i, 1]
+        directed = cover.covered < target_area
         if t < c_change:
             if prev >= 0 and nxt >= 0:
                 a, b = prev, nxt
@@ -384,33 +626,61 @@ def mutate_one_ref(path, u, ger, c_change, c_add, cap, indptr, indices) -> np.nd
             else:
                 a = b = node
             cand = _common_ref(a, b, node, indptr, indices)
-            out.append(int(cand[_choose(u[i, 2], cand.size)]) if cand.size else node)
+            new = node
+            if cand.size:
+                best = -1
+                if directed:
+                    lost = cover.loss(node)
+                    best_net = 0.0
+                    for x in cand:
+                        net = cover.gain(int(x)) - lost
+                        if net > best_net:
+                            best_net, best = net, int(x)
+                new = best if best >= 0 else int(cand[_choose(u[i, 2], cand.size)])
+                cover.leave(node)
+                cover.enter(new)
+            out.append(new)
         elif t < c_add:
             out.append(node)
+            route = excursion_ref(cover, node, hops, indptr, indices) if directed and hops > 0 else []
+            if route and len(out) + 2 * len(route) <= cap:
+                loop = route + route[-2::-1] + [node]
+                for v in loop:
+                    cover.enter(v)
+                out.extend(loop)
+                continue
             b = nxt if nxt >= 0 else node
             cand = _common_ref(node, b, -1, indptr, indices)
             if cand.size:
                 if len(out) < cap:
-                    out.append(int(cand[_choose(u[i, 2], cand.size)]))
+                    x = int(cand[_choose(u[i, 2], cand.size)])
+                    cover.enter(x)
+                    out.append(x)
             else:
                 row = indices[indptr[node] : indptr[node + 1]]
                 if row.size and len(out) + 1 < cap:
-                    out.extend([int(row[_choose(u[i, 2], row.size)]), node])
+                    x = int(row[_choose(u[i, 2], row.size)])
+                    cover.enter(x)
+                    cover.enter(node)
+                    out.extend([x, node])
         else:
             remaining = len(out) + (L - i - 1)
             if remaining >= 1 and (prev < 0 or nxt < 0 or _adj_or_eq_ref(prev, nxt, indptr, indices)):
+                cover.leave(node)
                 continue
             out.append(node)
     return np.asarray(out, np.int32)
 
 
-def mutate_population_ref(X, lens, u, ger, c_change, c_add, cap, indptr, indices):
+def mutate_population_ref(X, lens, u, ger, c_change, c_add, cap, indptr, indices, vis_indptr, vis_faces,
+                          face_area, face_weight, target_area, hops):
     """NumPy twin of :func:`mutate_population`."""
     m = X.shape[0]
     Y = np.full((m, cap), -1, np.int32)
     lens_out = np.zeros(m, np.int32)
     for r in range(m):
-        p = mutate_one_ref(X[r, : lens[r]], u[r], ger, c_change, c_add, cap, indptr, indices)
+        p = mutate_one_ref(X[r, : lens[r]], u[r], ger, c_change, c_add, cap, indptr, indices, vis_indptr,
+                           vis_faces, face_area, face_weight, target_area, hops)
         Y[r, : p.size] = p
         lens_out[r] = p.size
     return Y, lens_out

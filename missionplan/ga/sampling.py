@@ -4,7 +4,8 @@ Rule-based initialisation (DESIGN.md): the structure is split along x into the
 segments ``problem.segment_edges_m``; the first and last segments run on past
 the structure's ends (to -inf and +inf) so end faces such as abutment walls
 are seen. Per segment, 4 random free points are drawn, 2 above
-``problem.top_z_m`` and 2 not above it; they are visited as a closed loop
+``problem.top_z_m`` and 2 below the top and close under or beside the
+structure (see :func:`segment_pools`); they are visited as a closed loop
 around the structure's cross-section (ordered by angle about the segment's
 face-centroid centre in the y-z plane, random start and direction), segments
 in x order, consecutive points joined by shortest graph paths.
@@ -20,6 +21,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from .. import graph
 from .._kernels import ga as _k
@@ -108,8 +110,40 @@ class RandomWalkSampling(Sampling):
         return [X[r, : lens[r]] for r in range(n)]
 
 
+#: Horizontal reach (m) of the structure's footprint for the low loop points:
+#: a node below the top counts as "under the structure" when a face centroid
+#: higher than the node lies within this horizontal distance. 1.5 m takes in the
+#: bays between girders, the pier caps and columns, the abutment fronts (from
+#: just past the deck ends) and the girder sides, not the open air beside the bridge.
+UNDER_REACH_M = 1.5
+
+
+def under_structure(problem: CoverageProblem, nodes: NDArray[np.int64], reach_m: float = UNDER_REACH_M) -> NDArray[np.bool_]:
+    """(c,) bool: node is within ``reach_m`` horizontally of a face centroid higher than itself."""
+    nodes = np.asarray(nodes, np.int64)
+    out = np.zeros(nodes.size, bool)
+    if nodes.size == 0 or problem.n_faces == 0:
+        return out
+    cz = problem.face_centroid_m[:, 2]
+    tree = cKDTree(problem.face_centroid_m[:, :2])
+    pts = problem.points_m[nodes]
+    for k, idx in enumerate(tree.query_ball_point(pts[:, :2], reach_m)):
+        out[k] = bool(idx) and bool(cz[idx].max() > pts[k, 2])
+    return out
+
+
 def segment_pools(problem: CoverageProblem, nodes: NDArray[np.int64]) -> list[tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]]:
-    """Candidate points of each segment: ``(above, not_above, centre_yz)``.
+    """Candidate points of each segment: ``(above, below, centre_yz)``.
+
+    The paper draws 2 of the 4 loop points above the top and leaves the other
+    two open. Decided here: they are drawn under the structure (below the top
+    and within :data:`UNDER_REACH_M` horizontally of a higher face centroid,
+    :func:`under_structure`), so every loop goes over the deck AND under it.
+    Drawn from everything below the top (the first version), two thirds of
+    them fell in the open air beside the built-in bridge, where little is seen,
+    and the loops rarely passed under the deck, whose underside, girders, pier caps and
+    columns are about a third of the target area. A segment with fewer than 2
+    such nodes falls back to all its nodes below the top.
 
     Parameters
     ----------
@@ -120,10 +154,10 @@ def segment_pools(problem: CoverageProblem, nodes: NDArray[np.int64]) -> list[tu
     Returns
     -------
     list of s tuples
-        ``above`` (a,) int64 nodes with z > top_z_m, ``not_above`` (b,) int64 the
-        others, ``centre_yz`` (2,) float64 the mean y, z of the face centroids
-        whose x lies in the segment (all faces if none). Segment 0 extends to
-        -inf and the last to +inf.
+        ``above`` (a,) int64 nodes with z > top_z_m, ``below`` (b,) int64 the
+        low loop candidates, ``centre_yz`` (2,) float64 the mean y, z of the
+        face centroids whose x lies in the segment (all faces if none).
+        Segment 0 extends to -inf and the last to +inf.
     """
     edges = np.asarray(problem.segment_edges_m, np.float64)
     if edges.ndim != 1 or edges.size < 2 or np.any(np.diff(edges) <= 0):
@@ -135,6 +169,7 @@ def segment_pools(problem: CoverageProblem, nodes: NDArray[np.int64]) -> list[tu
     hi[-1] = np.inf
     pts = problem.points_m[nodes]
     cx = problem.face_centroid_m[:, 0]
+    under = under_structure(problem, nodes)
     out = []
     for k in range(s):
         in_seg = (pts[:, 0] >= lo[k]) & (pts[:, 0] < hi[k + 1])
@@ -142,7 +177,9 @@ def segment_pools(problem: CoverageProblem, nodes: NDArray[np.int64]) -> list[tu
         face_in = (cx >= lo[k]) & (cx < hi[k + 1])
         cents = problem.face_centroid_m[face_in] if face_in.any() else problem.face_centroid_m
         centre = cents[:, 1:].mean(axis=0) if cents.size else np.zeros(2)
-        out.append((nodes[above], nodes[in_seg & ~above], np.asarray(centre, np.float64)))
+        low = in_seg & ~above
+        below = low & under if np.count_nonzero(low & under) >= 2 else low
+        out.append((nodes[above], nodes[below], np.asarray(centre, np.float64)))
     return out
 
 

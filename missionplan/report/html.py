@@ -19,8 +19,6 @@ import base64
 import html
 import logging
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,6 +28,7 @@ import plotly.graph_objects as go
 import plotly.io as pio
 from numpy.typing import NDArray
 
+from ..io import write_text_atomic
 from ..errors import ConfigError
 from ..problem import readonly
 from .plots import PLOT_FILES, write_plots
@@ -597,13 +596,6 @@ Faces in magenta are seen by no camera pose.</p>
 </html>
 """
     out = out_dir / REPORT_FILE
-    fd, tmp = tempfile.mkstemp(prefix=".report.", suffix=".html.tmp", dir=out_dir)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(page)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_text_atomic(out, page)
     log.info("wrote %s (%.1f MB)", out, out.stat().st_size / 1e6)
     return out

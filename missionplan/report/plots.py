@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import functools
 import logging
-import os
-import tempfile
 from pathlib import Path
 from typing import Any, Callable, ParamSpec, Sequence, TypeVar
 
@@ -25,6 +23,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 from numpy.typing import NDArray
 
+from ..io import write_atomic
 from ..errors import PlanFileError
 from .scene import (
     OutputFolder,
@@ -80,15 +79,7 @@ def _figure(ncols: int = 1) -> tuple[Figure, Any]:
 def _save(fig: Figure, out_path: Path) -> Path:
     """Write ``fig`` to ``out_path`` as PNG atomically."""
     out_path = Path(out_path)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out_path.stem}.", suffix=".png.tmp", dir=out_path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=DPI)
-        os.replace(tmp, out_path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(out_path, lambda fh: fig.savefig(fh, format="png", dpi=DPI), binary=True)
     log.info("wrote %s", out_path)
     return out_path
 
