@@ -10,6 +10,13 @@ at most 45 deg with the face normal (a convex box never occludes itself).
 Usage::
 
     /work/venv/bin/python benchmarks/bench_ga_synthetic.py [--population 250] [--generations 500]
+    /work/venv/bin/python benchmarks/bench_ga_synthetic.py --npz /work/problems/builtin_bridge.npz --seeds 10
+
+``--npz`` runs on a saved :class:`CoverageProblem` (the arrays of its fields,
+e.g. the real built-in bridge) instead of the box, and ``--seeds N`` runs seeds
+0..N-1 and prints one row per seed (coverage, length, wall and CPU time, the
+generation reaching the target and the one after which the best length never
+improves by more than 1 %), then mean and std.
 
 Prints the problem size, the JIT warm-up time, time per generation, total
 time (wall and CPU) and evaluations per second, and the ratio to the 15 s target.
@@ -167,6 +174,51 @@ def box_bridge_problem(
     )
 
 
+def load_problem_npz(path: str) -> CoverageProblem:
+    """A :class:`CoverageProblem` from an ``.npz`` of its fields (scalars stored as 0-d arrays)."""
+    d = dict(np.load(path))
+    d["takeoff_node"] = int(d["takeoff_node"])
+    d["coverage_target"] = float(d["coverage_target"])
+    d["top_z_m"] = float(d["top_z_m"])
+    return CoverageProblem(**d)
+
+
+def plateau_generation(best_length_m: np.ndarray, start: int, tol: float = 0.01) -> int:
+    """First generation >= ``start`` after which the best length never improves by more than ``tol``."""
+    arr = np.asarray(best_length_m, float)[start:]
+    later = arr > arr[-1] * (1 + tol)
+    return start + (int(np.flatnonzero(later)[-1]) + 1 if later.any() else 0)
+
+
+def run_seeds(problem: CoverageProblem, population: int, generations: int, seeds: int) -> None:
+    """Baseline runs for seeds 0..seeds-1: one table row each, then mean and std."""
+    import numba
+
+    from missionplan.ga import GAConfig, GeneticPlanner
+
+    cfg = GAConfig(population=population, generations=generations)
+    print(f"threading layer {numba.threading_layer()}, {numba.get_num_threads()} numba thread(s)")
+    print(f"{'seed':>4} {'coverage':>8} {'length_m':>8} {'nodes':>5} {'wall_s':>6} {'cpu_s':>6} "
+          f"{'gen_target':>10} {'gen_plateau':>11} {'load':>4}")
+    rows = []
+    for seed in range(seeds):
+        t0, c0 = time.perf_counter(), time.process_time()
+        res = GeneticPlanner(cfg).run(problem, np.random.default_rng(seed))
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        ok = np.flatnonzero(res.history["best_coverage"] >= problem.coverage_target)
+        g_t = int(ok[0]) if ok.size else -1
+        g_p = plateau_generation(res.history["best_length_m"], g_t) if ok.size else -1
+        rows.append((res.best_coverage, res.best_length_m, wall, cpu, g_t, g_p))
+        print(f"{seed:4d} {res.best_coverage:8.4f} {res.best_length_m:8.1f} {res.best_path.size:5d} {wall:6.1f} "
+              f"{cpu:6.1f} {g_t:10d} {g_p:11d} {os.getloadavg()[0]:4.1f}", flush=True)
+    a = np.asarray(rows, float)
+    met = int((a[:, 0] >= problem.coverage_target).sum())
+    print(f"target met in {met}/{seeds}; length {a[:, 1].mean():.1f} +- {a[:, 1].std(ddof=1) if seeds > 1 else 0.0:.1f} m; "
+          f"coverage min {a[:, 0].min():.4f}; wall {a[:, 2].mean():.1f} s, CPU {a[:, 3].mean():.1f} s per run; "
+          f"target reached at gen {a[:, 4].mean():.0f} (max {a[:, 4].max():.0f}), "
+          f"plateau at gen {a[:, 5].mean():.0f} (max {a[:, 5].max():.0f})")
+
+
 def main() -> None:
     from missionplan.ga import GAConfig, GeneticPlanner
 
@@ -175,10 +227,12 @@ def main() -> None:
     ap.add_argument("--generations", type=int, default=500)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--target", type=float, default=0.95)
+    ap.add_argument("--npz", default=None, help="saved CoverageProblem (.npz of its fields) instead of the box")
+    ap.add_argument("--seeds", type=int, default=0, help="run seeds 0..N-1 and print a table")
     args = ap.parse_args()
 
     t = time.perf_counter()
-    problem = box_bridge_problem(coverage_target=args.target)
+    problem = load_problem_npz(args.npz) if args.npz else box_bridge_problem(coverage_target=args.target)
     t_build = time.perf_counter() - t
     deg = np.diff(problem.nbr_indptr)
     nvis = np.diff(problem.vis_indptr)
@@ -189,6 +243,9 @@ def main() -> None:
     t = time.perf_counter()
     GeneticPlanner(GAConfig(population=20, generations=2, tournament=5)).run(problem, np.random.default_rng(0))
     print(f"JIT warm-up (cache load or compile): {time.perf_counter() - t:.2f} s")
+    if args.seeds:
+        run_seeds(problem, args.population, args.generations, args.seeds)
+        return
 
     cfg = GAConfig(population=args.population, generations=args.generations)
     planner = GeneticPlanner(cfg)

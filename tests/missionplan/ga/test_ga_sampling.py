@@ -45,10 +45,12 @@ def test_rule_based__loops_per_segment(rng):
     comp = np.arange(p.n_nodes)
     pools = segment_pools(p, comp)
     assert len(pools) == 3
-    # first and last segments run on past the structure's ends
+    # first and last segments run on past the structure's ends: every node above the top is in a pool
     x = p.points_m[:, 0]
-    in_pools = np.concatenate([np.concatenate([a, b]) for a, b, _ in pools])
-    assert np.array_equal(np.sort(in_pools), comp)
+    above_all = np.sort(np.concatenate([a for a, _, _ in pools]))
+    assert np.array_equal(above_all, comp[p.points_m[comp, 2] > p.top_z_m])
+    for above, below, _ in pools:
+        assert (p.points_m[below, 2] <= p.top_z_m).all() and below.size >= 2
     for _ in range(10):
         wps = rule_based_waypoints(p, pools, rng)
         assert wps.size == 15
@@ -77,3 +79,30 @@ def test_rule_based_sampling__cut_at_width(small_problem, rng, caplog):
 def test_sampling__zero_individuals(small_problem, rng):
     X, lens = RuleBasedSampling(10)(small_problem, 0, rng)
     assert X.shape == (0, 10) and lens.shape == (0,)
+
+
+def test_under_structure__footprint_hand_example():
+    from missionplan.ga.sampling import under_structure
+    from missionplan.problem import CoverageProblem
+
+    # one face centroid at (0, 0, 3); nodes below it, beside it (2 m off), above it, and 1 m off but low
+    pts = np.array([[0.0, 0, 1], [2.0, 0, 1], [0.0, 0, 4], [1.0, 0, 2]])
+    p = CoverageProblem(
+        points_m=pts, nbr_indptr=np.zeros(5, np.int64), nbr_indices=np.zeros(0, np.int32),
+        vis_indptr=np.zeros(5, np.int64), vis_faces=np.zeros(0, np.int32), face_area_m2=np.ones(1),
+        face_weight=np.ones(1, np.int32), face_centroid_m=np.array([[0.0, 0, 3]]), face_normal=np.zeros((1, 3)),
+        takeoff_node=0, coverage_target=0.5, segment_edges_m=np.array([0.0, 1.0]), top_z_m=3.0,
+    )
+    assert under_structure(p, np.arange(4)).tolist() == [True, False, False, True]
+    assert under_structure(p, np.arange(4), reach_m=0.5).tolist() == [True, False, False, False]
+    assert under_structure(p, np.zeros(0, np.int64)).shape == (0,)
+
+
+def test_rule_based__low_points_under_the_structure(rng):
+    from missionplan.ga.sampling import under_structure
+
+    p = grid_problem(shape=(9, 5, 5), n_removed=6, seed=3, spans=3)
+    pools = segment_pools(p, np.arange(p.n_nodes))
+    for _, below, _ in pools:
+        if np.count_nonzero(under_structure(p, below)) >= 2:
+            assert under_structure(p, below).all()
