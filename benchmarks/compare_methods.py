@@ -103,10 +103,10 @@ def run_ga(prep, seeds: int, quick: bool, log) -> list[dict[str, Any]]:  # type:
     rows = []
     for seed in range(seeds):
         rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[0])
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         res = GeneticPlanner(cfg).run(prep.problem, rng)
-        dt = time.perf_counter() - t
-        row = eval_grid_path(prep, res.best_path, dt, "ga", {
+        dt, dc = time.perf_counter() - t, time.process_time() - c
+        row = eval_grid_path(prep, res.best_path, dt, "ga", {"cpu_seconds": dc,
             "seed": seed, "ga_best_length_m": float(res.best_length_m), "generations_run": int(res.generations_run),
             "population": int(cfg.population), "generations": int(cfg.generations)})
         rows.append(row)
@@ -118,11 +118,11 @@ def run_ga(prep, seeds: int, quick: bool, log) -> list[dict[str, Any]]:  # type:
 def run_orbit(prep, checker, top: bool) -> dict[str, Any]:  # type: ignore[no-untyped-def]
     site = prep.site
     standoff = max(site.visibility.visible_distance_m - 1.0, site.grid.safety_distance_m + 0.5)
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     o = layered_orbit(prep.structure, checker, site.camera, standoff, 1.0, 0.0, site.grid.safety_distance_m,
                       site.no_fly_zones, photo_spacing_m=1.0, min_height_m=site.grid.min_height_m, top_layer=top,
                       visibility=_visibility_config(site), fov_half_vertical_deg=half_vertical_fov_deg(site.camera))
-    dt = time.perf_counter() - t
+    dt, dc = time.perf_counter() - t, time.process_time() - c
     pr = prep.problem
     wp = np.asarray(o.waypoints_m)
     tree = cKDTree(pr.points_m)
@@ -133,7 +133,7 @@ def run_orbit(prep, checker, top: bool) -> dict[str, Any]:  # type: ignore[no-un
     return {"method": "orbit+top" if top else "orbit", "inspection_length_m": o.path_length_m,
             "total_length_m": o.path_length_m + out + back, "transit_out_m": out, "transit_return_m": back,
             "coverage_by_points": cov.coverage_by_points, "coverage_by_poses": cov.coverage_by_poses,
-            "poses": o.n_photos, "viewpoints": o.n_photos, "seconds": dt,
+            "poses": o.n_photos, "viewpoints": o.n_photos, "seconds": dt, "cpu_seconds": dc,
             "met_target": bool(cov.coverage_by_points >= pr.coverage_target - 1e-12),
             "standoff_m": standoff, "gimbal_pitch_deg": 0.0, "layer_spacing_m": 1.0, "photo_spacing_m": 1.0,
             "layers": int(len(o.layer_z_m)), "planned_photos": o.n_planned, "dropped_photos": o.n_dropped,
@@ -145,7 +145,7 @@ def fmt_row(name: str, r: dict[str, Any], ga_mean: float, sd: str = "") -> str:
     insp = f"{r['inspection_length_m']:.1f}{sd}"
     ratio = r["inspection_length_m"] / ga_mean if ga_mean > 0 else math.nan
     return (f"| {name} | {insp} | {r['total_length_m']:.1f} | {r['coverage_by_points'] * 100:.2f} % | "
-            f"{r['coverage_by_poses'] * 100:.2f} % | {r['poses']:.0f} | {r['seconds']:.1f} | {ratio:.3f} | "
+            f"{r['coverage_by_poses'] * 100:.2f} % | {r['poses']:.0f} | {r['seconds']:.1f} ({r['cpu_seconds']:.1f}) | {ratio:.3f} | "
             f"{'yes' if r['met_target'] else 'no'} |")
 
 
@@ -186,20 +186,20 @@ def compare_site(spec: str, overrides: list[str], seeds: int, quick: bool, out_d
         log(f"  {r['method']}: {r['inspection_length_m']:.1f} m, coverage {r['coverage_by_points'] * 100:.2f} %, "
             f"{r['dropped_photos']} dropped, {r['unsafe_legs']} unsafe legs")
 
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     pg = plain_greedy_tour(pr, np.random.default_rng(np.random.SeedSequence(site.seed).spawn(2)[0]),
                            closed_tour=site.optimizer.cover_tour.closed_tour)
-    dt = time.perf_counter() - t
-    rows["plain_greedy"] = eval_grid_path(prep, pg.path, dt, "plain_greedy", {
+    dt, dc = time.perf_counter() - t, time.process_time() - c
+    rows["plain_greedy"] = eval_grid_path(prep, pg.path, dt, "plain_greedy", {"cpu_seconds": dc,
         "solver_inspection_length_m": float(pg.inspection_length_m), "solver_transit_out_m": float(pg.transit_out_m),
         "solver_transit_return_m": float(pg.transit_return_m), "n_viewpoints_chosen": int(pg.n_viewpoints)})
     log(f"  plain greedy: {pg.inspection_length_m:.1f} m, {dt:.1f} s")
 
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     ct = solve_cover_tour(pr, site.optimizer.cover_tour, np.random.default_rng(np.random.SeedSequence(site.seed).spawn(2)[0]))
-    dt = time.perf_counter() - t
+    dt, dc = time.perf_counter() - t, time.process_time() - c
     lb = ct.lower_bound
-    rows["cover_tour"] = eval_grid_path(prep, ct.path, dt, "cover_tour", {
+    rows["cover_tour"] = eval_grid_path(prep, ct.path, dt, "cover_tour", {"cpu_seconds": dc,
         "solver_inspection_length_m": float(ct.inspection_length_m), "solver_transit_out_m": float(ct.transit_out_m),
         "solver_transit_return_m": float(ct.transit_return_m), "n_viewpoints_chosen": int(ct.n_viewpoints),
         "lower_bound_k": int(lb.k), "lower_bound_kind": str(lb.kind), "lower_bound_value": float(lb.value),
@@ -217,7 +217,7 @@ def compare_site(spec: str, overrides: list[str], seeds: int, quick: bool, out_d
         ga_sd = statistics.stdev(L) if len(L) > 1 else 0.0
         agg = {k: statistics.mean(float(r[k]) for r in ga_rows)
                for k in ("inspection_length_m", "total_length_m", "coverage_by_points", "coverage_by_poses", "poses",
-                         "seconds")}
+                         "seconds", "cpu_seconds")}
         agg["met_target"] = all(r["met_target"] for r in ga_rows)
         ga_met = sum(r["met_target"] for r in ga_rows)
     else:
@@ -225,7 +225,7 @@ def compare_site(spec: str, overrides: list[str], seeds: int, quick: bool, out_d
     cfg = prep.site.optimizer.ga
     gens = min(cfg.generations, 100) if quick else cfg.generations
     log("")
-    log("| method | inspection length m | total length m | coverage by points | coverage by poses | poses | time s "
+    log("| method | inspection length m | total length m | coverage by points | coverage by poses | poses | time s (CPU s) "
         "| inspection / GA mean | met target |")
     log("|---|---|---|---|---|---|---|---|---|")
     if agg is not None:
@@ -293,7 +293,8 @@ def main() -> None:
     def log(msg: str) -> None:
         print(msg, flush=True)
 
-    log(f"threading layer: {os.environ.get('NUMBA_THREADING_LAYER')}; command: {' '.join(sys.argv)}")
+    log(f"threading layer: {os.environ.get('NUMBA_THREADING_LAYER')}; command: {' '.join(sys.argv)}; "
+        f"load average at start {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     for spec in sites:
         compare_site(spec, args.overrides, seeds, args.quick, Path(args.out), log)
 
