@@ -101,6 +101,10 @@ def _setup_logging(args: argparse.Namespace) -> None:
     level = logging.WARNING if getattr(args, "quiet", False) else (
         logging.DEBUG if getattr(args, "verbose", False) else logging.WARNING)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    # Library warnings (numpy RuntimeWarnings while trimesh parses a broken file, ...) go to the log:
+    # shown with --verbose, never mixed into the one-line error a user gets otherwise.
+    logging.captureWarnings(True)
+    logging.getLogger("py.warnings").setLevel(logging.DEBUG if getattr(args, "verbose", False) else logging.ERROR)
     if getattr(args, "verbose", False):
         logging.getLogger("missionplan").setLevel(logging.INFO)
 
