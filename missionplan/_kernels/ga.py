@@ -687,6 +687,32 @@ def mutate_population_ref(X, lens, u, ger, c_change, c_add, cap, indptr, indices
 
 
 # --------------------------------------------------------------------------- crossover
+#
+# One-point path crossover at a neighbouring pair. A *neighbouring pair*
+# ``(i, j)`` of parents A (length LA) and B (length LB) is one where ``A[i]``
+# and ``B[j]`` are equal or graph neighbours, and (when ``max_offset < 1``)
+# their relative positions are close: ``|i / LA - j / LB| <= max_offset``.
+# Pairs are ranked in (i, then j) order. DESIGN.md: GER is the chance per
+# neighbouring pair; the pair selection is "each pair selected with chance
+# GER, the switch at one selected pair chosen uniformly". With P pairs that is
+# the same distribution as: no switch with chance (1 - GER)^P, else the switch
+# at a uniformly chosen pair (by symmetry every pair is equally likely to be
+# the chosen one given at least one is selected). The kernels use this form
+# with two uniforms per couple: ``u[c, 0] < 1 - (1 - ger)^P`` switches,
+# ``u[c, 1]`` picks the rank ``min(floor(u[c, 1] * P), P - 1)``.
+#
+# Children of a switch at (i, j): child 1 = A[:i+1] + B[j:], child 2 =
+# B[:j+1] + A[i:]; both junctions are the pair (A[i], B[j]), and when
+# A[i] == B[j] the repeated node is dropped. Children are cut at ``cap``.
+# Without a switch the children are copies of A and B (cut at ``cap``).
+
+
+@njit(cache=True)
+def _pair_ok(i, j, LA, LB, max_offset):
+    """True when positions ``i`` of A and ``j`` of B are close enough (always when max_offset >= 1)."""
+    if max_offset >= 1.0:
+        return True
+    return abs(i / LA - j / LB) <= max_offset
 
 
 @njit(cache=True)
@@ -706,266 +732,217 @@ def _unlink(B, LB, head):
 
 
 @njit(cache=True)
-def _row_counts(A, LA, head, link, indptr, indices, row_ptr):
-    """Row pointers of the neighbouring pairs (i, j): ``A[i]``, ``B[j]`` equal or neighbours.
-
-    ``row_ptr`` (>= LA + 1,) int64 is filled: row ``i`` has
-    ``row_ptr[i + 1] - row_ptr[i]`` pairs. The rank of a pair is its index in
-    the order (i, then j).
-    """
-    row_ptr[0] = 0
-    for i in range(LA):
-        v0 = A[i]
-        c = 0
-        j = head[v0]
-        while j >= 0:
+def _row_count(A, i, LA, LB, head, link, max_offset, indptr, indices):
+    """Number of neighbouring pairs ``(i, j)`` for one ``i`` (B linked into ``head``/``link``)."""
+    v0 = A[i]
+    c = 0
+    j = head[v0]
+    while j >= 0:
+        if _pair_ok(i, j, LA, LB, max_offset):
             c += 1
-            j = link[j]
-        for e in range(indptr[v0], indptr[v0 + 1]):
-            j = head[indices[e]]
-            while j >= 0:
+        j = link[j]
+    for e in range(indptr[v0], indptr[v0 + 1]):
+        j = head[indices[e]]
+        while j >= 0:
+            if _pair_ok(i, j, LA, LB, max_offset):
                 c += 1
-                j = link[j]
-        row_ptr[i + 1] = row_ptr[i] + c
+            j = link[j]
+    return c
 
 
 @njit(cache=True)
-def _row_fill(A, LA, head, link, indptr, indices, row_ptr):
-    """The ``j`` of every pair, (P,) int32, row ``i`` in ``pj[row_ptr[i]:row_ptr[i+1]]`` ascending."""
-    pj = np.empty(row_ptr[LA], np.int32)
-    for i in range(LA):
-        v0 = A[i]
-        p = row_ptr[i]
-        j = head[v0]
+def _kth_in_row(A, i, LA, LB, head, link, max_offset, k, indptr, indices, scratch):
+    """The ``k``-th smallest ``j`` among the pairs ``(i, j)`` of row ``i``."""
+    v0 = A[i]
+    c = 0
+    j = head[v0]
+    while j >= 0:
+        if _pair_ok(i, j, LA, LB, max_offset):
+            scratch[c] = j
+            c += 1
+        j = link[j]
+    for e in range(indptr[v0], indptr[v0 + 1]):
+        j = head[indices[e]]
         while j >= 0:
-            pj[p] = j
-            p += 1
+            if _pair_ok(i, j, LA, LB, max_offset):
+                scratch[c] = j
+                c += 1
             j = link[j]
-        for e in range(indptr[v0], indptr[v0 + 1]):
-            j = head[indices[e]]
-            while j >= 0:
-                pj[p] = j
-                p += 1
-                j = link[j]
-        # insertion sort of the (short) row
-        s = row_ptr[i]
-        e2 = row_ptr[i + 1]
-        for x in range(s + 1, e2):
-            val = pj[x]
-            y = x - 1
-            while y >= s and pj[y] > val:
-                pj[y + 1] = pj[y]
-                y -= 1
-            pj[y + 1] = val
-    return pj
+    row = np.sort(scratch[:c])
+    return row[k]
+
+
+@njit(cache=True)
+def _cut_one(A, LA, B, LB, u0, u1, ger, max_offset, indptr, indices, head, link, scratch):
+    """The switch pair ``(i, j)`` of one couple, ``(-1, -1)`` for none; also the pair count."""
+    _link(B, LB, head, link)
+    P = 0
+    for i in range(LA):
+        P += _row_count(A, i, LA, LB, head, link, max_offset, indptr, indices)
+    ci = -1
+    cj = -1
+    if P > 0 and u0 < 1.0 - (1.0 - ger) ** np.float64(P):
+        r = min(np.int64(u1 * P), P - 1)
+        for i in range(LA):
+            c = _row_count(A, i, LA, LB, head, link, max_offset, indptr, indices)
+            if r < c:
+                ci = i
+                cj = _kth_in_row(A, i, LA, LB, head, link, max_offset, r, indptr, indices, scratch)
+                break
+            r -= c
+    _unlink(B, LB, head)
+    return ci, cj, P
+
+
+@njit(cache=True)
+def _splice(A, i, B, j, LB, cap, out):
+    """Write ``A[:i+1] + B[j:]`` (junction repeat dropped, cut at ``cap``) into ``out``; returns its length."""
+    n = 0
+    for s in range(i + 1):
+        if n >= cap:
+            return n
+        out[n] = A[s]
+        n += 1
+    start = j + 1 if B[j] == A[i] else j
+    for s in range(start, LB):
+        if n >= cap:
+            return n
+        out[n] = B[s]
+        n += 1
+    return n
 
 
 @njit(cache=True, parallel=True)
-def count_pairs(X, lens, ia, ib, indptr, indices):
+def count_pairs(X, lens, ia, ib, max_offset, indptr, indices):
     """Neighbouring pairs between parents ``X[ia[c]]`` and ``X[ib[c]]``.
 
     Returns
     -------
     counts : (m,) int64
-        Pairs per parent couple.
-    rows : (m, k + 1) int64
-        Row pointers per couple (``k = max lens[ia]``): pairs with ``i`` in A
-        have ranks ``rows[c, i]`` to ``rows[c, i + 1] - 1``. Passed on to
-        :func:`crossover_population`.
     """
     m = ia.shape[0]
-    k = 0
-    for c in range(m):
-        k = max(k, lens[ia[c]])
     counts = np.zeros(m, np.int64)
-    rows = np.zeros((m, k + 1), np.int64)
     for c in prange(m):
         head = np.full(indptr.shape[0] - 1, -1, np.int32)
         a = ia[c]
         b = ib[c]
-        link = np.empty(lens[b], np.int32)
-        _link(X[b], lens[b], head, link)
-        _row_counts(X[a], lens[a], head, link, indptr, indices, rows[c])
-        counts[c] = rows[c, lens[a]]
-    return counts, rows
+        LA = lens[a]
+        LB = lens[b]
+        link = np.empty(LB, np.int32)
+        _link(X[b], LB, head, link)
+        s = 0
+        for i in range(LA):
+            s += _row_count(X[a], i, LA, LB, head, link, max_offset, indptr, indices)
+        counts[c] = s
+    return counts
 
 
-@njit(cache=True)
-def _cross_one(A, LA, B, LB, row_ptr, u, ger, cap, indptr, indices, out, head):
-    """Build one child into ``out``; returns its length.
+def _pairs_ref(A, B, max_offset, indptr, indices) -> list[tuple[int, int]]:
+    """All neighbouring pairs (i, j) in rank order (i, then j)."""
+    LA, LB = len(A), len(B)
+    return [(i, j) for i in range(LA) for j in range(LB)
+            if _adj_or_eq_ref(int(A[i]), int(B[j]), indptr, indices)
+            and (max_offset >= 1.0 or abs(i / LA - j / LB) <= max_offset)]
 
-    The child walks parent A from its start; at each point it may switch to
-    the other parent at a neighbouring pair not yet passed: pair rank ``r`` is
-    used when ``u[r] < ger`` (each pair is looked at most once). After a switch the
-    child continues along the other parent; a junction node equal to the last
-    emitted one is not repeated. The child ends with the parent it is on.
-    """
-    link = np.empty(LB, np.int32)
-    _link(B, LB, head, link)
-    pj = _row_fill(A, LA, head, link, indptr, indices, row_ptr)
-    _unlink(B, LB, head)
-    P = pj.shape[0]
-    # reverse rows: for each j, the (i, rank) sorted by i
-    rowb = np.zeros(LB + 1, np.int64)
-    for r in range(P):
-        rowb[pj[r] + 1] += 1
-    for j in range(LB):
-        rowb[j + 1] += rowb[j]
-    fill = rowb[:LB].copy()
-    pi_rev = np.empty(P, np.int32)
-    rank_rev = np.empty(P, np.int64)
-    for i in range(LA):
-        for r in range(row_ptr[i], row_ptr[i + 1]):
-            j = pj[r]
-            pi_rev[fill[j]] = i
-            rank_rev[fill[j]] = r
-            fill[j] += 1
-    on = 0
-    k = 0
-    cur_a = 0
-    cur_b = 0
-    n = 0
-    last = -1
-    just = False
-    while True:
-        node = A[k] if on == 0 else B[k]
-        if not (just and node == last):
-            if n >= cap:
-                break
-            out[n] = node
-            n += 1
-        just = False
-        last = node
-        target = -1
-        if on == 0:
-            for r in range(row_ptr[k], row_ptr[k + 1]):
-                if pj[r] >= cur_b and u[r] < ger:
-                    target = pj[r]
-                    break
-        else:
-            for s in range(rowb[k], rowb[k + 1]):
-                if pi_rev[s] >= cur_a and u[rank_rev[s]] < ger:
-                    target = pi_rev[s]
-                    break
-        if target >= 0:
-            if on == 0:
-                cur_a = k + 1
-                on = 1
-            else:
-                cur_b = k + 1
-                on = 0
-            k = target
-            just = True
-        else:
-            k += 1
-            if k >= (LA if on == 0 else LB):
-                break
-    return n
+
+def count_pairs_ref(X, lens, ia, ib, max_offset, indptr, indices):
+    """NumPy twin of :func:`count_pairs`."""
+    return np.array([len(_pairs_ref(X[a, : lens[a]], X[b, : lens[b]], max_offset, indptr, indices))
+                     for a, b in zip(ia, ib)], np.int64)
 
 
 @njit(cache=True, parallel=True)
-def crossover_population(X, lens, ia, ib, rows, u, u_ptr, ger, cap, indptr, indices):
-    """One child per parent pair ``(X[ia[c]], X[ib[c]])`` (see :func:`_cross_one`).
+def crossover_population(X, lens, ia, ib, u, ger, max_offset, cap, indptr, indices):
+    """Two children per parent couple ``(X[ia[c]], X[ib[c]])`` (one-point crossover, see above).
 
     Parameters
     ----------
-    rows : (m, k + 1) int64
-        Row pointers from :func:`count_pairs`.
-    u : (sum(counts),) float32 or float64
-        Uniforms, one per neighbouring pair, child ``c`` owns ``u[u_ptr[c]:u_ptr[c+1]]``.
-    u_ptr : (m + 1,) int64
-        Offsets from :func:`count_pairs`.
+    X : (m0, w) int32
+    lens : (m0,) int32
+    ia, ib : (m,) int64
+        Parent rows of each couple.
+    u : (m, 2) float32 or float64
+        Uniforms: ``u[c, 0]`` decides whether couple ``c`` switches, ``u[c, 1]`` which pair.
+    ger : float
+        Chance per neighbouring pair that it is selected.
+    max_offset : float
+        Largest relative position offset of a pair (>= 1: every neighbouring pair).
     cap : int
         Maximum child length (nodes); the output width.
 
     Returns
     -------
-    Y : (m, cap) int32
-    lens_out : (m,) int32
+    Y : (2 m, cap) int32
+        Child 1 of couple ``c`` in row ``c``, child 2 in row ``m + c``; -1 padded.
+    lens_out : (2 m,) int32
+    cut : (m, 2) int32
+        The switch pair ``(i, j)`` of each couple, ``(-1, -1)`` for none.
     """
     m = ia.shape[0]
-    Y = np.full((m, cap), -1, np.int32)
-    lens_out = np.zeros(m, np.int32)
+    Y = np.full((2 * m, cap), -1, np.int32)
+    lens_out = np.zeros(2 * m, np.int32)
+    cut = np.full((m, 2), -1, np.int32)
     for c in prange(m):
         head = np.full(indptr.shape[0] - 1, -1, np.int32)
         a = ia[c]
         b = ib[c]
-        lens_out[c] = _cross_one(X[a], lens[a], X[b], lens[b], rows[c], u[u_ptr[c] : u_ptr[c + 1]],
-                                 ger, cap, indptr, indices, Y[c], head)
-    return Y, lens_out
-
-
-def _pairs_ref(A, B, indptr, indices) -> list[tuple[int, int]]:
-    """All neighbouring pairs (i, j) in rank order (i, then j)."""
-    return [(i, j) for i in range(len(A)) for j in range(len(B))
-            if _adj_or_eq_ref(int(A[i]), int(B[j]), indptr, indices)]
-
-
-def count_pairs_ref(X, lens, ia, ib, indptr, indices):
-    """NumPy twin of :func:`count_pairs`."""
-    m = len(ia)
-    k = int(max((lens[a] for a in ia), default=0))
-    counts = np.zeros(m, np.int64)
-    rows = np.zeros((m, k + 1), np.int64)
-    for c, (a, b) in enumerate(zip(ia, ib)):
-        pairs = _pairs_ref(X[a, : lens[a]], X[b, : lens[b]], indptr, indices)
-        per_row = np.bincount([p[0] for p in pairs], minlength=int(lens[a])) if pairs else np.zeros(int(lens[a]), np.int64)
-        rows[c, 1 : lens[a] + 1] = np.cumsum(per_row)
-        counts[c] = len(pairs)
-    return counts, rows
-
-
-def crossover_one_ref(A, B, u, ger, cap, indptr, indices):
-    """Reference twin of one crossover; returns ``(child, segments)``.
-
-    ``segments`` lists ``(parent, start, stop)`` slices (parent 0 = A, 1 = B)
-    whose concatenation, less a repeated junction node, is the child.
-    """
-    pairs = _pairs_ref(A, B, indptr, indices)
-    rank = {p: r for r, p in enumerate(pairs)}
-    parents = (A, B)
-    on, k, cur = 0, 0, [0, 0]
-    out: list[int] = []
-    segments: list[list[int]] = [[0, 0, 0]]
-    last, just = -1, False
-    while True:
-        node = int(parents[on][k])
-        if not (just and node == last):
-            if len(out) >= cap:
-                break
-            out.append(node)
-        segments[-1][2] = k + 1
-        just, last = False, node
-        other = 1 - on
-        target = -1
-        cand = sorted(p[other] for p in pairs if p[on] == k and p[other] >= cur[other])
-        for m in cand:
-            pair = (k, m) if on == 0 else (m, k)
-            if u[rank[pair]] < ger:
-                target = m
-                break
-        if target >= 0:
-            cur[on] = k + 1
-            on, k, just = other, target, True
-            segments.append([on, k, k])
+        A = X[a]
+        B = X[b]
+        LA = lens[a]
+        LB = lens[b]
+        link = np.empty(LB, np.int32)
+        scratch = np.empty(LB, np.int32)
+        ci, cj, _ = _cut_one(A, LA, B, LB, u[c, 0], u[c, 1], ger, max_offset, indptr, indices, head, link, scratch)
+        if ci < 0:
+            la = min(LA, cap)
+            lb = min(LB, cap)
+            Y[c, :la] = A[:la]
+            Y[m + c, :lb] = B[:lb]
+            lens_out[c] = la
+            lens_out[m + c] = lb
         else:
-            k += 1
-            if k >= len(parents[on]):
-                break
-    return np.asarray(out, np.int32), [tuple(s) for s in segments]
+            cut[c, 0] = ci
+            cut[c, 1] = cj
+            lens_out[c] = _splice(A, ci, B, cj, LB, cap, Y[c])
+            lens_out[m + c] = _splice(B, cj, A, ci, LA, cap, Y[m + c])
+    return Y, lens_out, cut
 
 
-def crossover_population_ref(X, lens, ia, ib, rows, u, u_ptr, ger, cap, indptr, indices):
-    """NumPy twin of :func:`crossover_population` (``rows`` is recomputed, not read)."""
+def crossover_one_ref(A, B, u0, u1, ger, max_offset, cap, indptr, indices):
+    """Reference twin of one couple's crossover.
+
+    Returns
+    -------
+    child1, child2 : (k1,), (k2,) int32
+    cut : tuple (i, j)
+        The switch pair, ``(-1, -1)`` when there is none (children = parents).
+    """
+    A = np.asarray(A, np.int32)
+    B = np.asarray(B, np.int32)
+    pairs = _pairs_ref(A, B, max_offset, indptr, indices)
+    P = len(pairs)
+    if P == 0 or not float(u0) < 1.0 - (1.0 - ger) ** float(P):
+        return A[:cap].copy(), B[:cap].copy(), (-1, -1)
+    i, j = pairs[min(int(float(u1) * P), P - 1)]
+    c1 = np.concatenate([A[: i + 1], B[j + 1 :] if B[j] == A[i] else B[j:]])[:cap]
+    c2 = np.concatenate([B[: j + 1], A[i + 1 :] if A[i] == B[j] else A[i:]])[:cap]
+    return c1.astype(np.int32), c2.astype(np.int32), (i, j)
+
+
+def crossover_population_ref(X, lens, ia, ib, u, ger, max_offset, cap, indptr, indices):
+    """NumPy twin of :func:`crossover_population`."""
     m = len(ia)
-    Y = np.full((m, cap), -1, np.int32)
-    lens_out = np.zeros(m, np.int32)
+    Y = np.full((2 * m, cap), -1, np.int32)
+    lens_out = np.zeros(2 * m, np.int32)
+    cut = np.full((m, 2), -1, np.int32)
     for c, (a, b) in enumerate(zip(ia, ib)):
-        child, _ = crossover_one_ref(X[a, : lens[a]], X[b, : lens[b]], u[u_ptr[c] : u_ptr[c + 1]],
-                                     ger, cap, indptr, indices)
-        Y[c, : child.size] = child
-        lens_out[c] = child.size
-    return Y, lens_out
+        c1, c2, ij = crossover_one_ref(X[a, : lens[a]], X[b, : lens[b]], u[c, 0], u[c, 1], ger, max_offset,
+                                       cap, indptr, indices)
+        Y[c, : c1.size] = c1
+        Y[m + c, : c2.size] = c2
+        lens_out[c], lens_out[m + c] = c1.size, c2.size
+        cut[c] = ij
+    return Y, lens_out, cut
 
 
 # --------------------------------------------------------------------------- shortest path (A*)

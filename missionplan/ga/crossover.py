@@ -1,12 +1,30 @@
-"""Crossover at neighbouring points of two parent paths.
+"""One-point crossover of two parent paths at a neighbouring pair.
 
 A *neighbouring pair* ``(i, j)`` of parents A and B is one where ``A[i]`` and
-``B[j]`` are equal or graph neighbours. The child walks A from its start; at
-every pair not yet passed it switches to the other parent with chance GER
-(each pair is looked at once), continues along that parent, may switch back
-at a later pair, and ends with the parent it is on. Every junction is a
-neighbouring pair, so the child is continuous. A junction node equal to the
-last node emitted is not repeated; children longer than ``cap`` are cut.
+``B[j]`` are equal or graph neighbours (DESIGN.md: "crossover switches between
+two parents at pairs of neighbouring points; GER = chance ... per neighbouring
+pair"). Read as the classic path crossover: every neighbouring pair is
+selected with chance GER and the children switch parent ONCE, at one selected
+pair chosen uniformly among the selected ones:
+
+* child 1 = ``A[:i+1] + B[j:]``, child 2 = ``B[:j+1] + A[i:]`` (both junctions
+  are the pair ``(A[i], B[j])``, so both children are continuous; a node
+  repeated at the junction, ``A[i] == B[j]``, is dropped);
+* when no pair is selected the children are copies of the parents.
+
+(The lead's brief wrote child 2 as ``B[:j+1] + A[i+1:]``; its junction
+``B[j] -> A[i+1]`` need not be a neighbouring pair, so child 2 resumes A at
+``i``, the other half of the same pair.)
+
+Why not the earlier multi-switch walk (switch at every pair with chance GER,
+possibly many times): on the built-in bridge's 26-neighbour grid a 360-node
+path has about 2,700 neighbouring pairs with another path, so the child
+switched at ~40% of its points, skipped long parts of both parents and lost
+0.10-0.13 coverage; after generation 20 no child beat its first parent.
+
+Optionally the pairs can be limited to close relative positions,
+``|i / len(A) - j / len(B)| <= max_offset``, which keeps children near their
+parents' lengths. Children are cut at ``cap`` nodes.
 """
 
 from __future__ import annotations
@@ -26,55 +44,60 @@ Backend = Literal["numba", "numpy"]
 
 
 def crossover_pair(
-    problem: CoverageProblem, a: NDArray[np.integer], b: NDArray[np.integer], u: NDArray[np.float64], ger: float,
-    cap: int | None = None,
-) -> tuple[NDArray[np.int32], list[tuple[int, int, int]]]:
-    """One child of parents ``a`` and ``b`` (the pure reference operation).
+    problem: CoverageProblem, a: NDArray[np.integer], b: NDArray[np.integer], u0: float, u1: float, ger: float,
+    max_offset: float = 1.0, cap: int | None = None,
+) -> tuple[NDArray[np.int32], NDArray[np.int32], tuple[int, int]]:
+    """The two children of parents ``a`` and ``b`` (the pure reference operation).
 
     Parameters
     ----------
     a, b : (ka,), (kb,) int
-        Continuous parent paths.
-    u : (P,) float64
-        One uniform per neighbouring pair in rank order (by i, then j); pair
-        ``r`` can be a switch point when ``u[r] < ger``.
-    ger : float
+        Continuous parent paths (node ids).
+    u0, u1 : float in [0, 1)
+        ``u0 < 1 - (1 - ger) ** P`` (P = number of neighbouring pairs) means
+        at least one pair is selected, which has the distribution of selecting
+        each pair with chance ``ger``; ``u1`` then picks the pair of rank
+        ``floor(u1 * P)`` in (i, then j) order, uniform over the pairs.
+    ger : float in [0, 1]
+        Chance per neighbouring pair that it is selected.
+    max_offset : float, default 1.0
+        Largest ``|i / ka - j / kb|`` of a pair; >= 1 admits every pair.
     cap : int, optional
         Maximum child length (default ``ka + kb``).
 
     Returns
     -------
-    child : (k,) int32
-    segments : list of (parent, start, stop)
-        Slices of A (0) or B (1) whose concatenation, without repeated junction
-        nodes, is the child.
+    child1, child2 : (k1,), (k2,) int32
+    cut : tuple of int
+        The switch pair ``(i, j)``; ``(-1, -1)`` when the children are copies.
     """
     a = np.asarray(a, np.int32)
     b = np.asarray(b, np.int32)
     cap = a.size + b.size if cap is None else int(cap)
-    return _k.crossover_one_ref(a, b, np.asarray(u, np.float64), float(ger), cap,
+    return _k.crossover_one_ref(a, b, float(u0), float(u1), float(ger), float(max_offset), cap,
                                 problem.nbr_indptr, problem.nbr_indices)
 
 
 class Crossover(ABC):
-    """Base class: ``crossover(problem, X, lens, ia, ib, rng) -> (Y, lens_y)``, one child per pair."""
+    """Base class: ``crossover(problem, X, lens, ia, ib, rng) -> (Y, lens_y)``, two children per couple."""
 
     def __call__(
         self, problem: CoverageProblem, X: NDArray[np.int32], lens: NDArray[np.int32],
         ia: NDArray[np.integer], ib: NDArray[np.integer], rng: np.random.Generator,
     ) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
-        """Children of parents ``X[ia[c]]`` and ``X[ib[c]]``.
+        """Children of the couples ``(X[ia[c]], X[ib[c]])``.
 
         Parameters
         ----------
-        X : (m, w) int32, padded population
+        X : (m, w) int32, padded population (-1 after each path)
         lens : (m,) int32
         ia, ib : (c,) int, parent row indices
 
         Returns
         -------
-        Y : (c, w) int32, padded with -1
-        lens_y : (c,) int32
+        Y : (2 c, w) int32, padded with -1
+            Child 1 of couple ``k`` in row ``k``, child 2 in row ``c + k``.
+        lens_y : (2 c,) int32
         """
         X = np.ascontiguousarray(X, np.int32)
         lens = np.ascontiguousarray(lens, np.int32)
@@ -102,25 +125,26 @@ class NeighbourPairCrossover(Crossover):
     ----------
     ger : float in [0, 1]
     backend : {"numba", "numpy"}
+    max_offset : float > 0, default 1.0
+        Largest relative position offset ``|i / len(A) - j / len(B)|`` of a
+        pair; 1.0 (default) admits every neighbouring pair.
     """
 
-    def __init__(self, ger: float, backend: Backend = "numba") -> None:
+    def __init__(self, ger: float, backend: Backend = "numba", max_offset: float = 1.0) -> None:
         if not 0.0 <= ger <= 1.0:
             raise ValueError(f"ger must be in [0, 1], got {ger}")
         if backend not in ("numba", "numpy"):
             raise ValueError(f'backend must be "numba" or "numpy", got {backend!r}')
+        if not max_offset > 0.0:
+            raise ValueError(f"max_offset must be > 0, got {max_offset}")
         self.ger = float(ger)
         self.backend = backend
+        self.max_offset = float(max_offset)
 
     def _do(self, problem: CoverageProblem, X: NDArray[np.int32], lens: NDArray[np.int32],
             ia: NDArray[np.int64], ib: NDArray[np.int64], rng: np.random.Generator) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
-        ip, ix = problem.nbr_indptr, problem.nbr_indices
-        if self.backend == "numba":
-            counts, rows = _k.count_pairs(X, lens, ia, ib, ip, ix)
-        else:
-            counts, rows = _k.count_pairs_ref(X, lens, ia, ib, ip, ix)
-        u_ptr = np.zeros(ia.size + 1, np.int64)
-        np.cumsum(counts, out=u_ptr[1:])
-        u = rng.random(int(u_ptr[-1]), dtype=np.float32)
+        u = rng.random((ia.size, 2))
         fn = _k.crossover_population if self.backend == "numba" else _k.crossover_population_ref
-        return fn(X, lens, ia, ib, rows, u, u_ptr, self.ger, X.shape[1], ip, ix)
+        Y, lens_y, _ = fn(X, lens, ia, ib, u, self.ger, self.max_offset, X.shape[1],
+                          problem.nbr_indptr, problem.nbr_indices)
+        return Y, lens_y

@@ -3,10 +3,12 @@
 One generation (:meth:`GeneticPlanner.ask` then :meth:`GeneticPlanner.tell`):
 
 1. the ``elitism`` best individuals pass unchanged;
-2. every other child gets two parents by tournament;
-3. with chance IER the child is evolved: crossover at neighbouring pairs of
-   its parents, then change / add / delete mutations; otherwise it is a copy
-   of its first parent (and keeps the parent's fitness, not re-evaluated);
+2. the other children come in couples: two parents by tournament give two
+   children;
+3. with chance IER a couple is evolved: one-point crossover at a neighbouring
+   pair of its parents, then change / add / delete mutations of both
+   children; otherwise the children are copies of the parents (and keep their
+   fitness, not re-evaluated);
 4. the evolved children are evaluated (Eq. 1, Eq. 2) in a parallel kernel.
 
 Runs are deterministic: every random number comes from the ``rng`` passed to
@@ -196,16 +198,20 @@ class GeneticPlanner:
         order = np.argsort(-state.fitness, kind="stable")
         elites = order[: cfg.elitism]
         n_off = pop - elites.size
-        parents = self.selection(state.fitness, 2 * n_off, rng)
-        pa, pb = parents[:n_off], parents[n_off:]
-        evolve = rng.random(n_off) < cfg.ier
+        n_cpl = (n_off + 1) // 2  # couples; the last child 2 is dropped when n_off is odd
+        parents = self.selection(state.fitness, 2 * n_cpl, rng)
+        pa, pb = parents[:n_cpl], parents[n_cpl:]
+        evolve = rng.random(n_cpl) < cfg.ier
         ie = np.flatnonzero(evolve)
-        Yc, lc = self.crossover(problem, state.X, state.lens, pa[ie], pb[ie], rng)
-        Ym, lm = self.mutation(problem, Yc, lc, rng)
-        src = np.concatenate([elites, pa])  # row sources for known rows
+        # child slots: child 1 of couple k in slot 2k, child 2 in slot 2k + 1
+        src = np.concatenate([elites, np.stack([pa, pb], 1).ravel()[:n_off]])  # row sources for known rows
         X = state.X[src]
         lens = state.lens[src]
-        rows = elites.size + ie
+        Yc, lc = self.crossover(problem, state.X, state.lens, pa[ie], pb[ie], rng)
+        slots = np.concatenate([2 * ie, 2 * ie + 1])
+        keep = slots < n_off
+        Ym, lm = self.mutation(problem, Yc[keep], lc[keep], rng)
+        rows = elites.size + slots[keep]
         X[rows] = Ym
         lens[rows] = lm
         known = np.ones(pop, bool)
