@@ -18,8 +18,11 @@ Order of operations for a mesh file
 5. merge coincident vertices; drop degenerate and duplicate faces;
 6. drop hidden closed shells (cavities and enclosed shells); flip closed
    shells that are inside out and enclosed by nothing;
-7. refine (conforming edge bisection) until no edge exceeds
-   ``remesh_max_edge_m``;
+7. with ``remesh_max_edge_m > 0``: ``remesh = "uniform"`` re-triangulates
+   each planar facet with near-uniform triangles of that edge
+   (:func:`missionplan.remesh.remesh_uniform`; conforming, same area);
+   ``remesh = "split"`` bisects longest edges until none exceeds it
+   (:func:`refine_to_edge_length`; keeps slivers, leaves T-junctions);
 8. with ``ground = true``: drop the downward faces lying on the ground plane
    (they touch the ground obstacle and no drone can see them), warn about
    faces below it, add the ground rectangle to the obstacles.
@@ -40,6 +43,7 @@ from numpy.typing import NDArray
 
 from .bridge import BridgeParams, build_reference_bridge, make_ground_plane
 from .errors import ConfigError, MeshError
+from .remesh import remesh_uniform
 from .structure import Structure
 
 __all__ = [
@@ -59,6 +63,8 @@ log = logging.getLogger(__name__)
 
 Units = Literal["m", "cm", "mm", "in", "ft"]
 UpAxis = Literal["z", "y"]
+Remesh = Literal["uniform", "split"]
+_REMESH = ("uniform", "split")
 
 #: metres per file unit
 UNIT_TO_M: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048}
@@ -184,8 +190,24 @@ class ModelConfig:
     translate_m : tuple of 3 float
         Shift applied last, metres (e.g. lift piers standing below z = 0).
     remesh_max_edge_m : float
-        0 keeps the triangles; otherwise edges are bisected (conformingly)
-        until none is longer.
+        0 keeps the triangles; otherwise the target edge length of
+        ``remesh``, metres, [0.01, 1000].
+    remesh : {'uniform', 'split'}
+        How ``remesh_max_edge_m > 0`` remeshes the target (ignored at 0):
+
+        - ``"uniform"`` (default): coplanar edge-connected faces are grouped
+          into planar facets and each is re-triangulated with near-equilateral
+          triangles (lattice step 0.9 ``remesh_max_edge_m``: faces of about
+          0.35 ``remesh_max_edge_m**2``, 0.126 m2 at 0.6 m, 0.15 m2 at 0.65 m).
+          Area and winding are kept, shared edges are sampled once (watertight
+          stays watertight). A few edges near facet boundaries end up to ~5%
+          longer; the thin strips of faceted cylinders get triangles up to
+          ``4 * remesh_max_edge_m`` long (of about the same area) instead of
+          thousands of slivers. For CAD exports (long fan slivers).
+        - ``"split"``: longest-edge bisection until no edge is longer
+          (:func:`refine_to_edge_length`): exact edge bound, but slivers stay
+          slivers and their count multiplies (the 130 m box-girder bridge: 1.24M
+          faces at 0.6 m against ~85k uniform), and T-junctions are left.
     drop_degenerate, drop_duplicates : bool
         Drop zero-area faces; drop repeated faces (same three vertices, either winding).
     drop_hidden_shells : bool
@@ -214,6 +236,7 @@ class ModelConfig:
     rotate_z_deg: float = 0.0
     translate_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     remesh_max_edge_m: float = 0.0
+    remesh: Remesh = "uniform"
     drop_degenerate: bool = True
     drop_duplicates: bool = True
     drop_hidden_shells: bool = True
@@ -226,6 +249,10 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         _check_common("model", self)
+        r = self.remesh
+        if not isinstance(r, str) or r.strip().lower() not in _REMESH:
+            raise ConfigError(f"model.remesh = {r!r} is not allowed; use one of {', '.join(repr(x) for x in _REMESH)}")
+        object.__setattr__(self, "remesh", r.strip().lower())
         for key in ("drop_degenerate", "drop_duplicates", "drop_hidden_shells", "double_sided", "ground"):
             if not isinstance(getattr(self, key), (bool, np.bool_)):
                 raise ConfigError(f"model.{key} must be true or false, got {getattr(self, key)!r}")
@@ -713,7 +740,10 @@ def load_structure(model: ModelConfig, obstacles: Sequence[ObstacleConfig] = (),
             raise MeshError(f"model file {path}: no faces left after dropping degenerate and duplicate faces")
         if model.drop_hidden_shells:
             target, shells = _hidden_shells(target)
-        if model.remesh_max_edge_m > 0:
+        if model.remesh_max_edge_m > 0 and model.remesh == "uniform":
+            rm = remesh_uniform(target.vertices, target.faces, model.remesh_max_edge_m)
+            target = trimesh.Trimesh(vertices=np.array(rm.vertices), faces=np.array(rm.faces), process=False)
+        elif model.remesh_max_edge_m > 0:
             v, f = refine_to_edge_length(target.vertices, target.faces, model.remesh_max_edge_m)
             target = trimesh.Trimesh(vertices=v, faces=f, process=False)
         lo, hi = target.bounds[:, 0]
