@@ -2,14 +2,20 @@
 
 Run::
 
-    /work/venv/bin/python benchmarks/bench_geometry.py [--skip-big] [--no-exact]
+    /work/venv/bin/python benchmarks/bench_geometry.py [--skip-big] [--no-exact] [--max-edge 0.65]
+        [--remesh uniform|split]
 
-Prints per stage: seconds, free points, edges, candidate pairs, rays/s, peak
-RSS, and the embree / exact timing ratio. Targets: the 25 m reference bridge
-(grid + visibility) under 10 s on 2 cores; the 130 m box-girder bridge under
-2 minutes and 4 GB. The first run compiles the numba kernels (cached on
-disk afterwards); a warm-up on a tiny structure runs first so that the
-figures are of the compiled code.
+The 130 m box-girder bridge is loaded through ``missionplan.model.load_structure``
+as a site file would (z + 8.20 m, hidden box cells dropped, pier feet on the
+ground dropped, ground obstacle), remeshed with ``model.remesh`` (default
+``"uniform"``: near-equilateral faces of ~0.148 m2 at 0.65 m). Prints per
+stage: wall and CPU seconds (the machine is shared: CPU/wall shows the share
+of the 2 cores we got), faces, free points, edges, candidate pairs, rays/s,
+peak RSS, and the embree / exact timing ratio. Targets: the 25 m reference
+bridge (grid + visibility) under 10 s on 2 cores; the 130 m box-girder bridge
+(grid + visibility) under 2 minutes and 4 GB. The first run compiles the
+numba kernels (cached on disk afterwards); a warm-up on a tiny structure runs
+first so that the figures are of the compiled code.
 """
 
 from __future__ import annotations
@@ -41,22 +47,17 @@ def ground_plane(bounds: np.ndarray, z: float, margin: float) -> trimesh.Trimesh
     return trimesh.Trimesh(vertices=v, faces=[[0, 1, 2], [0, 2, 3]], process=False)
 
 
-def box_girder_structure(max_edge_m: float = 0.6) -> Structure:
-    mesh = trimesh.load(MODEL, force="mesh")
-    mesh.merge_vertices(merge_tex=True, merge_norm=True)  # the OBJ's per-corner normals split its vertices
-    mesh.apply_translation([0.0, 0.0, 8.20])
-    parts = [p for p in mesh.split(only_watertight=False, repair=False) if p.volume > 0]
-    mesh = trimesh.util.concatenate(parts)
-    try:  # longest-edge bisection (the model loader's): subdivide_to_size turns slivers into ~2M faces
-        from missionplan.model import refine_to_edge_length
+def box_girder_structure(max_edge_m: float = 0.65, remesh: str = "uniform") -> Structure:
+    from missionplan.model import ModelConfig, load_structure
 
-        v, f = refine_to_edge_length(mesh.vertices, mesh.faces, max_edge_m)
-    except ImportError:
-        v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=max_edge_m, max_iter=20)
-    target = trimesh.Trimesh(vertices=v, faces=f, process=False)
-    ground = ground_plane(np.asarray(target.bounds), 0.0, 20.0)
-    return Structure(target=target, obstacles=ground, face_weight=np.ones(len(target.faces), np.int32),
-                     name="girder_bridge_box_5span")
+    cfg = ModelConfig(source=str(MODEL), translate_m=(0.0, 0.0, 8.20), remesh_max_edge_m=max_edge_m, remesh=remesh,
+                      segments=5)
+    s, rep = load_structure(cfg)
+    a = np.asarray(s.face_area_m2)
+    print(f"  loaded: {rep.faces_in:,} -> {rep.faces_out:,} faces, {rep.area_m2:,.0f} m2, shells "
+          f"{[d.action for d in rep.shells]}, face area m2 min/median/mean/max {a.min():.4f}/{np.median(a):.4f}/"
+          f"{a.mean():.4f}/{a.max():.3f}, longest edge {s.target.edges_unique_length.max():.2f} m")
+    return s
 
 
 def reference_bridge_structure() -> Structure | None:
@@ -80,14 +81,14 @@ def warm_up() -> None:
         compute_visibility(s, vs, VisibilityConfig(backend="embree"))
 
 
-def run(s: Structure, takeoff: np.ndarray, exact: bool) -> None:
+def run(s: Structure, takeoff: np.ndarray, exact: bool, target_s: float) -> None:
     print(f"\n== {s.name}: {len(s.target.faces):,} target faces, "
           f"{len(s.all_triangles_m):,} triangles, extents {np.round(s.target.extents, 2).tolist()} m")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     vs = build_viewpoint_space(s, GridConfig(), [], takeoff, 3.0)
-    tg = time.perf_counter() - t0
+    tg, cg = time.perf_counter() - t0, time.process_time() - c0
     st = vs.stats
-    print(f"grid       {tg:7.2f} s  grid points {st.n_grid:,}  free {st.n_free:,} "
+    print(f"grid       {tg:7.2f} s (CPU {cg:.2f} s)  grid points {st.n_grid:,}  free {st.n_free:,} "
           f"(before reachability {st.n_free_before_reachability:,})  edges {st.n_edges:,}  "
           f"exact edge tests {st.n_exact_edge_tests:,}  peak RSS {rss_mb():,.0f} MB")
     print("           steps: " + ", ".join(f"{k} {v:.2f}" for k, v in st.seconds.items()))
@@ -95,16 +96,19 @@ def run(s: Structure, takeoff: np.ndarray, exact: bool) -> None:
     backends = (["embree"] if embree_available() else []) + (["exact"] if exact or not embree_available() else [])
     results = {}
     for b in backends:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         vis = compute_visibility(s, vs, VisibilityConfig(backend=b))
         times[b] = time.perf_counter() - t0
+        cpu = time.process_time() - c0
         results[b] = vis
         sx = vis.stats
-        print(f"vis {b:6s} {times[b]:7.2f} s  candidate pairs {sx['candidate_pairs']:,}  visible "
+        print(f"vis {b:6s} {times[b]:7.2f} s (CPU {cpu:.2f} s)  candidate pairs {sx['candidate_pairs']:,}  visible "
               f"{sx['visible_pairs']:,}  rays/s {sx['rays_per_s']:,.0f}  confirmed in float64 "
               f"{sx['confirmed_in_float64']:,}  achievable {vis.achievable_coverage:.4f}  peak RSS {rss_mb():,.0f} MB")
         print("           steps: " + ", ".join(f"{k} {v:.2f}" for k, v in sx["seconds"].items()))
-        print(f"           grid + visibility: {tg + times[b]:.2f} s")
+        total = tg + times[b]
+        print(f"           grid + visibility: {total:.2f} s wall, {cg + cpu:.2f} s CPU; target < {target_s:g} s: "
+              f"{'met' if total < target_s else 'MISSED'} (x{total / target_s:.2f})")
     if len(times) == 2:
         a, e = results["embree"].to_csr(), results["exact"].to_csr()
         diff = (a != e).nnz
@@ -117,7 +121,9 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--skip-big", action="store_true")
     ap.add_argument("--no-exact", action="store_true", help="skip the exact backend where embree exists")
-    ap.add_argument("--max-edge", type=float, default=0.6, help="refinement of the 130 m bridge, metres")
+    ap.add_argument("--max-edge", type=float, default=0.65,
+                    help="model.remesh_max_edge_m of the 130 m bridge, metres (0.65: faces of ~0.148 m2 uniform)")
+    ap.add_argument("--remesh", choices=("uniform", "split"), default="uniform", help="model.remesh of the 130 m bridge")
     args = ap.parse_args()
     t0 = time.perf_counter()
     warm_up()
@@ -125,16 +131,19 @@ def main() -> int:
     ref = reference_bridge_structure()
     if ref is not None:
         b = ref.target.bounds
-        run(ref, np.array([b[0, 0] - 2.0, 0.5 * (b[0, 1] + b[1, 1]), 0.0]), not args.no_exact)
+        run(ref, np.array([b[0, 0] - 2.0, 0.5 * (b[0, 1] + b[1, 1]), 0.0]), not args.no_exact, 10.0)
     else:
         print("missionplan.bridge.build_reference_bridge not importable: skipped the 25 m bridge")
     if not args.skip_big:
-        t0 = time.perf_counter()
-        big = box_girder_structure(args.max_edge)
-        print(f"\nloaded + subdivided the 130 m bridge in {time.perf_counter() - t0:.1f} s")
+        t0, c0 = time.perf_counter(), time.process_time()
+        print(f"\nloading the 130 m bridge: remesh = {args.remesh!r}, remesh_max_edge_m = {args.max_edge:g}")
+        big = box_girder_structure(args.max_edge, args.remesh)
+        print(f"loaded + remeshed the 130 m bridge in {time.perf_counter() - t0:.1f} s wall, "
+              f"{time.process_time() - c0:.1f} s CPU; peak RSS {rss_mb():,.0f} MB")
         b = big.target.bounds
-        run(big, np.array([b[0, 0] - 2.0, 0.5 * (b[0, 1] + b[1, 1]), 0.0]), not args.no_exact)
-    print(f"\npeak RSS {rss_mb():,.0f} MB")
+        run(big, np.array([b[0, 0] - 2.0, 0.5 * (b[0, 1] + b[1, 1]), 0.0]), not args.no_exact, 120.0)
+    peak = rss_mb()
+    print(f"\npeak RSS {peak:,.0f} MB (target < 4,096 MB: {'met' if peak < 4096 else 'MISSED'})")
     return 0
 
 

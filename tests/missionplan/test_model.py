@@ -142,6 +142,15 @@ def test_load__builtin_bridge():
     np.testing.assert_allclose(s2.segment_edges_m, [1.0, 9.0, 18.3, 26.3])
 
 
+@pytest.mark.skipif(not MODELS.is_dir(), reason="shared models not present")
+def test_real_models__split_remesh_bounds_edges():
+    kw = REAL["truss_bridge.obj"]
+    s, r = load_structure(ModelConfig(source="truss_bridge.obj", remesh="split", **kw), base_dir=MODELS)
+    e = kw["remesh_max_edge_m"]
+    assert s.target.edges_unique_length.max() <= e * (1 + 1e-9)
+    assert s.face_area_m2.max() <= e**2 * np.sqrt(3) / 4 * 1.0001 * 1.2
+
+
 def test_refine__bounds_edges_keeps_surface_and_winding():
     box = trimesh.creation.box([10.0, 3.0, 1.0])
     v, f = refine_to_edge_length(box.vertices, box.faces, 0.6)
@@ -237,10 +246,14 @@ def test_real_models__load_with_settings(name):
     # main axis on x for the bridges
     if "bridge" in name:
         assert ext[0] == ext.max()
-    # after remesh no edge is longer than asked, so faces are bounded
+    # the uniform remesh (default) keeps the area; its edges are about the target, the strips of faceted
+    # cylinders and thin members up to 4x as long (same face area); faces are bounded
     e = kw["remesh_max_edge_m"]
-    assert s.target.edges_unique_length.max() <= e * (1 + 1e-9)
-    assert s.face_area_m2.max() <= e**2 * np.sqrt(3) / 4 * 1.0001 * 1.2
+    raw, _ = load_structure(ModelConfig(source=name, **{**kw, "remesh_max_edge_m": 0.0}), base_dir=MODELS)
+    assert r.area_m2 == pytest.approx(raw.total_area_m2, rel=1e-6)
+    assert np.median(s.target.edges_unique_length) <= e
+    assert s.target.edges_unique_length.max() <= 5.0 * e
+    assert s.face_area_m2.max() <= 1.5 * e**2
     if name == "girder_bridge_box_5span.obj":
         assert sorted(d.action for d in r.shells) == ["dropped: cavity"] * 2
         assert all(d.area_m2 == pytest.approx(2510, abs=1) for d in r.shells)
