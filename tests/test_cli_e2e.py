@@ -73,6 +73,9 @@ RUNS: dict[str, list[str]] = {
     "exact": _plan("ga", extra=("--set", 'visibility.backend="exact"')),
     "check-builtin": ["check", "-q", "--out", "out"],
     "split": _plan("cover_tour", extra=("--set", "mission.max_items=40")),
+    # the 2 m cube's faces need two distinct views
+    "focus": _plan("ga", extra=("--set", "focus_zones=[{min_m = [2.4, -0.6, -0.1], max_m = [4.6, 1.6, 2.1], weight = 2}]",
+                                "--set", "coverage.target=0.3")),
 }
 
 
@@ -346,6 +349,22 @@ def test_plan__coverage_recomputed_independently(runs: dict[str, Run], key: str)
     assert plan["coverage"]["achieved"] <= plan["coverage"]["achievable"] + 1e-12
 
 
+def test_plan__focus_zone_weights_and_coverage_recomputed(runs: dict[str, Run]) -> None:
+    out = _ok(runs["focus"])
+    sc = np.load(out / "scene.npz")
+    cen, _, area = face_geometry(sc["target_vertices_m"], sc["target_faces"])
+    inside = np.all((cen >= [2.4, -0.6, -0.1]) & (cen <= [4.6, 1.6, 2.1]), axis=1)
+    assert inside.any() and not inside.all()
+    np.testing.assert_array_equal(sc["face_weight"], np.where(inside, 2, 1))
+    plan, count, _ = _recompute(out)
+    np.testing.assert_array_equal(plan["faces"]["weight"], np.where(inside, 2, 1))
+    mine = coverage_from_counts(count, np.where(inside, 2, 1), area)
+    assert abs(mine - plan["coverage"]["achieved"]) <= GRAZING_TOL, (mine, plan["coverage"]["achieved"])
+    # Eq. 2 with the planner's own view counts: a cube face seen from one point only is not covered
+    theirs = coverage_from_counts(np.asarray(plan["faces"]["view_count"]), np.where(inside, 2, 1), area)
+    assert theirs == pytest.approx(plan["coverage"]["achieved"], abs=1e-12)
+
+
 def test_plan__coverage_exact_backend_agrees_face_by_face(runs: dict[str, Run]) -> None:
     plan, count, cov = _recompute(_ok(runs["exact"]))
     assert plan["settings"]["visibility"]["backend"] == "exact"
@@ -442,3 +461,86 @@ def test_upload__dry_run_validates_without_connecting(planned_copy: Path) -> Non
     assert proc.returncode == 0, describe(proc)
     assert re.search(r"\d+ items", proc.stdout) and "nothing was sent" in proc.stdout
     assert snapshot(planned_copy) == before
+
+
+# ----------------------------------------------------------------------------------------------
+# Ctrl-C
+
+
+def _plan_until_optimising(cwd: Path) -> "Any":
+    """Start a GA plan that would run for minutes; return the process once the GA progress bar shows."""
+    import subprocess
+    import time
+
+    from e2e_util import cli_command
+
+    proc = subprocess.Popen([*cli_command(), "plan", "site.toml", "--out", "out", "--no-report", "--method", "ga",
+                             "--set", "optimizer.ga.generations=200000", "--set", "optimizer.ga.population=30",
+                             "--set", "optimizer.ga.tournament=4"],
+                            cwd=str(cwd), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            stdin=subprocess.DEVNULL)
+    assert proc.stderr is not None
+    seen = ""
+    t0 = time.monotonic()
+    while "gen" not in seen.split("GA", 1)[-1] or "GA" not in seen:
+        ch = proc.stderr.read(1)
+        if not ch:
+            break
+        seen += ch
+        assert time.monotonic() - t0 < 300, "the GA never started"
+    time.sleep(1.0)
+    return proc, seen
+
+
+def test_plan__ctrl_c_writes_the_best_plan_so_far(tmp_path: Path) -> None:
+    import signal
+
+    tiny_site(tmp_path)
+    proc, seen = _plan_until_optimising(tmp_path)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=300)
+    info = f"\nexit {proc.returncode}\n--- stdout ---\n{out[-3000:]}\n--- stderr ---\n{(seen + err)[-3000:]}"
+    assert "Traceback" not in err, info
+    assert proc.returncode in (0, 130), info
+    assert "INTERRUPTED" in out, info
+    plan = load_plan(tmp_path / "out")
+    assert plan["interrupted"] is True
+    assert plan["optimiser"]["generations_run"] < 200000
+    assert len(plan["history"]["best_length_m"]) >= 1
+    bad = check_flown_mission(tmp_path / "out" / "mission.waypoints", plan, truth_of_boxes("tiny", TINY_BOXES),
+                              path_m=np.asarray(plan["path"]["local_m"]))
+    assert not bad, "\n".join(bad[:20])
+
+
+def test_plan__second_ctrl_c_aborts_and_writes_nothing(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    tiny_site(tmp_path)
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "my-notes.txt").write_text("x\n")
+    before = snapshot(tmp_path / "out")
+    proc, seen = _plan_until_optimising(tmp_path)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=300)
+    info = f"\nexit {proc.returncode}\n--- stdout ---\n{out[-3000:]}\n--- stderr ---\n{(seen + err)[-3000:]}"
+    assert "Traceback" not in err, info
+    assert proc.returncode == 130, info
+    assert snapshot(tmp_path / "out") == before, "an aborted run wrote files"
+
+
+def test_data__committed_tiny_site_is_the_generated_one(tmp_path: Path) -> None:
+    """tests/data/e2e/tiny (for reproducing reports by hand) stays the scene the tests generate."""
+    import tomllib
+
+    import trimesh
+
+    committed = Path(__file__).resolve().parent / "data" / "e2e" / "tiny"
+    tiny_site(tmp_path)
+    assert tomllib.loads((committed / "site.toml").read_text()) == tomllib.loads((tmp_path / "site.toml").read_text())
+    a = trimesh.load(str(committed / "tiny.obj"), process=False, force="mesh")
+    b = trimesh.load(str(tmp_path / "tiny.obj"), process=False, force="mesh")
+    np.testing.assert_array_equal(a.faces, b.faces)
+    np.testing.assert_allclose(a.vertices, b.vertices, atol=1e-9)

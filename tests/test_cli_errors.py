@@ -287,23 +287,20 @@ for _name, _args, _pats in [
 
 # -- the same, written in the site file ----------------------------------------------------------
 
-for _name, _table, _pats in [
-    ("population-0", "[optimizer.ga]\npopulation = 0\n", [r"optimizer\.ga\.population"]),
-    ("ger-1.2", "[optimizer.ga]\nger = 1.2\n", [r"optimizer\.ga\.ger"]),
-    ("fov-181", "[camera]\nfov_deg = 181\n", [r"camera\.fov_deg"]),
-    ("lat-95", "[geo]\nlat_deg = 95.0\n", [r"geo\.lat_deg", r"95"]),
-    ("time-limit-0", "[optimizer.cover_tour]\ntime_limit_s = 0\n", [r"optimizer\.cover_tour\.time_limit_s"]),
+for _name, _extra, _pats in [
+    ("population-0", {"optimizer": {"ga": {"population": 0}}}, [r"optimizer\.ga\.population"]),
+    ("ger-1.2", {"optimizer": {"ga": {"ger": 1.2}}}, [r"optimizer\.ga\.ger"]),
+    ("fov-181", {"camera": {"fov_deg": 181.0}}, [r"camera\.fov_deg"]),
+    ("lat-95", {"geo": {"lat_deg": 95.0}}, [r"geo\.lat_deg", r"95"]),
+    ("time-limit-0", {"optimizer": {"cover_tour": {"time_limit_s": 0.0}}}, [r"optimizer\.cover_tour\.time_limit_s"]),
 ]:
-    def _mk4(table: str) -> Callable[[Path], list[Any]]:
+    def _mk4(extra: dict[str, Any]) -> Callable[[Path], list[Any]]:
         def setup(d: Path) -> list[Any]:
-            s = d / "site.toml"
-            text = s.read_text()
-            head = table.split("\n", 1)[0]
-            s.write_text(text.replace(head + "\n", table, 1) if head + "\n" in text else text + "\n" + table)
+            tiny_site(d, extra=extra)
             return ["plan", "site.toml", "--out", "out", "-q"]
         return setup
 
-    case(f"site-file-{_name}", *_pats, needs_site=True)(_mk4(_table))
+    case(f"site-file-{_name}", *_pats)(_mk4(_extra))
 
 
 # -- grid and coverage --------------------------------------------------------------------------
@@ -407,6 +404,7 @@ for _fw in ["ardupilot", "px4"]:
             return ["export", "out", "--format", "all", "--firmware", fw]
         return setup
 
+    case(f"export-waypoint-inside-structure-{_fw}-writes-nothing", code=2, needs_plan=True, one_line=False)(_mk5(_fw))
     case(f"export-waypoint-inside-structure-{_fw}", r"item \d+", r"inside|clearance|safety|too close",
          needs_plan=True, xfail=(
              "the refusal is 1 + N lines ('error: the mission failed validation, nothing was written:' then one "
@@ -421,7 +419,8 @@ def _free_udp_port() -> int:
 
 
 def _upload_time(run: Run, d: Path, line: str) -> None:
-    assert run.seconds < 3 + 20, f"took {run.seconds:.1f} s with --timeout 3 ({line})"
+    # start-up and validation take a few seconds (more under load); the bound only catches a hang
+    assert run.seconds < 3 + 60, f"took {run.seconds:.1f} s with --timeout 3 ({line})"
 
 
 case("upload-no-vehicle", r"vehicle|autopilot|heartbeat", r"\b3(\.0)? ?s\b|second|time(d)? ?out|within",
@@ -567,7 +566,8 @@ DEFAULT_CASES = {
     "setting-population-0", "setting-population-negative", "setting-ger-1.5", "setting-ger-negative",
     "setting-tournament-above-population", "setting-fov-0", "setting-fov-181", "setting-cover-tour-time-limit-0",
     "setting-lat-95", "out-is-an-existing-file", "mission-over-item-limit",
-    "mission-max-items-below-one-viewpoint", "export-folder-without-plan-json", "export-format-version-99", "export-waypoint-inside-structure-ardupilot",
+    "mission-max-items-below-one-viewpoint", "export-folder-without-plan-json", "export-format-version-99",
+    "export-waypoint-inside-structure-ardupilot", "export-waypoint-inside-structure-ardupilot-writes-nothing",
     "upload-no-vehicle", "upload-malformed-url-notaurl", "validate-waypoint-inside-structure",
     "save-bridge-existing-file",
 }

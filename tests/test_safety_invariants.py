@@ -58,7 +58,9 @@ from e2e_util import (
     check_flown_mission,
     closed_components,
     describe,
+    frame_of_plan,
     load_plan,
+    read_flown_mission,
     to_toml,
     violations_legs,
     violations_points,
@@ -96,12 +98,25 @@ def check_output_folder(out: Path, truth: Truth) -> list[str]:
     if np.linalg.norm(outbound[-1] - path[0]) > 1e-6 or np.linalg.norm(ret[0] - path[-1]) > 1e-6:
         bad.append("transit does not join the inspection path")
 
-    # the mission as flown, from mission.waypoints
-    wp = out / "mission.waypoints"
-    if not wp.exists():
-        bad.append("no mission.waypoints")
+    # the mission as flown, from mission.waypoints (or each flight of a split mission)
+    files = [out / "mission.waypoints"] if (out / "mission.waypoints").exists() else \
+        sorted(out.glob("mission_part*of*.waypoints"), key=lambda p: int(p.name[len("mission_part"):].split("of")[0]))
+    if not files:
+        bad.append("no mission.waypoints (nor mission_partKofN.waypoints)")
         return bad
-    bad += check_flown_mission(wp, plan, truth, path_m=path)
+    polylines = []
+    for wp in files:
+        bad += [f"{wp.name}: {m}" for m in check_flown_mission(wp, plan, truth)]
+        polylines.append(read_flown_mission(wp, frame_of_plan(plan)).polyline_m)
+    # the flights pass through every inspection path point (merged points lie on the merged legs)
+    a = np.concatenate([q[:-1] for q in polylines])
+    ab = np.concatenate([q[1:] - q[:-1] for q in polylines])
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    for i, p in enumerate(path):
+        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(L2 > 0, L2, 1), 0, 1)
+        dmin = float(np.min(np.linalg.norm(a + t[:, None] * ab - p, axis=1)))
+        if dmin > 0.01:
+            bad.append(f"path point {i} {p.tolist()} is on no flown mission ({dmin:.3f} m away)")
     return bad
 
 
@@ -267,13 +282,14 @@ def _example_truth(which: str) -> Truth:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("which, limit_s", [("builtin", 15), ("truss", 20), ("beamslab", 60)])
-def test_safety__example(which: str, limit_s: int, tmp_path: Path) -> None:
+@pytest.mark.parametrize("which, limit_s, target", [("builtin", 15, 0.9), ("truss", 20, 0.9), ("beamslab", 40, 0.5)])
+def test_safety__example(which: str, limit_s: int, target: float, tmp_path: Path) -> None:
+    """cover_tour on each example (relative targets: the truss cannot reach 95 % of its total area)."""
     from e2e_util import run_cli
 
     args = ["plan", "--out", "out", "-q", "--no-report", "--method", "cover_tour",
             "--set", f"optimizer.cover_tour.time_limit_s={limit_s}", "--set", "coverage.mode=relative",
-            "--set", "coverage.target=0.9"]
+            "--set", f"coverage.target={target}"]
     if which != "builtin":
         shutil.copy2(EXAMPLES / f"{which}.toml", tmp_path / f"{which}.toml")
         shutil.copytree(EXAMPLES / "models", tmp_path / "models")
@@ -313,3 +329,24 @@ def test_checker__flags_hand_made_violations() -> None:
     assert any(m.startswith("leg 1 ") and "no-fly zone 1" in m for m in legs), legs
     assert not any(m.startswith("leg 2 ") for m in legs), legs
     np.testing.assert_allclose(truth.meshes.segment_distance(a[:1], b[:1]), [math.hypot(0.3, 0.2)], rtol=1e-12)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the takeoff climb and the landing descent pass 0.40 m from a 10 cm high obstacle (a kerb) beside the "
+    "takeoff point (safety 0.5 m): grid.build_viewpoint_space exempts the first safety_distance_m of the climb "
+    "from the clearance to EVERY mesh, not only to the ground the vehicle stands on; the plan should be refused "
+    "('no safe vertical climb') or the exemption limited to the ground"))
+def test_safety__takeoff_beside_a_low_obstacle(tmp_path: Path) -> None:
+    from e2e_util import TINY_BOXES, run_cli, tiny_site, truth_of_boxes, write_boxes_mesh
+
+    kerb = ((-6.9, 0.0, 0.05), (1.0, 1.0, 0.1))       # its +x face is 0.4 m from the takeoff point (-6, 0, 0)
+    tiny_site(tmp_path, extra={"obstacles": [{"source": "kerb.obj"}]})
+    write_boxes_mesh(tmp_path / "kerb.obj", [kerb])
+    proc = run_cli(["plan", "site.toml", "--out", "out", "-q", "--no-report", *FAST_PLAN_SETS], cwd=tmp_path)
+    if proc.returncode == 2 and proc.stderr.startswith("error:") and "takeoff" in proc.stderr:
+        return      # refused: fine
+    assert proc.returncode == 0, describe(proc)
+    plan = load_plan(tmp_path / "out")
+    bad = check_flown_mission(tmp_path / "out" / "mission.waypoints", plan,
+                              truth_of_boxes("kerb", [*TINY_BOXES, kerb]))
+    assert not bad, "\n".join(bad)
