@@ -340,13 +340,16 @@ def _mutate_one(path, L, u, ger, c_change, c_add, cap, indptr, indices, vis_indp
       largest uncovered area (first in breadth-first order on ties); the plain
       add when no node within reach sees anything new.
 
-    ``mult``, ``counts``, ``stamp`` (all 0), ``parent``, ``queue``, ``depth``
-    are scratch arrays of sizes n, f, n, n, n, n.
+    ``mult``, ``counts`` (all 0), ``stamp``, ``parent``, ``queue``, ``depth``
+    are scratch arrays of sizes n, f, n + 1, n, n, n. ``stamp`` holds no value
+    above ``stamp[n]``, the last breadth-first tag used (0 at first); it is
+    updated, so the same scratch serves the next path without clearing.
     """
     state = np.zeros(1, np.float64)
     for i in range(L):
         _enter(path[i], mult, counts, state, vis_indptr, vis_faces, face_area, face_weight)
-    tag = 0
+    n_nodes = indptr.shape[0] - 1
+    tag = stamp[n_nodes]
     n = 0
     for i in range(L):
         if n >= cap:
@@ -467,7 +470,19 @@ def _mutate_one(path, L, u, ger, c_change, c_add, cap, indptr, indices, vis_indp
                 continue
             out[n] = node
             n += 1
+    stamp[n_nodes] = tag
     return n
+
+
+@njit(cache=True)
+def _clear_cover(out, n, mult, counts, vis_indptr, vis_faces):
+    """Zero ``mult`` and ``counts`` after a path ``out[:n]`` was mutated (they are 0 off its nodes)."""
+    for s in range(n):
+        v = out[s]
+        if mult[v] != 0:
+            mult[v] = 0
+            for e in range(vis_indptr[v], vis_indptr[v + 1]):
+                counts[vis_faces[e]] = 0
 
 
 @njit(cache=True, parallel=True)
@@ -508,16 +523,22 @@ def mutate_population(X, lens, u, ger, c_change, c_add, cap, indptr, indices, vi
     n_faces = face_area.shape[0]
     Y = np.full((m, cap), -1, np.int32)
     lens_out = np.zeros(m, np.int32)
-    for r in prange(m):
+    # scratch once per block of rows (cleared along each mutated path), not once per row
+    n_blocks = min(m, 16)
+    for t in prange(n_blocks):
         mult = np.zeros(n_nodes, np.int32)
         counts = np.zeros(n_faces, np.int32)
-        stamp = np.zeros(n_nodes, np.int32)
+        stamp = np.zeros(n_nodes + 1, np.int32)
         parent = np.empty(n_nodes, np.int32)
         queue = np.empty(n_nodes, np.int32)
         depth = np.empty(n_nodes, np.int32)
-        lens_out[r] = _mutate_one(X[r], lens[r], u[r], ger, c_change, c_add, cap, indptr, indices, vis_indptr,
-                                  vis_faces, face_area, face_weight, target_area, hops, Y[r], mult, counts,
-                                  stamp, parent, queue, depth)
+        for r in range(t * m // n_blocks, (t + 1) * m // n_blocks):
+            lens_out[r] = _mutate_one(X[r], lens[r], u[r], ger, c_change, c_add, cap, indptr, indices,
+                                      vis_indptr, vis_faces, face_area, face_weight, target_area, hops, Y[r],
+                                      mult, counts, stamp, parent, queue, depth)
+            # a path cut at ``cap`` leaves its unread rest entered: clear along the input too
+            _clear_cover(Y[r], lens_out[r], mult, counts, vis_indptr, vis_faces)
+            _clear_cover(X[r], lens[r], mult, counts, vis_indptr, vis_faces)
     return Y, lens_out
 
 
