@@ -68,18 +68,18 @@ def main() -> None:
     rows, histories = [], []
     for seed in range(args.seeds):
         rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[0])
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         res = GeneticPlanner(cfg).run(p, rng)
-        dt = time.perf_counter() - t
+        dt, dc = time.perf_counter() - t, time.process_time() - c
         cov, _ = coverage_by_points(p, np.asarray(res.best_path))
         hist = {k: list(map(float, v)) for k, v in res.history.items()}
         histories.append(hist)
-        rows.append({"seed": seed, "coverage": cov, "length_m": float(res.best_length_m), "seconds": dt,
+        rows.append({"seed": seed, "coverage": cov, "length_m": float(res.best_length_m), "seconds": dt, "cpu_seconds": dc,
                      "plateau_generation": plateau_generation(hist["best_length_m"]),
                      "path_points": int(len(res.best_path))})
         r = rows[-1]
         print(f"seed {seed:2d}: coverage {cov * 100:6.2f} %  length {r['length_m']:7.1f} m  "
-              f"time {dt:6.1f} s  plateau at generation {r['plateau_generation']}")
+              f"time {dt:6.1f} s (CPU {dc:6.1f} s)  plateau at generation {r['plateau_generation']}")
     lengths = [r["length_m"] for r in rows]
     times = [r["seconds"] for r in rows]
     met = sum(r["coverage"] >= p.coverage_target - 1e-12 for r in rows)
@@ -90,7 +90,9 @@ def main() -> None:
     print("|---|---|---|---|---|")
     print(f"| {met}/{len(rows)} | {statistics.mean(lengths):.1f} +- {sd:.1f} | {statistics.mean(times):.1f} +- {sdt:.1f} "
           f"| {statistics.median(r['plateau_generation'] for r in rows):.0f} | 162.2 +- 5.8 m (its own bridge) |")
-    print(f"time ratio to the 15 s target: {statistics.mean(times) / 15.0:.2f}")
+    cpus = [r["cpu_seconds"] for r in rows]
+    print(f"time ratio to the 15 s target: {statistics.mean(times) / 15.0:.2f} (wall); CPU {statistics.mean(cpus):.1f} s "
+          f"per run on 2 cores (the machine is shared: wall time includes waiting for other jobs)")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_ga.json").write_text(json.dumps({"rows": rows, "histories": histories}, indent=1))
