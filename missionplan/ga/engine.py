@@ -42,6 +42,7 @@ __all__ = ["GAResult", "GAState", "Offspring", "GeneticPlanner"]
 log = logging.getLogger(__name__)
 
 Backend = Literal["numba", "numpy"]
+CROSSOVER_MAX_OFFSET = 0.1
 HISTORY_KEYS = ("best_length_m", "best_coverage", "best_fitness", "mean_fitness")
 
 
@@ -132,7 +133,11 @@ class GeneticPlanner:
         self.cfg = cfg
         self.backend: Backend = backend
         self.selection = TournamentSelection(cfg.tournament)
-        self.crossover = NeighbourPairCrossover(cfg.ger, backend=backend)
+        # pairs at close relative positions only (|i/len(A) - j/len(B)| <= 0.1): children stay near their
+        # parents' lengths; on the built-in bridge (10 seeds, baseline settings) shorter paths than with
+        # every neighbouring pair, at the same coverage (benchmarks/bench_ga_synthetic.py). Not a config
+        # key: GAConfig's fields mirror the paper's Table 2 plus documented open choices.
+        self.crossover = NeighbourPairCrossover(cfg.ger, backend=backend, max_offset=CROSSOVER_MAX_OFFSET)
         self.mutation = ChangeAddDeleteMutation(
             cfg.ger, (cfg.mutation_change, cfg.mutation_add, cfg.mutation_delete), backend=backend
         )
