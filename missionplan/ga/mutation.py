@@ -28,10 +28,11 @@ to date as it is rewritten):
 
 Why: on the built-in bridge a random 1-m insertion almost never reaches an
 uncovered face (they sit under the deck between girders, at pier columns and
-abutment walls, metres from the path), and every evolved child first loses
-coverage in the crossover, whose switches at far-apart neighbouring pairs skip
-parts of a parent; random change/add never won that back, and the run stalled
-at 0.86 coverage. The excursion is still a continuous-path add, and at or
+abutment walls, metres from the path), and (with the earlier multi-switch
+crossover) every evolved child first lost coverage in the crossover; random
+change/add never won that back, and the run stalled at 0.86 coverage. With
+the one-point crossover a child still loses coverage where its two halves
+miss parts of the structure, and the directed add wins it back. The excursion is still a continuous-path add, and at or
 above the target both operators are the paper's random ones, so the length
 minimisation (Eq. 1 above target) is not pushed by coverage greed. The spur
 of an excursion is later shortened by delete wherever it is not needed.
