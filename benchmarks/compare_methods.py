@@ -297,6 +297,8 @@ def main() -> None:
         f"load average at start {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     for spec in sites:
         compare_site(spec, args.overrides, seeds, args.quick, Path(args.out), log)
+    log(f"\nload average at end {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores "
+        f"(1/5/15 min: {' / '.join(f'{x:.1f}' for x in os.getloadavg())})")
 
 
 if __name__ == "__main__":

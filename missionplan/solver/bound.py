@@ -7,8 +7,16 @@ on the open inspection path length. Which value we report:
 
 * ``"exact"`` - the integer program was solved to optimality: k* is the minimum;
 * ``"best_bound"`` - the integer program stopped early: ceil of HiGHS's dual bound;
-* ``"lp_bound"`` - no usable integer-program bound: ceil of the LP relaxation optimum;
-* ``"none"`` - neither finished in time (k* = 1, the trivial bound).
+* ``"lp_bound"`` - no usable integer-program bound: ceil of the LP relaxation
+  optimum (solved by row generation, :func:`~missionplan.solver.cover.lp_bound_rowgen`);
+* ``"lp_partial"`` - the row generation was stopped by its time limit: ceil of
+  the last LP it solved, which relaxes the LP relaxation (still a valid bound,
+  possibly weaker);
+* ``"counting"`` - no LP finished: the fewest viewpoints whose summed credits
+  could reach the target (:func:`~missionplan.solver.cover.counting_bound`);
+* ``"none"`` - the solve was stopped before any bound (k* = 1, the trivial bound).
+
+Whichever valid bounds were computed, the largest is reported.
 """
 
 from __future__ import annotations
@@ -21,11 +29,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..problem import CoverageProblem
-from .cover import IlpCoverResult, lp_relaxation_value
+from .cover import IlpCoverResult, counting_bound, lp_bound_rowgen
 
 __all__ = ["BoundKind", "LowerBound", "lower_bound"]
 
-BoundKind = Literal["exact", "best_bound", "lp_bound", "none"]
+BoundKind = Literal["exact", "best_bound", "lp_bound", "lp_partial", "counting", "none"]
 
 _INT_TOL = 1e-6
 
@@ -38,7 +46,7 @@ class LowerBound:
     ----------
     k : int
         Lower bound on the number of distinct viewpoints of any plan (>= 1).
-    kind : {"exact", "best_bound", "lp_bound", "none"}
+    kind : {"exact", "best_bound", "lp_bound", "lp_partial", "counting", "none"}
         How ``k`` was obtained (see the module docstring).
     value : float
         The unrounded bound (LP optimum or MIP dual bound; ``k`` for "exact").
@@ -74,18 +82,26 @@ def lower_bound(
     ilp : IlpCoverResult or None
         The integer program's outcome, when it was run.
     lp_time_limit_s : float
-        Time limit of the LP relaxation solved when the ILP gave no bound.
+        Wall-clock limit of the LP row generation, run when the ILP gave no bound.
 
     Returns
     -------
     LowerBound
+        Never ``"none"``: at worst the counting bound.
     """
     if ilp is not None:
         if ilp.optimal and ilp.chosen is not None:
             return LowerBound(k=int(ilp.chosen.size), kind="exact", value=float(ilp.chosen.size))
         if np.isfinite(ilp.dual_bound) and ilp.dual_bound > 0:
-            return LowerBound(k=_ceil(ilp.dual_bound), kind="best_bound", value=float(ilp.dual_bound))
-    value, _ = lp_relaxation_value(problem, candidates, time_limit_s=lp_time_limit_s)
-    if np.isfinite(value):
-        return LowerBound(k=_ceil(value), kind="lp_bound", value=float(value))
-    return LowerBound(k=1, kind="none", value=1.0)
+            # the MIP dual bound is at least its root LP: no separate LP needed
+            found = [LowerBound(k=_ceil(ilp.dual_bound), kind="best_bound", value=float(ilp.dual_bound))]
+            c = counting_bound(problem, candidates)
+            found.append(LowerBound(k=_ceil(c), kind="counting", value=c))
+            return max(found, key=lambda b: b.value)
+    c = counting_bound(problem, candidates)
+    found = [LowerBound(k=_ceil(c), kind="counting", value=c)]
+    lp = lp_bound_rowgen(problem, candidates, time_limit_s=lp_time_limit_s)
+    if np.isfinite(lp.value):
+        found.append(LowerBound(k=_ceil(lp.value), kind="lp_bound" if lp.optimal else "lp_partial", value=lp.value))
+    # the largest valid bound; on equal values the LP's kind (listed last) says more
+    return max(reversed(found), key=lambda b: b.value)

@@ -60,9 +60,18 @@ class CoverTourConfig:
         Wall-clock safety limit of the integer program, seconds (> 0).
     ilp_max_nodes : int
         Deterministic branch-and-bound node limit of the integer program (>= 1).
+    ilp_max_vars : int
+        The integer program is run only when it has at most this many binary
+        variables (viewpoint plus face columns; >= 1). Larger ones (the
+        built-in bridge has ~13,000) stay at the root node for their whole
+        time limit, and an incumbent cut by a clock limit is never used for
+        the plan, so they would cost time for the bound alone, which the LP
+        row generation gives faster.
     lp_time_limit_s : float
-        Wall-clock limit of the LP relaxation used for the bound when the
-        integer program gives none, seconds (> 0).
+        Wall-clock limit of the LP relaxation (row generation) used for the
+        bound when the integer program gives none, seconds (> 0). When it
+        stops the row generation the last LP's (weaker, still valid) bound is
+        reported as ``lp_partial``.
     tour_time_limit_s : float
         Wall-clock safety limit of one OR-Tools routing solve, seconds (> 0).
     tour_solution_limit : int
@@ -89,9 +98,10 @@ class CoverTourConfig:
     ilp: bool = True
     ilp_time_limit_s: float = 10.0
     ilp_max_nodes: int = 2000
+    ilp_max_vars: int = 3000
     lp_time_limit_s: float = 10.0
     tour_time_limit_s: float = 20.0
-    tour_solution_limit: int = 300
+    tour_solution_limit: int = 100
     local_search_rounds: int = 20
     move_candidates: int = 24
     lns_iterations: int = 150
@@ -106,6 +116,7 @@ class CoverTourConfig:
             raise ConfigError(f"{_TABLE}.ilp must be true or false, got {self.ilp!r}")
         _check_positive("ilp_time_limit_s", self.ilp_time_limit_s)
         _check_int("ilp_max_nodes", self.ilp_max_nodes, 1)
+        _check_int("ilp_max_vars", self.ilp_max_vars, 1)
         _check_positive("lp_time_limit_s", self.lp_time_limit_s)
         _check_positive("tour_time_limit_s", self.tour_time_limit_s)
         _check_int("tour_solution_limit", self.tour_solution_limit, 1)

@@ -43,6 +43,11 @@ __all__ = [
     "IlpCoverResult",
     "achievable_coverage",
     "check_feasible",
+    "counting_bound",
+    "cover_model_size",
+    "lp_bound_rowgen",
+    "LpBoundResult",
+    "undominated_candidates",
     "covered_area_m2",
     "greedy_cover",
     "ilp_cover",
@@ -406,6 +411,19 @@ def build_cover_model(
     return lp, x_nodes.astype(np.int64), y_faces.astype(np.int64)
 
 
+def cover_model_size(problem: CoverageProblem, candidates: NDArray[np.bool_]) -> int:
+    """Number of binary variables of :func:`build_cover_model` (viewpoint + face columns)."""
+    w = problem.face_weight.astype(np.int64)
+    cand_nodes = np.flatnonzero(candidates)
+    counts = view_counts(problem, cand_nodes)
+    achievable = (counts >= w) & (w > 0) & (problem.face_area_m2 > 0)
+    lens = problem.vis_indptr[cand_nodes + 1] - problem.vis_indptr[cand_nodes]
+    good = achievable[rows_concat(problem.vis_indptr, problem.vis_faces, cand_nodes)]
+    owner = np.repeat(np.arange(cand_nodes.size), lens)
+    useful = np.bincount(owner[good], minlength=cand_nodes.size) > 0
+    return int(useful.sum() + achievable.sum())
+
+
 def _quiet_highs() -> "object":
     """A ``highspy.Highs`` built with stdout (fd 1) silenced.
 
@@ -554,3 +572,230 @@ def lp_relaxation_value(
     if ms == highspy.HighsModelStatus.kOptimal:
         return float(h.getInfo().objective_function_value), False
     return -math.inf, ms == highspy.HighsModelStatus.kTimeLimit
+
+
+# --------------------------------------------------------------------------- LP bound by row generation
+
+
+@dataclass(frozen=True, slots=True)
+class LpBoundResult:
+    """Outcome of :func:`lp_bound_rowgen`.
+
+    Attributes
+    ----------
+    value : float
+        A proven lower bound on the minimum number of viewpoints: the optimum
+        of the last LP solved, which relaxes the full LP relaxation (faces not
+        yet added count as covered for free); -inf when no LP finished.
+    optimal : bool
+        True when no face outside the LP was violated: ``value`` is the LP
+        relaxation optimum of the full cover ILP.
+    rounds : int
+        LPs solved.
+    n_rows : int
+        Face rows in the last LP (of ``n_faces_lp`` achievable faces).
+    n_faces_lp : int
+    n_columns : int
+        Viewpoint columns after removing dominated ones.
+    hit_time_limit : bool
+        True when the wall-clock limit stopped the row generation.
+    time_s : float
+    """
+
+    value: float
+    optimal: bool
+    rounds: int
+    n_rows: int
+    n_faces_lp: int
+    n_columns: int
+    hit_time_limit: bool
+    time_s: float
+
+
+def undominated_candidates(problem: CoverageProblem, candidates: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Candidates without the viewpoints another candidate makes redundant in the cover LP/ILP.
+
+    Candidate ``i`` is dropped when some other candidate ``k`` sees every face
+    ``i`` sees (a superset; equal sets keep the lowest id) and every face of
+    ``i`` has weight <= 1, or when ``i`` sees no face at all. Then any cover using ``i`` stays a cover with ``k``
+    in its place (or with ``i`` simply removed when ``k`` is already in it), so
+    the minimum cover size and the LP optimum are unchanged.
+
+    Returns
+    -------
+    (n,) bool
+    """
+    cand_nodes = np.flatnonzero(candidates)
+    if cand_nodes.size < 2:
+        return candidates.copy()
+    f = problem.n_faces
+    lens = problem.vis_indptr[cand_nodes + 1] - problem.vis_indptr[cand_nodes]
+    faces = rows_concat(problem.vis_indptr, problem.vis_faces, cand_nodes)
+    indptr = np.concatenate(([0], np.cumsum(lens))).astype(np.int64)
+    a = sp.csr_matrix((np.ones(faces.size, dtype=np.int32), faces, indptr), shape=(cand_nodes.size, f))
+    overlap = (a @ a.T).tocsr()
+    rows = np.repeat(np.arange(cand_nodes.size), np.diff(overlap.indptr))
+    cols = overlap.indices
+    size = lens
+    sup = (
+        (overlap.data == size[rows])
+        & (rows != cols)
+        & ((size[cols] > size[rows]) | ((size[cols] == size[rows]) & (cols < rows)))
+    )
+    dominated = np.zeros(cand_nodes.size, dtype=bool)
+    dominated[rows[sup]] = True
+    # weight-2 faces: replacing a viewer by one already chosen loses a distinct viewer
+    heavy = np.bincount(np.repeat(np.arange(cand_nodes.size), lens), weights=(problem.face_weight[faces] > 1),
+                        minlength=cand_nodes.size) > 0
+    dominated &= ~heavy
+    dominated |= size == 0  # sees nothing: never useful
+    out = candidates.copy()
+    out[cand_nodes[dominated]] = False
+    return out
+
+
+def lp_bound_rowgen(
+    problem: CoverageProblem,
+    candidates: NDArray[np.bool_],
+    *,
+    time_limit_s: float,
+    first_rows: int | None = None,
+    batch_rows: int | None = None,
+) -> LpBoundResult:
+    """LP relaxation bound of the cover ILP, solved by adding face rows on demand.
+
+    The LP (module docstring, x and y relaxed to [0, 1]) is written with
+    shortfalls ``s_j = 1 - y_j``::
+
+        min sum_i x_i   s.t.  sum_i a_ij x_i + w_j s_j >= w_j   (faces j in R)
+                              sum_{j in R} area_j s_j <= total - target
+                              0 <= x, s <= 1
+
+    Faces outside ``R`` are treated as covered for free, so every such LP is
+    a relaxation and its optimum a valid lower bound. ``R`` starts with the
+    ``first_rows`` faces that have the fewest viewers; after each solve the
+    ``batch_rows`` faces outside ``R`` that the LP's ``x`` covers least (below
+    their weight) are added and the LP re-solved from its basis (dual simplex),
+    until none is violated: the value is then the full LP optimum. Columns are
+    the undominated candidates (:func:`undominated_candidates`), which leaves the
+    optimum unchanged. Single-threaded HiGHS: deterministic for a given input.
+
+    Parameters
+    ----------
+    candidates : (n,) bool
+    time_limit_s : float
+        Wall-clock limit of the whole row generation (the value of the last
+        finished LP is kept).
+    first_rows, batch_rows : int, optional
+        Initial and per-round number of face rows (>= 1); default
+        ``max(1000, q // 4)`` and ``max(500, q // 8)`` for ``q`` achievable faces.
+
+    Returns
+    -------
+    LpBoundResult
+    """
+    import highspy
+
+    t0 = time.perf_counter()
+    w_all = problem.face_weight.astype(np.int64)
+    area_all = problem.face_area_m2
+    cols_mask = undominated_candidates(problem, candidates)
+    x_nodes = np.flatnonzero(cols_mask)
+    counts = view_counts(problem, x_nodes)
+    lp_faces = np.flatnonzero((counts >= w_all) & (w_all > 0) & (area_all > 0))
+    p, q = x_nodes.size, lp_faces.size
+    first_rows = max(1000, q // 4) if first_rows is None else first_rows
+    batch_rows = max(500, q // 8) if batch_rows is None else batch_rows
+    # face -> viewer columns (CSR over the LP faces)
+    lens = problem.vis_indptr[x_nodes + 1] - problem.vis_indptr[x_nodes]
+    faces = rows_concat(problem.vis_indptr, problem.vis_faces, x_nodes)
+    owner = np.repeat(np.arange(p, dtype=np.int32), lens)
+    a_fx = sp.csr_matrix((np.ones(faces.size), (faces, owner)), shape=(problem.n_faces, p))[lp_faces].tocsr()
+    a_fx.sort_indices()
+    w = w_all[lp_faces].astype(np.float64)
+    area = area_all[lp_faces]
+    # area the LP may leave uncovered: all LP faces' area minus the target
+    budget = float(area.sum()) - target_area_m2(problem)
+    inf = highspy.kHighsInf
+    h = _new_highs(max(time_limit_s, 1e-3), 0)
+    h.setOptionValue("solver", "simplex")
+    h.addVars(p, np.zeros(p), np.ones(p))
+    h.changeColsCost(p, np.arange(p, dtype=np.int32), np.ones(p))
+    h.addRow(-inf, budget, 0, np.zeros(0, np.int32), np.zeros(0))
+    in_r = np.zeros(q, dtype=bool)
+
+    def add(rows_new: NDArray[np.int64]) -> None:
+        rows_new = np.sort(rows_new)
+        m = rows_new.size
+        base = h.getNumCol()
+        h.addCols(m, np.zeros(m), np.zeros(m), np.ones(m), m, np.arange(m, dtype=np.int32),
+                  np.zeros(m, np.int32), area[rows_new])
+        sub = a_fx[rows_new]
+        rl = np.diff(sub.indptr)
+        idx = np.empty(sub.nnz + m, dtype=np.int32)
+        val = np.ones(sub.nnz + m)
+        starts = sub.indptr[:-1] + np.arange(m)
+        ends = starts + rl
+        pos = np.repeat(starts, rl) + (np.arange(sub.nnz) - np.repeat(sub.indptr[:-1], rl))
+        idx[pos] = sub.indices
+        idx[ends] = base + np.arange(m)
+        val[ends] = w[rows_new]
+        h.addRows(m, w[rows_new], np.full(m, inf), idx.size, starts.astype(np.int32), idx, val)
+        in_r[rows_new] = True
+
+    value, optimal, rounds, hit = -math.inf, False, 0, False
+    if q == 0 or budget >= float(area.sum()):
+        return LpBoundResult(0.0, True, 0, 0, q, p, False, time.perf_counter() - t0)
+    viewers = np.diff(a_fx.indptr)
+    add(np.argsort(viewers, kind="stable")[: max(1, min(first_rows, q))])
+    while True:
+        left = time_limit_s - (time.perf_counter() - t0)
+        if left <= 0:
+            hit = True
+            break
+        h.setOptionValue("time_limit", float(left))
+        h.run()
+        if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+            hit = h.getModelStatus() == highspy.HighsModelStatus.kTimeLimit
+            break
+        rounds += 1
+        value = float(h.getInfo().objective_function_value)
+        x = np.asarray(h.getSolution().col_value)[:p]
+        cov = a_fx @ x
+        viol = np.flatnonzero(~in_r & (cov < w - 1e-9))
+        if viol.size == 0:
+            optimal = True
+            break
+        viol = viol[np.lexsort((viol, cov[viol] - w[viol]))][: max(1, batch_rows)]
+        add(viol)
+    dt = time.perf_counter() - t0
+    logger.info("LP bound (row generation): %.4f, %s, %d rounds, %d of %d face rows, %d columns, %.2f s",
+                value, "optimal" if optimal else "partial", rounds, int(in_r.sum()), q, p, dt)
+    return LpBoundResult(value, optimal, rounds, int(in_r.sum()), q, p, hit, dt)
+
+
+def counting_bound(problem: CoverageProblem, candidates: NDArray[np.bool_]) -> float:
+    """Fewest viewpoints whose total credit could reach the target (a weak, instant bound).
+
+    A face counted as covered needs ``w_j`` distinct viewers, each of which
+    can be credited ``area_j / w_j`` for it, so any cover's summed credits
+    ``c_i = sum_{j seen by i} area_j / w_j`` reach the target area. The bound
+    is the smallest ``k`` whose ``k`` largest credits do.
+
+    Returns
+    -------
+    float
+        That ``k`` (>= 1), or 1.0 when the target is not positive.
+    """
+    target = target_area_m2(problem)
+    if target <= 0:
+        return 1.0
+    w = problem.face_weight.astype(np.float64)
+    credit_face = np.where(w > 0, problem.face_area_m2 / np.maximum(w, 1.0), 0.0)
+    nodes = np.flatnonzero(candidates)
+    lens = problem.vis_indptr[nodes + 1] - problem.vis_indptr[nodes]
+    faces = rows_concat(problem.vis_indptr, problem.vis_faces, nodes)
+    c = np.bincount(np.repeat(np.arange(nodes.size), lens), weights=credit_face[faces], minlength=nodes.size)
+    top = np.cumsum(np.sort(c)[::-1])
+    k = int(np.searchsorted(top, target * (1 - 1e-12))) + 1
+    return float(max(1, min(k, nodes.size)))

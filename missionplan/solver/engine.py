@@ -6,8 +6,10 @@ Pipeline of :func:`solve_cover_tour`:
    achievable coverage raises :class:`~missionplan.errors.InfeasiblePlanError`
    (with the achievable value) before anything else;
 2. greedy covers (one plain, ``seed_covers`` randomised by ``rng``), each pruned;
-3. the HiGHS cover ILP warm-started from the plain greedy (``ilp = true``);
-4. the lower bound k* (exact / best_bound / lp_bound);
+3. the HiGHS cover ILP warm-started from the plain greedy (``ilp = true`` and
+   at most ``ilp_max_vars`` binary variables);
+4. the lower bound k* (exact / best_bound / lp_bound, see :mod:`.bound`),
+   computed once;
 5. every cover is toured cheaply (nearest neighbour + 2-opt on shortest graph
    distances) and the shortest is ordered by OR-Tools guided local search;
 6. local search on the expanded path (drop / move / 2-opt / Or-opt), then one
@@ -50,6 +52,7 @@ from .config import CoverTourConfig
 from .cover import (
     IlpCoverResult,
     check_feasible,
+    cover_model_size,
     covered_area_m2,
     greedy_cover,
     ilp_cover,
@@ -268,7 +271,13 @@ def solve_cover_tour(
     ilp_res: IlpCoverResult | None = None
     ilp_seed = int(rng.integers(0, 2**31 - 1))
     t = time.perf_counter()
-    if cfg.ilp and not stop():
+    n_ilp_vars = cover_model_size(problem, cand) if cfg.ilp else 0
+    if cfg.ilp and n_ilp_vars > cfg.ilp_max_vars:
+        logger.info(
+            "cover ILP skipped: %d binary variables > ilp_max_vars = %d (the LP row generation gives the bound)",
+            n_ilp_vars, cfg.ilp_max_vars,
+        )
+    elif cfg.ilp and not stop():
         limit = min(cfg.ilp_time_limit_s, 0.4 * left())
         if limit > 0.05:
             ilp_res = ilp_cover(

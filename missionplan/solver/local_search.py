@@ -3,7 +3,7 @@
 The cover guarantees the target with the chosen viewpoints alone, but the
 expanded path also passes through connecting nodes, which see faces too.
 Operators (each accepted only when the expanded path still meets the target,
-recomputed with DISTINCT path nodes and face weights, and the objective drops):
+counted with DISTINCT path nodes and face weights, and the objective drops):
 
 * **drop** - remove a viewpoint (largest detour saving first);
 * **move** - replace a viewpoint by another node with a shorter detour
@@ -16,6 +16,10 @@ last viewpoint -> takeoff; open path - graph length first -> ... -> last
 (equal to the Euclidean length of the expanded path). Every operator is
 deterministic; rounds repeat while one improves, up to a round limit
 (deterministic) and a deadline (wall clock, flagged when it stops the search).
+
+Feasibility tests are incremental (:class:`~missionplan.solver.incremental.IncrementalCoverage`):
+a trial order is judged by the nodes its changed connectors add or remove,
+which gives exactly the full recomputation's answer at a fraction of its cost.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from numpy.typing import NDArray
 from ..problem import CoverageProblem
 from .cover import covered_area_m2, target_area_m2, view_counts
 from .expand import expand_order
+from .incremental import IncrementalCoverage
 from .tour import DistanceOracle
 
 __all__ = ["LocalSearchResult", "PathEvaluator", "improve_order", "ruin_and_recreate", "repair_order", "visibility_matrix"]
@@ -39,6 +44,8 @@ __all__ = ["LocalSearchResult", "PathEvaluator", "improve_order", "ruin_and_recr
 logger = logging.getLogger(__name__)
 
 _EPS_M = 1e-7
+#: repair_order prices insertions only for this many nodes, those with the most new credit
+_REPAIR_CANDIDATES = 256
 
 
 class PathEvaluator:
@@ -137,7 +144,10 @@ def _seq_nodes(ev: PathEvaluator, order: list[int]) -> tuple[list[int], NDArray[
     return seq, dm
 
 
-def _drop(ev: PathEvaluator, order: list[int], check: Callable[[], None]) -> tuple[list[int], bool]:
+def _drop(
+    ev: PathEvaluator, st: IncrementalCoverage, order: list[int], check: Callable[[], None]
+) -> tuple[list[int], bool]:
+    st.sync(order)
     improved = False
     tried: set[int] = set()
     while len(order) > 1:
@@ -153,7 +163,8 @@ def _drop(ev: PathEvaluator, order: list[int], check: Callable[[], None]) -> tup
             v = order[k]
             tried.add(v)
             trial = order[:k] + order[k + 1 :]
-            if ev.feasible(trial):
+            if st.feasible_if(trial):
+                st.commit(trial)
                 order = trial
                 improved = done = True
                 break
@@ -164,12 +175,14 @@ def _drop(ev: PathEvaluator, order: list[int], check: Callable[[], None]) -> tup
 
 def _move(
     ev: PathEvaluator,
+    st: IncrementalCoverage,
     order: list[int],
     n_candidates: int,
     vis: sp.csr_matrix,
     check: Callable[[], None],
 ) -> tuple[list[int], bool]:
     problem = ev.problem
+    st.sync(order)
     improved = False
     w = problem.face_weight
     area = problem.face_area_m2
@@ -193,8 +206,8 @@ def _move(
         if cand.size == 0:
             k += 1
             continue
-        counts = ev.counts(order)
-        slack = covered_area_m2(problem, counts) - ev.target_m2
+        counts = st.counts
+        slack = st.covered_m2 - ev.target_m2
         fv = problem.visible_faces(v)
         crit = fv[counts[fv] == w[fv]]
         need = float(area[crit].sum()) - slack
@@ -208,7 +221,8 @@ def _move(
         for u in cand:
             check()
             trial = order[:k] + [int(u)] + order[k + 1 :]
-            if ev.feasible(trial):
+            if st.feasible_if(trial):
+                st.commit(trial)
                 ev.oracle.ensure([int(u)])
                 order = trial
                 improved = moved = True
@@ -219,19 +233,30 @@ def _move(
 
 
 def _feasible_or_repaired(
-    ev: PathEvaluator, trial: list[int], current: list[int], vis: sp.csr_matrix, check: Callable[[], None]
+    ev: PathEvaluator,
+    st: IncrementalCoverage,
+    trial: list[int],
+    current: list[int],
+    vis: sp.csr_matrix,
+    check: Callable[[], None],
 ) -> list[int] | None:
-    """``trial`` if feasible; else its repair if that still beats ``current``; else None."""
-    if ev.feasible(trial):
+    """``trial`` if feasible; else its repair if that still beats ``current``; else None.
+
+    On return ``st`` holds the returned order, or ``current`` when None is returned.
+    """
+    st.sync(current)
+    if st.feasible_if(trial):
+        st.commit(trial)
         return trial
-    rep = repair_order(ev, trial, vis, check)
+    rep = repair_order(ev, trial, vis, check, state=st)
     if rep is not None and ev.objective(rep) < ev.objective(current) - _EPS_M:
         return rep
+    st.commit(current)
     return None
 
 
 def _two_opt(
-    ev: PathEvaluator, order: list[int], vis: sp.csr_matrix, check: Callable[[], None]
+    ev: PathEvaluator, st: IncrementalCoverage, order: list[int], vis: sp.csr_matrix, check: Callable[[], None]
 ) -> tuple[list[int], bool]:
     improved = False
     rejected: set[tuple[int, int]] = set()
@@ -255,7 +280,7 @@ def _two_opt(
             break
         _, i, j = best
         trial = order[: i - 1] + order[i - 1 : j][::-1] + order[j:]
-        trial = _feasible_or_repaired(ev, trial, order, vis, check)
+        trial = _feasible_or_repaired(ev, st, trial, order, vis, check)
         if trial is not None:
             order = trial
             improved = found = True
@@ -267,7 +292,7 @@ def _two_opt(
 
 
 def _or_opt(
-    ev: PathEvaluator, order: list[int], vis: sp.csr_matrix, check: Callable[[], None]
+    ev: PathEvaluator, st: IncrementalCoverage, order: list[int], vis: sp.csr_matrix, check: Callable[[], None]
 ) -> tuple[list[int], bool]:
     improved = False
     rejected: set[tuple[int, int, int, bool]] = set()
@@ -306,7 +331,7 @@ def _or_opt(
         rest = rest_before + rest_after
         # insertion after sequence position tpos (0 = depot): index in `rest`
         ins = tpos if tpos < i else tpos - seg_len
-        trial = _feasible_or_repaired(ev, rest[:ins] + seg + rest[ins:], order, vis, check)
+        trial = _feasible_or_repaired(ev, st, rest[:ins] + seg + rest[ins:], order, vis, check)
         if trial is not None:
             order = trial
             improved = True
@@ -324,15 +349,19 @@ def repair_order(
     vis: sp.csr_matrix,
     check: Callable[[], None] | None = None,
     forbidden: list[int] | None = None,
+    state: IncrementalCoverage | None = None,
 ) -> list[int] | None:
     """Insert viewpoints into ``order`` until its expanded path meets the target.
 
-    Each step inserts the node with the best ratio of new credit
-    ``sum(area_j / w_j)`` over still-incomplete faces to cheapest insertion
-    detour (over every gap of the sequence, the takeoff legs included when
-    closed, the free ends when open). Deterministic (ties: lowest node id).
+    Each step inserts, among the 256 nodes with the most new credit
+    ``sum(area_j / w_j)`` over still-incomplete faces, the one with the best
+    ratio of that credit to its cheapest insertion detour (over every gap of the sequence, the takeoff legs included when
+    closed, the free ends when open). Deterministic (ties: lowest node id,
+    then the first gap).
 
     ``forbidden`` nodes are not inserted (the ones a ruin step just removed).
+    ``state``, when given, is synchronised to ``order`` and left holding the
+    last order built (the returned one on success).
 
     Returns
     -------
@@ -341,46 +370,52 @@ def repair_order(
     """
     problem = ev.problem
     order = list(order)
-    w = problem.face_weight
-    area = problem.face_area_m2
-    n = problem.n_nodes
+    st = IncrementalCoverage(problem, ev.oracle, order) if state is None else state
+    st.sync(order)
     while True:
         if check is not None:
             check()
-        path = ev.path(order) if order else np.zeros(0, dtype=np.int32)
-        counts = view_counts(problem, path)
-        if order and covered_area_m2(problem, counts) >= ev.target_m2:
+        if order and st.covered_m2 >= ev.target_m2:
             return order
-        credit = np.where(counts < w, area / np.maximum(w, 1), 0.0)
-        gain = np.asarray(vis @ credit).ravel()
-        gain[path] = 0.0
+        gain = st.incomplete_gain()  # == vis @ (area / w on incomplete faces)
+        gain[st.mult > 0] = 0.0
         if forbidden:
             gain[np.asarray(forbidden, dtype=np.int64)] = 0.0
-        # cheapest insertion of every node into every gap
-        gaps: list[tuple[int | None, int | None]] = []
-        seq: list[int | None] = ([ev.takeoff] if ev.closed else [None]) + order + ([ev.takeoff] if ev.closed else [None])
-        for a, b in zip(seq[:-1], seq[1:]):
-            gaps.append((a, b))
-        best_cost = np.full(n, np.inf)
-        best_gap = np.zeros(n, dtype=np.int64)
-        for g, (a, b) in enumerate(gaps):
-            if a is None and b is None:
-                c = np.zeros(n)
-            elif a is None:
-                c = ev.oracle.dist(b).copy()
-            elif b is None:
-                c = ev.oracle.dist(a).copy()
-            else:
-                c = ev.oracle.dist(a) + ev.oracle.dist(b) - ev.d(a, b)
-            better = c < best_cost
-            best_cost[better] = c[better]
-            best_gap[better] = g
-        score = np.where((gain > 0) & np.isfinite(best_cost), gain / (np.maximum(best_cost, 0.0) + 1e-3), -np.inf)
-        u = int(np.argmax(score))
-        if not np.isfinite(score[u]):
+        cand = np.flatnonzero(gain > 0)
+        if cand.size == 0:
             return None
+        if cand.size > _REPAIR_CANDIDATES:
+            # the nodes with the most new credit (ties: lowest id), ascending ids
+            top = np.lexsort((cand, -gain[cand]))[:_REPAIR_CANDIDATES]
+            cand = np.sort(cand[top])
+        m = len(order)
+        if m == 0:
+            cost = ev.oracle.rows([ev.takeoff], cand)[0] * 2.0 if ev.closed else np.zeros(cand.size)
+            gap = np.zeros(cand.size, dtype=np.int64)
+        else:
+            # rows: 0 = takeoff, 1..m = order; gaps g = (seq[g], seq[g + 1]) of [t, *order, t]
+            # (c, m + 1): distance of each candidate to takeoff (column 0) and to order[g - 1] (column g)
+            rows = ev.oracle.rows([ev.takeoff] + order, cand).T.copy()
+            seq = [ev.takeoff] + order + [ev.takeoff]
+            dab = np.array([ev.d(seq[g], seq[g + 1]) for g in range(m + 1)])
+            c = np.roll(rows, -1, axis=1)
+            c += rows
+            c -= dab
+            if not ev.closed:
+                c[:, 0] = rows[:, 1]  # free start: just reach the first viewpoint
+                c[:, m] = rows[:, m]  # free end
+            gap = np.argmin(c, axis=1)
+            cost = c[np.arange(cand.size), gap]
+        ok = np.isfinite(cost)
+        score = np.where(ok, gain[cand] / (np.maximum(cost, 0.0) + 1e-3), -np.inf)
+        k = int(np.argmax(score))
+        if not np.isfinite(score[k]):
+            return None
+        u = int(cand[k])
         ev.oracle.ensure([u])
-        order.insert(int(best_gap[u]), u)
+        order.insert(int(gap[k]), u)
+        st.commit(order)
+
 
 def improve_order(
     problem: CoverageProblem,
@@ -424,6 +459,7 @@ def improve_order(
     cur = [int(v) for v in np.asarray(order).ravel()]
     oracle.ensure(cur + [ev.takeoff])
     vis = visibility_matrix(problem)
+    st = IncrementalCoverage(problem, oracle, cur)
     history: list[tuple[str, float]] = []
     best = ev.objective(cur)
     hit = False
@@ -434,10 +470,10 @@ def improve_order(
             raise _Stop
 
     ops: list[tuple[str, Callable[[list[int]], tuple[list[int], bool]]]] = [
-        ("drop", lambda o: _drop(ev, o, check)),
-        ("move", lambda o: _move(ev, o, move_candidates, vis, check)),
-        ("2-opt", lambda o: _two_opt(ev, o, vis, check)),
-        ("or-opt", lambda o: _or_opt(ev, o, vis, check)),
+        ("drop", lambda o: _drop(ev, st, o, check)),
+        ("move", lambda o: _move(ev, st, o, move_candidates, vis, check)),
+        ("2-opt", lambda o: _two_opt(ev, st, o, vis, check)),
+        ("or-opt", lambda o: _or_opt(ev, st, o, vis, check)),
     ]
     try:
         for rounds in range(1, max_rounds + 1):
@@ -510,6 +546,7 @@ def ruin_and_recreate(
     vis = visibility_matrix(problem)
     cur = [int(v) for v in np.asarray(order).ravel()]
     oracle.ensure(cur + [ev.takeoff])
+    st = IncrementalCoverage(problem, oracle, cur)
     best = ev.objective(cur)
     history: list[tuple[str, float]] = []
     hit = False
@@ -530,12 +567,14 @@ def ruin_and_recreate(
             else:
                 pos = sorted(int(x) for x in rng.choice(m, size=k, replace=False))
             removed = [cur[q] for q in pos]
-            trial = [v for q, v in enumerate(cur) if q not in set(pos)]
-            rep = repair_order(ev, trial, vis, check, forbidden=removed)
+            gone = set(pos)
+            trial = [v for q, v in enumerate(cur) if q not in gone]
+            st.sync(cur)
+            rep = repair_order(ev, trial, vis, check, forbidden=removed, state=st)
             if rep is None:
                 continue
-            rep, _ = _drop(ev, rep, check)
-            rep, _ = _two_opt(ev, rep, vis, check)
+            rep, _ = _drop(ev, st, rep, check)
+            rep, _ = _two_opt(ev, st, rep, vis, check)
             val = ev.objective(rep)
             if val < best - _EPS_M:
                 cur, best = rep, val

@@ -79,32 +79,63 @@ class DistanceOracle:
         self._dist: dict[int, NDArray[np.float64]] = {}
         self._pred: dict[int, NDArray[np.int32]] = {}
         self._segments: dict[tuple[int, int], NDArray[np.int32]] = {}
+        # all cached distance rows, stacked (row r = source self._sources[r]), for fast gathers
+        self._mat = np.zeros((0, problem.n_nodes))
+        self._row_of: dict[int, int] = {}
 
     def ensure(self, nodes: NDArray[np.integer] | list[int]) -> None:
         """Compute (in one batched Dijkstra call) the rows of the nodes not cached yet."""
-        todo = sorted({int(v) for v in np.asarray(nodes, dtype=np.int64).ravel()} - self._dist.keys())
+        if isinstance(nodes, list):
+            todo = sorted({int(v) for v in nodes} - self._dist.keys())
+        else:
+            todo = sorted({int(v) for v in np.asarray(nodes, dtype=np.int64).ravel()} - self._dist.keys())
         if not todo:
             return
         dist, pred = csgraph.dijkstra(self.graph, directed=True, indices=todo, return_predecessors=True)
+        used = len(self._row_of)
+        if used + len(todo) > self._mat.shape[0]:
+            cap = max(2 * self._mat.shape[0], used + len(todo), 64)
+            grown = np.empty((cap, self.problem.n_nodes))
+            grown[:used] = self._mat[:used]
+            self._mat = grown
+            for v, r in self._row_of.items():  # re-point the cached rows (frees the old block)
+                self._dist[v] = grown[r]
+        self._mat[used : used + len(todo)] = dist
         for k, v in enumerate(todo):
-            self._dist[v] = dist[k]
+            self._row_of[v] = used + k
+            self._dist[v] = self._mat[used + k]
             self._pred[v] = pred[k].astype(np.int32)
 
     def dist(self, u: int) -> NDArray[np.float64]:
         """(n,) float64 shortest distances (m) from node ``u``."""
-        self.ensure([u])
-        return self._dist[int(u)]
+        row = self._dist.get(u)
+        if row is None:
+            self.ensure([u])
+            row = self._dist[int(u)]
+        return row
 
     def pred(self, u: int) -> NDArray[np.int32]:
         """(n,) int32 Dijkstra predecessors from node ``u``."""
-        self.ensure([u])
-        return self._pred[int(u)]
+        row = self._pred.get(u)
+        if row is None:
+            self.ensure([u])
+            row = self._pred[int(u)]
+        return row
+
+    def rows(self, sources: NDArray[np.integer] | list[int], columns: NDArray[np.integer]) -> NDArray[np.float64]:
+        """(s, c) float64 distances (m) from each of ``sources`` to each of ``columns``."""
+        cols = np.asarray(columns, dtype=np.int64)
+        src = [int(v) for v in np.asarray(sources, dtype=np.int64).ravel()]
+        self.ensure(src)
+        if not src:
+            return np.zeros((0, cols.size))
+        idx = np.fromiter((self._row_of[v] for v in src), dtype=np.int64, count=len(src))
+        return self._mat[np.ix_(idx, cols)]
 
     def matrix(self, nodes: NDArray[np.integer] | list[int]) -> NDArray[np.float64]:
         """(m, m) float64 distances between ``nodes`` (symmetrised: the graph is undirected)."""
         nodes = np.asarray(nodes, dtype=np.int64)
-        self.ensure(nodes)
-        d = np.stack([self._dist[int(v)][nodes] for v in nodes]) if nodes.size else np.zeros((0, 0))
+        d = self.rows(nodes, nodes) if nodes.size else np.zeros((0, 0))
         return np.minimum(d, d.T)
 
     def has(self, u: int) -> bool:
