@@ -6,12 +6,14 @@ The problem (tests/missionplan/solver/_solver_synth.py: ``bridge_problem``) is a
 25 x 9 x 1 m deck on two pier walls and two abutments, a 0.6 m grid (~15.7k
 free nodes, 26-neighbours), ~5.8k faces of ~0.1 m2, 5 % of them weight 2,
 visible distance 3 m, 45 deg incidence, target 0.90 of the total area.
-Prints times, viewpoints, k* and lengths; no assertions.
+Prints wall and CPU times (the machine may be shared), viewpoints, k* and
+lengths, and the load average; no assertions.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import importlib.util
 import sys
 import time
@@ -45,15 +47,15 @@ def main(argv: list[str] | None = None) -> int:
           f"{p.vis_faces.size} visibility pairs, target {p.coverage_target}, "
           f"achievable {p.achievable_coverage():.4f}  (built in {time.perf_counter() - t:.1f} s)")
     closed = not args.open
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     base = plain_greedy_tour(p, np.random.default_rng(args.seed), closed_tour=closed)
-    tb = time.perf_counter() - t
+    tb, cb = time.perf_counter() - t, time.process_time() - c
     cfg = CoverTourConfig(time_limit_s=args.time_limit, closed_tour=closed, ilp=not args.no_ilp)
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     r = solve_cover_tour(p, cfg, np.random.default_rng(args.seed))
-    tr = time.perf_counter() - t
-    for name, res, dt in (("plain greedy+NN+2-opt", base, tb), ("cover-and-tour", r, tr)):
-        print(f"{name:>22}: {dt:6.1f} s  viewpoints {res.n_viewpoints:4d}  distinct path nodes "
+    tr, cr = time.perf_counter() - t, time.process_time() - c
+    for name, res, dt, dc in (("plain greedy+NN+2-opt", base, tb, cb), ("cover-and-tour", r, tr, cr)):
+        print(f"{name:>22}: {dt:6.1f} s ({dc:5.1f} s CPU)  viewpoints {res.n_viewpoints:4d}  distinct path nodes "
               f"{np.unique(res.path).size:4d}  inspection {res.inspection_length_m:7.2f} m  "
               f"tour {res.tour_length_m:7.2f} m  coverage {res.coverage:.4f}")
     print(f"k* = {r.lower_bound.k} ({r.lower_bound.kind}, value {r.lower_bound.value:.2f}); "
@@ -62,6 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"tour ratio cover-and-tour / baseline: {r.tour_length_m / base.tour_length_m:.3f}; "
           f"inspection ratio {r.inspection_length_m / base.inspection_length_m:.3f}")
     print("history:", [(s, round(v, 1)) for s, v in r.history])
+    print(f"load average (1/5/15 min): {' / '.join(f'{x:.1f}' for x in os.getloadavg())}")
     return 0
 
 
