@@ -266,25 +266,47 @@ def deep_update(base: dict[str, Any], extra: Mapping[str, Any]) -> dict[str, Any
     return base
 
 
-def box_triangles(center: Sequence[float], size: Sequence[float]) -> NDArray[np.float64]:
-    """(12, 3, 3) float64: the outward-wound triangles of an axis-aligned box."""
+def box_rotation(yaw_deg: float = 0.0, pitch_deg: float = 0.0) -> NDArray[np.float64]:
+    """(3, 3) rotation: pitch about +y, then yaw about +z (local frame)."""
+    a, b = math.radians(yaw_deg), math.radians(pitch_deg)
+    rz = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    ry = np.array([[math.cos(b), 0.0, math.sin(b)], [0.0, 1.0, 0.0], [-math.sin(b), 0.0, math.cos(b)]])
+    return rz @ ry
+
+
+def _box_parts(spec: Sequence[Any]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """(center, size, rotation) of a box spec ``(center, size[, yaw_deg[, pitch_deg]])``."""
+    c = np.asarray(spec[0], float)
+    sz = np.asarray(spec[1], float)
+    yaw = float(spec[2]) if len(spec) > 2 else 0.0
+    pitch = float(spec[3]) if len(spec) > 3 else 0.0
+    return c, sz, box_rotation(yaw, pitch)
+
+
+def box_mesh(spec: Sequence[Any]) -> Any:
+    """trimesh box of a spec ``(center, size[, yaw_deg[, pitch_deg]])``, outward winding."""
     import trimesh
 
-    m = trimesh.creation.box(extents=np.asarray(size, float))
-    m.apply_translation(np.asarray(center, float))
-    return np.asarray(m.triangles, np.float64)
+    c, sz, R = _box_parts(spec)
+    m = trimesh.creation.box(extents=sz)
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = c
+    m.apply_transform(T)
+    return m
 
 
-def write_boxes_mesh(path: Path, boxes: Iterable[tuple[Sequence[float], Sequence[float]]]) -> Path:
-    """Write axis-aligned boxes ``(center, size)`` as one mesh file (format from the suffix)."""
+def box_triangles(center: Sequence[float], size: Sequence[float], yaw_deg: float = 0.0,
+                  pitch_deg: float = 0.0) -> NDArray[np.float64]:
+    """(12, 3, 3) float64: the outward-wound triangles of a (rotated) box."""
+    return np.asarray(box_mesh((center, size, yaw_deg, pitch_deg)).triangles, np.float64)
+
+
+def write_boxes_mesh(path: Path, boxes: Iterable[Sequence[Any]]) -> Path:
+    """Write boxes ``(center, size[, yaw_deg[, pitch_deg]])`` as one mesh file (format from the suffix)."""
     import trimesh
 
-    parts = []
-    for c, s in boxes:
-        m = trimesh.creation.box(extents=np.asarray(s, float))
-        m.apply_translation(np.asarray(c, float))
-        parts.append(m)
-    mesh = trimesh.util.concatenate(parts)
+    mesh = trimesh.util.concatenate([box_mesh(b) for b in boxes])
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     mesh.export(str(path))
@@ -908,28 +930,32 @@ class Truth:
 
     name: str
     meshes: Triangles                       # target + obstacles, ground excluded
-    boxes: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)   # closed solids: (lo, hi)
+    boxes: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)  # solids: (center, R, half)
     solids: list[Triangles] = field(default_factory=list)                      # closed solids: triangle soups
     zones: list[dict[str, Any]] = field(default_factory=list)
     ground_z_m: float | None = 0.0
     safety_m: float = 0.5
 
     def inside(self, pts: np.ndarray) -> np.ndarray:
+        """(n,) bool: strictly inside one of the solids (exact for boxes, ray parity for soups)."""
         pts = np.asarray(pts, float).reshape(-1, 3)
         out = np.zeros(len(pts), bool)
-        for lo, hi in self.boxes:
-            out |= np.all((pts > lo) & (pts < hi), axis=1)
+        for c, R, half in self.boxes:
+            loc = (pts - c) @ R          # coordinates along the box's own axes
+            out |= np.all(np.abs(loc) < half, axis=1)
         for s in self.solids:
             out |= points_inside(pts, s)
         return out
 
 
-def truth_of_boxes(name: str, boxes: Sequence[tuple[Sequence[float], Sequence[float]]],
-                   zones: Sequence[Mapping[str, Any]] = (), safety_m: float = 0.5) -> Truth:
-    """The truth of a scene of axis-aligned boxes ``(center, size)`` on the ground plane z = 0."""
-    tris = np.concatenate([box_triangles(c, sz) for c, sz in boxes])
-    solids = [(np.asarray(c, float) - np.asarray(sz, float) / 2, np.asarray(c, float) + np.asarray(sz, float) / 2)
-              for c, sz in boxes]
+def truth_of_boxes(name: str, boxes: Sequence[Sequence[Any]], zones: Sequence[Mapping[str, Any]] = (),
+                   safety_m: float = 0.5) -> Truth:
+    """The truth of a scene of boxes ``(center, size[, yaw_deg[, pitch_deg]])`` on the ground plane z = 0."""
+    tris = np.concatenate([np.asarray(box_mesh(b).triangles, np.float64) for b in boxes])
+    solids = []
+    for b in boxes:
+        c, sz, R = _box_parts(b)
+        solids.append((c, R, sz / 2))
     return Truth(name, Triangles.of(tris), boxes=solids, zones=[dict(z) for z in zones], safety_m=safety_m)
 
 

@@ -220,11 +220,8 @@ def test_plan__with_report_writes_html_and_pngs(runs: dict[str, Run]) -> None:
     assert not re.search(r"<link[^>]+href=[\"']https?://", html, re.IGNORECASE)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "output files are created with mode 0600 (tempfile.mkstemp in missionplan/io.py write_atomic, never "
-    "chmod'ed to the umask): plan.json, scene.npz, check.json and the report cannot be read by other users "
-    "or a web server, unlike any normally written file"))
 def test_plan__files_respect_the_umask(runs: dict[str, Run]) -> None:
+    """Written files get the umask's mode like any file (they were once 0600, from tempfile.mkstemp)."""
     import os
 
     out = _ok(runs["report"])

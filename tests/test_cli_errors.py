@@ -188,13 +188,10 @@ def _no_module_blame(run: Run, d: Path, line: str) -> None:
 for _kind in ["text.stl", "bad.ply", "bad-index.obj", "folder.obj", "points.xyz", "bad.glb"]:
     case(f"mesh-garbage-{_kind}", re.escape(_kind), extra=_no_module_blame)(_garbage(_kind))
 
-_CHARSET_BUG = ("a binary mesh file that is not valid (random bytes as .obj, a truncated binary STL, an STL whose "
-                "header claims more triangles than it holds) is reported as 'cannot be read as OBJ/STL: "
-                "ModuleNotFoundError: No module named 'charset_normalizer'': trimesh falls back to text decoding "
-                "with charset_normalizer, which is not installed; the message blames a missing module instead of "
-                "saying the file is corrupt or truncated")
+# random bytes, a truncated binary STL, an STL whose header claims more triangles than it holds
+# (these once said "ModuleNotFoundError: No module named 'charset_normalizer'")
 for _kind in ["random-bytes.obj", "truncated.stl", "header-claims-more.stl"]:
-    case(f"mesh-garbage-{_kind}", re.escape(_kind), extra=_no_module_blame, xfail=_CHARSET_BUG)(_garbage(_kind))
+    case(f"mesh-garbage-{_kind}", re.escape(_kind), extra=_no_module_blame)(_garbage(_kind))
 
 for _name, _content in [("zero-bytes", ""), ("comment-only", "# nothing here\n"),
                         ("vertices-only", "v 0 0 0\nv 1 0 0\nv 0 1 0\n")]:
@@ -225,13 +222,10 @@ def _non_finite(bad: str, fmt: str) -> Callable[[Path], list[Any]]:
     return setup
 
 
-_WARNINGS_BUG = ("a binary STL with an infinite vertex coordinate: numpy prints 8 lines of 'RuntimeWarning: invalid "
-                 "value encountered in multiply' (trimesh computing normals while loading) on stderr before the "
-                 "error line; the user should see the one error line only")
+# (an STL with an infinite coordinate once printed numpy RuntimeWarnings before the error line)
 for _bad in ["nan", "inf", "-inf"]:
     for _fmt in ["obj", "stl"]:
-        case(f"mesh-{_bad}-vertex-{_fmt}", rf"m\.{_fmt}", r"NaN|infinite|finite",
-             xfail=_WARNINGS_BUG if (_fmt == "stl" and "inf" in _bad) else None)(_non_finite(_bad, _fmt))
+        case(f"mesh-{_bad}-vertex-{_fmt}", rf"m\.{_fmt}", r"NaN|infinite|finite")(_non_finite(_bad, _fmt))
 
 
 def _absurd(extent_m: float, units: str) -> Callable[[Path], list[Any]]:
@@ -347,7 +341,7 @@ def _(d: Path) -> list[Any]:
     return ["plan", "site.toml", "--out", "afile", "-q", "--no-report", *FAST_PLAN_SETS]
 
 
-case("mission-over-item-limit", r"item", r"\b40\b", r"mission\.split|split", needs_site=True)(
+case("mission-over-item-limit", r"items", r"\b(39|40)\b", r"mission\.split", r"mission\.max_items", needs_site=True)(
     lambda d: ["plan", "site.toml", "--out", "out", "-q", "--no-report", *FAST_PLAN_SETS, "--set", "mission.max_items=40",
                "--set", "mission.split=false"])
 case("mission-max-items-below-one-viewpoint", r"mission\.max_items", needs_site=True)(

@@ -54,6 +54,7 @@ from e2e_util import (
     CliPool,
     Triangles,
     Truth,
+    box_mesh,
     box_triangles,
     check_flown_mission,
     closed_components,
@@ -62,6 +63,7 @@ from e2e_util import (
     load_plan,
     read_flown_mission,
     to_toml,
+    truth_of_boxes,
     violations_legs,
     violations_points,
 )
@@ -127,32 +129,41 @@ def check_output_folder(out: Path, truth: Truth) -> list[str]:
 @dataclass
 class RandomScene:
     seed: int
-    target_boxes: list[tuple[tuple[float, ...], tuple[float, ...]]]
-    obstacle_boxes: list[tuple[tuple[float, ...], tuple[float, ...]]]
+    target_boxes: list[tuple[Any, ...]]        # (center, size, yaw_deg, pitch_deg)
+    obstacle_boxes: list[tuple[Any, ...]]
     zones: list[dict[str, Any]]
     takeoff_m: tuple[float, float, float]
     method: str = "cover_tour"
 
+    safety_m: float = 0.5
+
     @classmethod
     def generate(cls, seed: int, method: str = "cover_tour") -> "RandomScene":
-        """3-6 boxes of random sizes on the ground (some overlap), a floating deck slab, random no-fly zones."""
+        """3-6 boxes of random sizes on the ground (some overlap, half of them yawed), a floating deck slab
+        (tilted up to 8 deg), sometimes a tilted beam and a pole obstacle, random no-fly boxes (yawed) and
+        prisms, a random safety distance in [0.4, 1.0] m; takeoff on the ground outside."""
         rng = np.random.default_rng(seed)
-        boxes = []
+        boxes: list[tuple[Any, ...]] = []
         for _ in range(int(rng.integers(3, 7))):
             sx, sy = rng.uniform(0.8, 3.5, 2)
             sz = rng.uniform(1.0, 4.5)
             cx, cy = rng.uniform(-5, 5), rng.uniform(-2.0, 2.0)
-            boxes.append(((float(cx), float(cy), float(sz / 2)), (float(sx), float(sy), float(sz))))
+            yaw = float(rng.uniform(0, 90)) if rng.random() < 0.5 else 0.0
+            boxes.append(((float(cx), float(cy), float(sz / 2)), (float(sx), float(sy), float(sz)), yaw, 0.0))
         L, W, T = rng.uniform(8, 13), rng.uniform(2.5, 4.5), rng.uniform(0.3, 0.6)
-        zc = rng.uniform(3.8, 5.5)
-        boxes.append(((float(rng.uniform(-1, 1)), float(rng.uniform(-0.5, 0.5)), float(zc)), (float(L), float(W), float(T))))
-        lo = np.min([np.array(c) - np.array(s) / 2 for c, s in boxes], axis=0)
-        hi = np.max([np.array(c) + np.array(s) / 2 for c, s in boxes], axis=0)
-        obstacles = []
+        zc = rng.uniform(4.0, 5.5)
+        boxes.append(((float(rng.uniform(-1, 1)), float(rng.uniform(-0.5, 0.5)), float(zc)), (float(L), float(W), float(T)),
+                      float(rng.uniform(-10, 10)), float(rng.uniform(-8, 8))))
+        if rng.random() < 0.5:      # a tilted beam under the deck
+            boxes.append(((float(rng.uniform(-3, 3)), float(rng.uniform(-1, 1)), float(zc - 1.5)), (5.0, 0.5, 0.5),
+                          float(rng.uniform(0, 180)), float(rng.uniform(15, 35))))
+        corners = np.concatenate([np.asarray(box_mesh(b).vertices) for b in boxes])
+        lo, hi = corners.min(axis=0), corners.max(axis=0)
+        obstacles: list[tuple[Any, ...]] = []
         if rng.random() < 0.6:      # a pole beside the structure
             side = 1 if rng.random() < 0.5 else -1
             obstacles.append(((float(rng.uniform(-3, 3)), float(side * (hi[1] + rng.uniform(1.0, 2.0))), 2.5),
-                              (0.4, 0.4, 5.0)))
+                              (0.4, 0.4, 5.0), float(rng.uniform(0, 90)), 0.0))
         zones: list[dict[str, Any]] = []
         side = 1 if rng.random() < 0.5 else -1
         zones.append({"type": "box", "center_m": [float(rng.uniform(-3, 4)), float(side * (hi[1] + rng.uniform(1.0, 2.5))),
@@ -162,10 +173,13 @@ class RandomScene:
         if rng.random() < 0.7:
             x0 = float(hi[0] + rng.uniform(0.5, 2.0))
             y0 = float(rng.uniform(-2, 2))
-            zones.append({"type": "prism", "polygon_m": [[x0, y0 - 1.5], [x0 + 2.0, y0], [x0, y0 + 1.5]],
-                          "z_min_m": 0.0, "z_max_m": float(rng.uniform(3.0, 8.0))})
+            n = int(rng.integers(3, 7))
+            ang = np.sort(rng.uniform(0, 2 * np.pi, n))
+            r = rng.uniform(0.8, 1.8, n)
+            poly = [[x0 + 1.8 + float(ri * np.cos(a)), y0 + float(ri * np.sin(a))] for a, ri in zip(ang, r)]
+            zones.append({"type": "prism", "polygon_m": poly, "z_min_m": 0.0, "z_max_m": float(rng.uniform(3.0, 8.0))})
         takeoff = (float(lo[0] - rng.uniform(3.5, 5.0)), float(rng.uniform(-2, 2)), 0.0)
-        return cls(seed, boxes, obstacles, zones, takeoff, method)
+        return cls(seed, boxes, obstacles, zones, takeoff, method, float(rng.uniform(0.4, 1.0)))
 
     def write(self, folder: Path) -> Path:
         from e2e_util import write_boxes_mesh
@@ -177,7 +191,7 @@ class RandomScene:
             "seed": self.seed,
             "model": {"source": "target.obj", "remesh_max_edge_m": 0.8, "segments": 2},
             "takeoff": {"position_m": list(self.takeoff_m)},
-            "grid": {"interval_m": 1.0},
+            "grid": {"interval_m": 1.0, "safety_distance_m": self.safety_m},
             "coverage": {"target": 0.6, "mode": "relative"},
             "optimizer": {"method": self.method},
             "no_fly_zones": self.zones,
@@ -189,10 +203,8 @@ class RandomScene:
         return folder / "site.toml"
 
     def truth(self) -> Truth:
-        tris = [box_triangles(c, s) for c, s in self.target_boxes + self.obstacle_boxes]
-        boxes = [(np.array(c) - np.array(s) / 2, np.array(c) + np.array(s) / 2)
-                 for c, s in self.target_boxes + self.obstacle_boxes]
-        return Truth(f"random-{self.seed}", Triangles.of(np.concatenate(tris)), boxes=boxes, zones=self.zones)
+        return truth_of_boxes(f"random-{self.seed}", self.target_boxes + self.obstacle_boxes, self.zones,
+                              safety_m=self.safety_m)
 
 
 GA_SETS = ("--method", "ga", "--set", "optimizer.ga.population=20", "--set", "optimizer.ga.generations=10",
@@ -306,7 +318,7 @@ def test_safety__example(which: str, limit_s: int, target: float, tmp_path: Path
 
 def test_checker__flags_hand_made_violations() -> None:
     truth = Truth("unit", Triangles.of(box_triangles([0, 0, 1.5], [2, 2, 3])),
-                  boxes=[(np.array([-1, -1, 0.0]), np.array([1, 1, 3.0]))],
+                  boxes=[(np.array([0, 0, 1.5]), np.eye(3), np.array([1, 1, 1.5]))],
                   zones=[{"type": "box", "center_m": [5, 0, 2], "size_m": [2, 2, 2], "yaw_deg": 45.0},
                          {"type": "prism", "polygon_m": [[-5, -1], [-3, 0], [-5, 1]], "z_min_m": 0, "z_max_m": 4}])
     pts = np.array([
