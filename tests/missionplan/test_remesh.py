@@ -85,7 +85,6 @@ def test_remesh__edges_and_angles_on_flat_shapes(name):
 
 def test_remesh__cylinder_strips_do_not_explode():
     m = _shapes()["cylinder"]
-    step = LATTICE_FRACTION * E
     r, o = _remeshed(m)
     el = o.edges_unique_length
     ang = _min_angles_deg(o)
