@@ -120,7 +120,9 @@ class ObstacleConfig:
     source : str
         Mesh file path, relative to the site file's folder.
     units, scale, up_axis, rotate_z_deg, translate_m, remesh_max_edge_m
-        As in :class:`ModelConfig`.
+        As in :class:`ModelConfig`; an obstacle is always refined by
+        longest-edge bisection (``remesh = "split"``): its faces are no
+        coverage units, only their edge length matters to the clearance tests.
     """
 
     source: str
