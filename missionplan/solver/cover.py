@@ -753,7 +753,8 @@ def lp_bound_rowgen(
         if left <= 0:
             hit = True
             break
-        h.setOptionValue("time_limit", float(left))
+        # HiGHS's time_limit is on its own clock, which runs on across calls to run()
+        h.setOptionValue("time_limit", float(h.getRunTime() + left))
         h.run()
         if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
             hit = h.getModelStatus() == highspy.HighsModelStatus.kTimeLimit
