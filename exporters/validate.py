@@ -204,11 +204,11 @@ def validate_mission(mission: Mission, frame: LocalFrame, checker: Any, cfg: Mis
         seq = who[j]
         if clear_check[j] and clear[j] < safety - tolerance_m and (seq, "clear") not in reported:
             reported.add((seq, "clear"))
-            problems.append((seq, f"the leg to item {seq} ({items[seq][1].label or 'no label'}) comes "
+            problems.append((seq, f"the leg to {items[seq][1].label or f'mission item {seq}'} comes "
                                   f"{clear[j]:.3f} m from the structure, closer than the safety distance {safety} m"))
         if hit[j] and (seq, "zone") not in reported:
             reported.add((seq, "zone"))
-            problems.append((seq, f"the leg to item {seq} ({items[seq][1].label or 'no label'}) enters a no-fly zone"))
+            problems.append((seq, f"the leg to {items[seq][1].label or f'mission item {seq}'} enters a no-fly zone"))
     if np.asarray(checker.points_in_zones(takeoff[None]), dtype=bool)[0]:
         problems.append((nav[0][0], "the takeoff point is inside a no-fly zone"))
     return _report(problems)
@@ -216,15 +216,18 @@ def validate_mission(mission: Mission, frame: LocalFrame, checker: Any, cfg: Mis
 
 def _report(problems: list[tuple[int, str]]) -> ValidationReport:
     for i, r in problems:
-        log.warning("mission item %d: %s", i, r)
+        log.info("mission item %d: %s", i, r)
     return ValidationReport(ok=not problems, problems=tuple(problems))
 
 
 def require_valid(report: ValidationReport) -> None:
     """Raise :class:`MissionValidationError` listing the problems unless ``report.ok``."""
     if not report.ok:
-        raise MissionValidationError(f"the mission failed validation, nothing was written:\n{report}",
-                                     report.problems)
+        shown = "; ".join(f"item {i}: {r}" if i >= 0 else f"mission: {r}" for i, r in report.problems[:5])
+        more = f"; and {len(report.problems) - 5} more" if len(report.problems) > 5 else ""
+        raise MissionValidationError(
+            f"the mission failed validation ({len(report.problems)} problem(s)), nothing was written: {shown}{more}",
+            report.problems)
 
 
 def _leg_time_s(d_m: float, v_m_s: float, a_m_s2: float = _WPNAV_ACCEL_M_S2) -> float:

@@ -159,7 +159,10 @@ def cmd_check(args: argparse.Namespace) -> int:
     from .io import write_json_atomic
     from .pipeline import check_report, prepare
 
+    from .plan_commands import _check_output_dir
+
     site = _load_site(args)
+    _check_output_dir(site.output_dir())
     prep = prepare(site, progress=_stage_progress(args.quiet))
     rep = check_report(prep)
     rows = [
@@ -200,6 +203,10 @@ def cmd_save_bridge(args: argparse.Namespace) -> int:
         k, v = item.split("=", 1)
         table[k.strip()] = parse_value(v.strip())
     params = from_table(BridgeParams, table, "model.bridge")
+    if Path(args.path).exists() and not args.overwrite:
+        from .errors import MeshError
+
+        raise MeshError(f"cannot save mesh to {args.path}: the file exists; pass --overwrite to replace it")
     meshes = build_reference_bridge(params)
     mesh = meshes.target
     if args.ground:

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -269,6 +270,17 @@ def build_viewpoint_space(
             f"grid.interval_m = {h} m over a {hi[0]-lo[0]:.1f} x {hi[1]-lo[1]:.1f} x {hi[2]-lo[2]:.1f} m box), "
             f"above grid.max_points = {cfg.max_points:,}; raise grid.interval_m, lower grid.margin_m "
             f"or raise grid.max_points")
+    # Refuse before allocating when the grid's working arrays would not fit in memory, whatever
+    # grid.max_points says (about 120 bytes per grid point across the clearance and graph stages).
+    est_bytes = 120 * n_alloc
+    try:
+        phys = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
+        phys = 0
+    if phys and est_bytes > 0.5 * phys:
+        raise GridError(
+            f"the viewpoint grid would have {n_alloc:,} points (about {est_bytes / 2**30:.1f} GiB of working memory, "
+            f"more than half of this machine's {phys / 2**30:.1f} GiB); raise grid.interval_m or lower grid.margin_m")
     if nz_above == 0:
         raise GridError(
             f"no grid layer lies at or above the minimum flight height z = {min_z:.2f} m "
@@ -375,6 +387,23 @@ def build_viewpoint_space(
     lift[2] = min(takeoff[2] + safety, top[2])
     climb_ok = bool(_geo.segments_keep_clearance(lift[None, :], top[None, :], tris, spheres, *thash.kernel_args(),
                                                  thash.radius_m, safety)[0])
+    if climb_ok and lift[2] > takeoff[2]:
+        # The lift-off part (the first safety distance) is exempt from the GROUND only: every other
+        # triangle (a kerb, a wall, the structure) must keep the safety distance from it too.
+        gz = float(structure.ground_z_m)
+        on_ground = np.all(np.abs(tris[:, :, 2] - gz) <= 1e-9, axis=1)
+        reach = safety + float(np.linalg.norm(lift - takeoff))
+        lo_b = tris.min(axis=1)
+        hi_b = tris.max(axis=1)
+        near = (~on_ground & np.all(lo_b <= np.maximum(takeoff, lift) + reach, axis=1)
+                & np.all(hi_b >= np.minimum(takeoff, lift) - reach, axis=1))
+        if near.any():
+            cand = np.ascontiguousarray(tris[near])
+            k = cand.shape[0]
+            d = _geo.segment_triangle_distance(np.repeat(takeoff[None, :], k, axis=0),
+                                               np.repeat(lift[None, :], k, axis=0), cand)
+            if float(d.min()) < safety:
+                climb_ok = False
     if climb_ok and len(zones):
         climb_ok = not bool(segments_hit_zones(zones, takeoff[None, :], top[None, :])[0])
     if not climb_ok:

@@ -243,6 +243,7 @@ def run_plan(args: argparse.Namespace) -> int:
     from .pipeline import prepare
 
     t_all = time.perf_counter()
+    _check_output_dir(site.output_dir())
     frame = _frame_for(site)  # refuses an anchor off the globe before any work
     prep = prepare(site, progress=_stage_progress(args.quiet), refuse_unreachable=True)
     timings = dict(prep.clock.seconds)
@@ -293,6 +294,18 @@ def run_plan(args: argparse.Namespace) -> int:
 def _pitch_range(plan: dict[str, Any]) -> tuple[float | None, float | None]:
     pitches = [p["pitch_deg"] for p in plan["poses"]]
     return (max(pitches), min(pitches)) if pitches else (None, None)
+
+
+def _check_output_dir(out_dir: Path) -> None:
+    """Refuse, before any work, an output path that is an existing file (or lies under one)."""
+    from .errors import ConfigError
+
+    for p in (out_dir, *out_dir.parents):
+        if p.exists():
+            if not p.is_dir():
+                raise ConfigError(f"output folder {out_dir}: {p} is an existing file, not a folder; "
+                                  f"choose another --out")
+            break
 
 
 def _write_mission_files(missions, out_dir: Path, formats, plan) -> list[Path]:  # type: ignore[no-untyped-def]
@@ -440,9 +453,10 @@ def cmd_validate(args: argparse.Namespace) -> int:
     if report.ok:
         print(f"{args.mission}: {len(mission)} items, no problem found")
         return 0
-    print(f"{args.mission}: {len(report.problems)} problem(s):")
-    for p in report.problems:
-        print(f"  item {p.index}: {p.reason}")
+    # numbered as QGroundControl and the .waypoints file number them: home = 0, first item = 1
+    print(f"{args.mission}: {len(report.problems)} problem(s) (items numbered as in the file, home = 0):")
+    for index, reason in report.problems:
+        print(f"  item {index + 1}: {reason}" if index >= 0 else f"  mission: {reason}")
     return 1
 
 

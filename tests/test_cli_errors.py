@@ -333,9 +333,7 @@ def _child_peak_rss_mb(args: list[Any], cwd: Path, as_limit_bytes: int = 0) -> t
 # -- output folder -------------------------------------------------------------------------------
 
 
-@case("out-is-an-existing-file", r"afile", r"not a folder|is a file|exists|directory", needs_site=True, watch="afile",
-      xfail=("`plan --out FILE` where FILE is an existing regular file: the whole plan runs, then write_atomic's "
-             "mkdir raises FileExistsError: traceback, exit code 1 (should be refused up front with one error line)"))
+@case("out-is-an-existing-file", r"afile", r"not a folder|is a file|exists|directory", needs_site=True, watch="afile")
 def _(d: Path) -> list[Any]:
     (d / "afile").write_text("keep me\n")
     return ["plan", "site.toml", "--out", "afile", "-q", "--no-report", *FAST_PLAN_SETS]
@@ -400,10 +398,7 @@ for _fw in ["ardupilot", "px4"]:
 
     case(f"export-waypoint-inside-structure-{_fw}-writes-nothing", code=2, needs_plan=True, one_line=False)(_mk5(_fw))
     case(f"export-waypoint-inside-structure-{_fw}", r"item \d+", r"inside|clearance|safety|too close",
-         needs_plan=True, xfail=(
-             "the refusal is 1 + N lines ('error: the mission failed validation, nothing was written:' then one "
-             "'item K: ...' line per problem) and every problem is printed twice, first as a 'WARNING "
-             "exporters.validate:' log line: not one error line"))(_mk5(_fw))
+         needs_plan=True)(_mk5(_fw))
 
 
 def _free_udp_port() -> int:
@@ -440,11 +435,7 @@ def _edit_waypoints_item_inside(path: Path, frame: Any, where_m: tuple[float, fl
     return int(r[0])
 
 
-@case("validate-waypoint-inside-structure", code=1, needs_plan=True, one_line=False, xfail=(
-    "validate of a .waypoints file with a waypoint moved inside the structure: traceback in cmd_validate "
-    "(plan_commands.py: print(f'  item {p.index}: {p.reason}') -> AttributeError: 'tuple' object has no attribute "
-    "'reason'), exit code 1 by accident; and the logged warning numbers the item three ways ('mission item 46: "
-    "the leg to item 46 (item 47 (line 49 of edited.waypoints))'): the user's file says seq 47"))
+@case("validate-waypoint-inside-structure", code=1, needs_plan=True, one_line=False)
 def _validate_setup(d: Path) -> list[Any]:
     shutil.copy2(d / "out" / "mission.waypoints", d / "edited.waypoints")
     seq = _edit_waypoints_item_inside(d / "edited.waypoints", frame_of_plan(load_plan(d / "out")), (0.0, 0.0, 1.5))
@@ -467,9 +458,7 @@ for _name, _content, _pats in [
     case(f"validate-unreadable-{_name}", *_pats, needs_site=True)(_mk6(_content))
 
 
-@case("save-bridge-existing-file", r"--overwrite", xfail=(
-    "save-bridge onto an existing file says '(pass overwrite=True to replace it)': the Python keyword, not "
-    "the command-line flag --overwrite"))
+@case("save-bridge-existing-file", r"--overwrite")
 def _(d: Path) -> list[Any]:
     (d / "out" / "b.obj").write_text("user data\n")
     return ["save-bridge", "out/b.obj", "-q"]
@@ -619,11 +608,6 @@ def test_grid__too_fine_is_refused_before_allocating(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "grid.max_points may be raised to 2e9 but no memory estimate guards the allocation: a 2.1e8-point grid "
-    "(100 m model, grid.interval_m = 0.04, ~12 GB of lattice arrays) is allocated until the address-space "
-    "limit (4 GB here; on a bare 24 GB machine the OOM killer) stops it: peak RSS ~2.7 GB before the "
-    "catch-all 'error: out of memory'"))
 def test_grid__raised_max_points_still_refused_before_allocating(tmp_path: Path) -> None:
     s = _site_100m(tmp_path)
     proc, peak_mb = _child_peak_rss_mb(

@@ -343,11 +343,6 @@ def test_checker__flags_hand_made_violations() -> None:
     np.testing.assert_allclose(truth.meshes.segment_distance(a[:1], b[:1]), [math.hypot(0.3, 0.2)], rtol=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the takeoff climb and the landing descent pass 0.40 m from a 10 cm high obstacle (a kerb) beside the "
-    "takeoff point (safety 0.5 m): grid.build_viewpoint_space exempts the first safety_distance_m of the climb "
-    "from the clearance to EVERY mesh, not only to the ground the vehicle stands on; the plan should be refused "
-    "('no safe vertical climb') or the exemption limited to the ground"))
 def test_safety__takeoff_beside_a_low_obstacle(tmp_path: Path) -> None:
     from e2e_util import TINY_BOXES, run_cli, tiny_site, truth_of_boxes, write_boxes_mesh
 

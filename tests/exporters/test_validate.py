@@ -47,7 +47,7 @@ def test_validate__waypoint_moved_inside_box_is_named():
     assert any(i == seq and "closer than the safety distance" in r for i, r in report.problems)
     nxt = next(i for i in range(seq + 1, len(m)) if m[i].command == 16)
     assert any(i == nxt for i, _ in report.problems)              # the leg away from it too
-    with pytest.raises(MissionValidationError, match=rf"item {seq}: the leg to item {seq} \(viewpoint 6 pose 3 arrive\)"):
+    with pytest.raises(MissionValidationError, match=rf"item {seq}: the leg to viewpoint 6 pose 3 arrive comes"):
         require_valid(report)
 
 
