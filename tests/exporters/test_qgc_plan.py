@@ -32,7 +32,7 @@ def mavsdk_importer():
     vehicle.add_any_connection("raw://")
     h1 = gcs.subscribe_raw_bytes_to_be_sent(lambda b: vehicle.pass_received_raw_bytes(b))
     h2 = vehicle.subscribe_raw_bytes_to_be_sent(lambda b: gcs.pass_received_raw_bytes(b))
-    vehicle.server_component()
+    server = vehicle.server_component()  # kept referenced: the vehicle must keep sending heartbeats
     system = gcs.first_autopilot(10.0)
     assert system is not None, "MAVSDK found no autopilot on the in-process link"
     plugin = MissionRaw(system)
@@ -41,6 +41,7 @@ def mavsdk_importer():
     gcs.unsubscribe_raw_bytes_to_be_sent(h1)
     vehicle.unsubscribe_raw_bytes_to_be_sent(h2)
     gcs.destroy()
+    del server
     vehicle.destroy()
 
 
