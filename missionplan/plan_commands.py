@@ -255,14 +255,22 @@ def run_plan(args: argparse.Namespace) -> int:
         flag.stop = True
         sys.stderr.write("\nCtrl-C: stopping the optimiser, writing the best plan so far (Ctrl-C again to abort)\n")
 
+    # Ctrl-C once: the optimiser stops and the best plan so far is written. Ctrl-C again, any time
+    # before the files are written, aborts with nothing written. The handler stays installed until
+    # then; during the writes SIGINT is held back so the output folder is never left half-written.
     old = signal.signal(signal.SIGINT, on_sigint)
-    t0 = time.perf_counter()
     try:
+        t0 = time.perf_counter()
         outcome = optimise(prep, quiet=args.quiet, should_stop=flag)
+        timings["optimise"] = time.perf_counter() - t0
+        plan = build_plan_dict(prep, outcome, frame, timings)
+        return _finish_plan(args, site, prep, plan, frame, timings, t_all)
     finally:
         signal.signal(signal.SIGINT, old)
-    timings["optimise"] = time.perf_counter() - t0
-    plan = build_plan_dict(prep, outcome, frame, timings)
+
+
+def _finish_plan(args, site, prep, plan, frame, timings, t_all) -> int:  # type: ignore[no-untyped-def]
+    """Build and validate the missions, then write every output (SIGINT held back while writing)."""
     out_dir = site.output_dir()
     missions = mcfg = None
     if not args.no_export:
@@ -276,6 +284,22 @@ def run_plan(args: argparse.Namespace) -> int:
         plan["summary"]["mission_parts"] = len(missions)
     timings["total"] = time.perf_counter() - t_all
     plan["timings_s"] = clean_for_json(timings)
+    blocked = hasattr(signal, "pthread_sigmask")
+    if blocked:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        written = _write_outputs(args, site, prep, plan, missions, out_dir)
+    finally:
+        if blocked:
+            # a Ctrl-C pressed while writing came too late to abort: the outputs are complete
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    _print_plan_summary(plan, written, mcfg)
+    return 0
+
+
+def _write_outputs(args, site, prep, plan, missions, out_dir: Path) -> list[Path]:  # type: ignore[no-untyped-def]
+    """Write plan.json, scene.npz, the mission files and the report."""
     written = [write_json_atomic(out_dir / "plan.json", plan)]
     s = prep.structure
     obst_v = np.asarray(s.obstacles.vertices, float) if s.obstacles is not None else np.zeros((0, 3))
@@ -287,8 +311,7 @@ def run_plan(args: argparse.Namespace) -> int:
         written += _write_mission_files(missions, out_dir, site.output.formats, plan)
     if site.output.report and not args.no_report:
         written += _write_report(out_dir)
-    _print_plan_summary(plan, written, mcfg)
-    return 0
+    return written
 
 
 def _pitch_range(plan: dict[str, Any]) -> tuple[float | None, float | None]:

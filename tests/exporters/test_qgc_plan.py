@@ -23,23 +23,29 @@ REGEN = os.environ.get("MISSIONPLAN_REGEN_GOLDEN") == "1"
 
 @pytest.fixture(scope="module")
 def mavsdk_importer():
-    """MAVSDK's native MissionRaw plugin on a System found over an in-process raw byte link (no sockets)."""
+    """MAVSDK's native MissionRaw plugin on a System found over UDP on 127.0.0.1.
+
+    (An in-process ``raw://`` byte link worked on its own but found no autopilot when other
+    test modules had run first in a fresh environment; UDP on loopback, as the upload tests
+    use, is reliable.)
+    """
+    import socket
+
     from mavsdk import ComponentType, Configuration, Mavsdk
     from mavsdk.plugins.mission_raw.mission_raw import MissionRaw
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
     gcs = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     vehicle = Mavsdk(Configuration.create_with_component_type(ComponentType.AUTOPILOT))
-    gcs.add_any_connection("raw://")
-    vehicle.add_any_connection("raw://")
-    h1 = gcs.subscribe_raw_bytes_to_be_sent(lambda b: vehicle.pass_received_raw_bytes(b))
-    h2 = vehicle.subscribe_raw_bytes_to_be_sent(lambda b: gcs.pass_received_raw_bytes(b))
     server = vehicle.server_component()  # kept referenced: the vehicle must keep sending heartbeats
+    gcs.add_any_connection(f"udpin://127.0.0.1:{port}")
+    vehicle.add_any_connection(f"udpout://127.0.0.1:{port}")
     system = gcs.first_autopilot(10.0)
-    assert system is not None, "MAVSDK found no autopilot on the in-process link"
+    assert system is not None, "MAVSDK found no autopilot on 127.0.0.1"
     plugin = MissionRaw(system)
     yield plugin
     plugin.destroy()
-    gcs.unsubscribe_raw_bytes_to_be_sent(h1)
-    vehicle.unsubscribe_raw_bytes_to_be_sent(h2)
     gcs.destroy()
     del server
     vehicle.destroy()
