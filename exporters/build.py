@@ -1,17 +1,27 @@
-"""Turn a plan.json dict into a flyable neutral :class:`~exporters.mission.Mission`.
+"""Turn a plan.json dict into flyable neutral :class:`~exporters.mission.Mission` objects, one per sortie.
 
-Item sequence (every item carries a label)::
+A plan holds the ordered inspection path, the camera poses and its sorties
+(docs/outputs.md): each sortie inspects a contiguous share of the path
+(``path_start`` .. ``path_end``) between an outbound and a return transit that
+the planner checked. Item sequence of one sortie (every item carries a label)::
 
-    NAV_TAKEOFF           vertical climb at the takeoff point to the plan's climb top
+    NAV_TAKEOFF           vertical climb at the takeoff point to the sortie's climb top
     DO_CHANGE_SPEED       cruise speed (runs when the takeoff completes)
     [WP climb top]        only when mission.takeoff_alt_m is below the climb top
-    WP ...                outbound transit (plan ``transit.outbound_local_m``)
+    WP(hold 1 s) ...      outbound transit corners (a stop at each, see below)
     per path point        WP, and for each pose at that path index the firmware's pose
                           items (exporters.profiles); after the first viewpoint a
                           DO_CHANGE_SPEED to the inspection (hover) speed, after the
                           last one back to cruise speed
-    WP ...                return transit (plan ``transit.return_local_m``) down to the climb top
+    WP(hold 1 s) ...      return transit corners
+    WP                    above the takeoff point (the climb top)
     NAV_LAND              at the takeoff point
+
+Transit corners carry a 1 s hold (:data:`TRANSIT_CORNER_HOLD_S`): ArduCopter
+blends into the next leg at a waypoint without a hold (``ModeAuto::set_next_wp``),
+and at cruise speed its S-curve would cut a corner that the planner placed a
+safety distance from the structure; with a hold it stops there and every leg is
+flown as the straight segment that was checked.
 
 RTL is never used (its straight line ignores the structure).  The speed item
 comes right after the takeoff rather than before it: DO items act when the NAV
@@ -24,6 +34,9 @@ the merged leg is the same set of points as the legs it replaces); when a
 ``checker`` is passed, every merged leg is re-checked with it as well and kept
 unmerged if it fails.  :func:`exporters.validate.validate_mission` re-checks every
 leg of the final mission in any case.
+
+A plan without ``sorties`` (a hand-made dict with ``transit.outbound_local_m`` /
+``return_local_m``) is read as one sortie over the whole path.
 """
 
 from __future__ import annotations
@@ -39,10 +52,11 @@ from numpy.typing import NDArray
 from exporters.config import MissionConfig
 from exporters.errors import ExportError
 from exporters.mission import HomePosition, Mission, MissionItem
-from exporters.profiles import FRAME, FirmwareProfile, get_profile
+from exporters.profiles import CMD, FRAME, NAV_COMMANDS, FirmwareProfile, get_profile
 from geo import LocalFrame
 
-__all__ = ["build_mission", "build_missions", "COLLINEAR_TOL_M", "ENDPOINT_TOL_M"]
+__all__ = ["build_mission", "build_missions", "inspection_profile", "InspectionProfile", "COLLINEAR_TOL_M",
+           "ENDPOINT_TOL_M", "TRANSIT_CORNER_HOLD_S"]
 
 log = logging.getLogger(__name__)
 
@@ -50,6 +64,9 @@ log = logging.getLogger(__name__)
 COLLINEAR_TOL_M = 1e-3
 #: plan polylines must start / end this close to the takeoff point and the path (m).
 ENDPOINT_TOL_M = 0.5
+#: hold at every transit corner, s: a whole second (Copter stores holds as integer seconds),
+#: the shortest hold that makes ArduCopter stop there instead of cutting the corner.
+TRANSIT_CORNER_HOLD_S = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,6 +78,7 @@ class _Pt:
     poses: tuple[tuple[int, Mapping[str, Any]], ...] = ()   # (pose index, pose dict)
     mergeable: bool = False
     path_index: int = -1            # >= 0 for inspection path points
+    hold_s: float = 0.0             # hold of a pose-less waypoint (transit corners)
 
 
 def _points(plan: Mapping[str, Any], *keys: str) -> NDArray[np.float64]:
@@ -114,42 +132,99 @@ def _horizontal(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
     return float(math.hypot(b[0] - a[0], b[1] - a[1]))
 
 
+
+@dataclass(frozen=True, slots=True)
+class _Sortie:
+    """One sortie's share of the path and its checked transits (local metres)."""
+
+    start: int
+    end: int                          # inclusive
+    outbound: NDArray[np.float64]     # takeoff point, climb top, ..., path[start]
+    ret: NDArray[np.float64]          # path[end], ..., descent top, takeoff point
+
+    @property
+    def climb_top(self) -> NDArray[np.float64]:
+        return self.outbound[1]
+
+    @property
+    def descent_top(self) -> NDArray[np.float64]:
+        return self.ret[-2]
+
+
 class _Plan:
     """The parsed plan geometry (local metres) shared by the builders."""
 
-    def __init__(self, plan: Mapping[str, Any], cfg: MissionConfig) -> None:
+    def __init__(self, plan: Mapping[str, Any], cfg: MissionConfig, *, need_sorties: bool = True) -> None:
         if not isinstance(plan, Mapping):
             raise ExportError(f"plan must be a dict (plan.json), got {type(plan).__name__}")
         self.takeoff = _points(plan, "takeoff", "local_m")[0]
         self.path = _points(plan, "path", "local_m")
-        self.outbound = _points(plan, "transit", "outbound_local_m")
-        self.ret = _points(plan, "transit", "return_local_m")
         self.poses = _parse_poses(plan, len(self.path), cfg)
-        checks = [("transit.outbound_local_m[0]", self.outbound[0], self.takeoff, "the takeoff point"),
-                  ("transit.outbound_local_m[-1]", self.outbound[-1], self.path[0], "path.local_m[0]"),
-                  ("transit.return_local_m[0]", self.ret[0], self.path[-1], "path.local_m[-1]"),
-                  ("transit.return_local_m[-1]", self.ret[-1], self.takeoff, "the takeoff point")]
-        for name, a, b, what in checks:
-            if np.linalg.norm(a - b) > ENDPOINT_TOL_M:
-                raise ExportError(f"plan {name} = {a.tolist()} is not at {what} {b.tolist()}")
-        if len(self.outbound) < 2 or len(self.ret) < 2:
-            raise ExportError("plan transit legs need at least the ground point and the climb top")
-        self.climb_top = self.outbound[1]
-        if _horizontal(self.climb_top, self.takeoff) > ENDPOINT_TOL_M or self.climb_top[2] <= self.takeoff[2]:
-            raise ExportError(f"plan transit.outbound_local_m[1] = {self.climb_top.tolist()} is not the top of a "
-                              f"vertical climb from the takeoff point {self.takeoff.tolist()}")
-        self.descent_top = self.ret[-2]
-        if _horizontal(self.descent_top, self.takeoff) > ENDPOINT_TOL_M or self.descent_top[2] <= self.takeoff[2]:
-            raise ExportError(f"plan transit.return_local_m[-2] = {self.descent_top.tolist()} is not above the "
-                              f"takeoff point {self.takeoff.tolist()} (the landing must be a vertical descent)")
+        self.sorties: list[_Sortie] = []
+        if not need_sorties:
+            return
+        raw = plan.get("sorties")
+        if raw is None:
+            specs = [{"path_start": 0, "path_end": len(self.path) - 1, "_keys": ("transit",),
+                      "outbound_local_m": _points(plan, "transit", "outbound_local_m"),
+                      "return_local_m": _points(plan, "transit", "return_local_m")}]
+        elif isinstance(raw, Sequence) and not isinstance(raw, (str, bytes)) and len(raw) > 0:
+            specs = list(raw)
+        else:
+            raise ExportError("plan sorties must be a non-empty list (docs/outputs.md)")
+        prev_end = -1
+        for k, sp in enumerate(specs):
+            name = "transit" if sp.get("_keys") else f"sorties[{k}]"
+            try:
+                start, end = int(sp["path_start"]), int(sp["path_end"])
+            except (KeyError, TypeError, ValueError):
+                raise ExportError(f"plan {name} needs integer path_start and path_end") from None
+            if not (0 <= start <= end < len(self.path)) or start <= prev_end:
+                raise ExportError(f"plan {name} covers path points {start}..{end}: the sorties must take "
+                                  f"increasing, non-overlapping shares of the path (0..{len(self.path) - 1})")
+            prev_end = end
+            out = _points({"x": sp.get("outbound_local_m")}, "x") if sp.get("outbound_local_m") is not None else None
+            ret = _points({"x": sp.get("return_local_m")}, "x") if sp.get("return_local_m") is not None else None
+            if out is None or ret is None:
+                raise ExportError(f"plan {name} is missing outbound_local_m / return_local_m")
+            o_name = "transit.outbound_local_m" if sp.get("_keys") else f"sorties[{k}].outbound_local_m"
+            r_name = "transit.return_local_m" if sp.get("_keys") else f"sorties[{k}].return_local_m"
+            checks = [(f"{o_name}[0]", out[0], self.takeoff, "the takeoff point"),
+                      (f"{o_name}[-1]", out[-1], self.path[start], f"path.local_m[{start}]"),
+                      (f"{r_name}[0]", ret[0], self.path[end], f"path.local_m[{end}]"),
+                      (f"{r_name}[-1]", ret[-1], self.takeoff, "the takeoff point")]
+            for what, a, b, where in checks:
+                if np.linalg.norm(a - b) > ENDPOINT_TOL_M:
+                    raise ExportError(f"plan {what} = {a.tolist()} is not at {where} {b.tolist()}")
+            if len(out) < 2 or len(ret) < 2:
+                raise ExportError(f"plan {name}: transit legs need at least the ground point and the climb top")
+            top = out[1]
+            if _horizontal(top, self.takeoff) > ENDPOINT_TOL_M or top[2] <= self.takeoff[2]:
+                raise ExportError(f"plan {o_name}[1] = {top.tolist()} is not the top of a vertical climb from the "
+                                  f"takeoff point {self.takeoff.tolist()}")
+            down = ret[-2]
+            if _horizontal(down, self.takeoff) > ENDPOINT_TOL_M or down[2] <= self.takeoff[2]:
+                raise ExportError(f"plan {r_name}[-2] = {down.tolist()} is not above the takeoff point "
+                                  f"{self.takeoff.tolist()} (the landing must be a vertical descent)")
+            self.sorties.append(_Sortie(start, end, out, ret))
 
-    def inspection_points(self, start: int, stop: int, with_poses: bool) -> list[_Pt]:
+    def inspection_points(self, start: int, stop: int) -> list[_Pt]:
         pts = []
         for i in range(start, stop):
-            poses = tuple(self.poses.get(i, ())) if with_poses else ()
+            poses = tuple(self.poses.get(i, ()))
             pts.append(_Pt(self.path[i], f"viewpoint {i}" if poses else f"path point {i}", poses,
-                           mergeable=not poses, path_index=i if with_poses else -1))
+                           mergeable=not poses, path_index=i))
         return pts
+
+    def flight(self, s: _Sortie) -> list[_Pt]:
+        """The flown positions of one sortie, climb top to descent top."""
+        climb = _Pt(s.climb_top, "climb top")
+        out = _transit(s.outbound[2:-1], "outbound")
+        path = self.inspection_points(s.start, s.end + 1)
+        back = _transit(s.ret[1:-2], "return")
+        descent = _Pt(s.descent_top, "above the takeoff point")
+        head = [] if len(s.outbound) == 2 and np.allclose(path[0].p, climb.p) else [climb]
+        return head + out + path + back + [descent]
 
 
 def _merge(points: list[_Pt], checker: Any | None) -> list[_Pt]:
@@ -200,9 +275,13 @@ def _dedupe(points: list[_Pt]) -> list[_Pt]:
     return out
 
 
+
 class _Emitter:
-    def __init__(self, plan: _Plan, frame: LocalFrame, cfg: MissionConfig, profile: FirmwareProfile) -> None:
+    def __init__(self, plan: _Plan, frame: LocalFrame, cfg: MissionConfig, profile: FirmwareProfile,
+                 checker: Any | None = None) -> None:
         self.plan, self.frame, self.cfg, self.profile = plan, frame, cfg, profile
+        self.checker = checker
+        self._turn_kw = _accepts_turn(profile)
         home = frame.to_wgs84(plan.takeoff[None])[0]
         self.home = HomePosition(lat_deg=float(home[0]), lon_deg=float(home[1]), alt_amsl_m=float(home[2]))
         self.pos_frame = FRAME.GLOBAL_RELATIVE_ALT if cfg.alt_mode == "relative" else FRAME.GLOBAL
@@ -218,16 +297,48 @@ class _Emitter:
         yaw, _ = self.frame.direction_to_yaw_pitch((b - a)[None])
         return float(yaw[0])
 
-    def items(self, flight: list[_Pt]) -> list[MissionItem]:
+    def body(self, flight: list[_Pt], prev: NDArray[np.float64], heading: float | None,
+             owners: list[int] | None = None, speed_changes: bool = True) -> tuple[list[MissionItem], float | None]:
+        """Items of the positions ``flight`` (after ``prev``); ``owners`` gets each item's path index (-1: none)."""
+        cfg, prof = self.cfg, self.profile
+        items: list[MissionItem] = []
+        inspect = [k for k, q in enumerate(flight) if q.path_index >= 0]
+        first_vp, last_vp = (inspect[0], inspect[-1]) if inspect else (-1, -1)
+        for k, q in enumerate(flight):
+            n0 = len(items)
+            heading = self._leg_heading(prev, q.p, heading)
+            geo = self._geo(q.p)
+            if not q.poses:
+                items.append(prof.waypoint(**geo, hold_s=q.hold_s, yaw_deg=heading or 0.0, label=q.label))
+            for pose_k, pose in q.poses:
+                yaw = float(pose["yaw_north_deg"])
+                turn = 180.0 if heading is None else yaw - heading
+                items += prof.pose_items(**geo, pitch_deg=float(pose["pitch_deg"]), yaw_north_deg=yaw,
+                                         hold_s=cfg.hold_for_turn_s(turn), cfg=cfg,
+                                         label=f"viewpoint {q.path_index} pose {pose_k}",
+                                         **({"heading_change_deg": float(turn)} if self._turn_kw else {}))
+                heading = yaw
+            if k == first_vp and speed_changes:
+                items.append(prof.change_speed(cfg.hover_speed_m_s,
+                                               label=f"inspection speed {cfg.hover_speed_m_s:g} m/s"))
+            if k == last_vp and speed_changes:
+                items.append(prof.change_speed(cfg.cruise_speed_m_s,
+                                               label=f"cruise speed {cfg.cruise_speed_m_s:g} m/s"))
+            if owners is not None:
+                owners += [q.path_index] * (len(items) - n0)
+            prev = q.p
+        return items, heading
+
+    def items(self, flight: list[_Pt], sortie: _Sortie) -> list[MissionItem]:
         """Items of one complete flight; ``flight`` runs from the climb top to the descent top."""
         cfg, prof, plan = self.cfg, self.profile, self.plan
         flight = _dedupe(flight)
         if cfg.merge_collinear:
-            flight = _merge(flight, self._checker)
-        climb_h = float(plan.climb_top[2] - plan.takeoff[2])
+            flight = _merge(flight, self.checker)
+        climb_h = float(sortie.climb_top[2] - plan.takeoff[2])
         takeoff_geo = self._geo(plan.takeoff)
         first_heading = self._leg_heading(flight[0].p, flight[1].p, None) if len(flight) > 1 else None
-        top_geo = self._geo(plan.climb_top)
+        top_geo = self._geo(sortie.climb_top)
         takeoff_alt = climb_h if cfg.takeoff_alt_m is None else float(cfg.takeoff_alt_m)
         if takeoff_alt > climb_h + 1e-6:
             raise ExportError(f"mission.takeoff_alt_m = {takeoff_alt} is above the plan's checked climb "
@@ -237,166 +348,166 @@ class _Emitter:
                               frame=self.pos_frame, yaw_deg=first_heading or 0.0,
                               label=f"takeoff, climb {takeoff_alt:.2f} m"),
                  prof.change_speed(cfg.cruise_speed_m_s, label=f"cruise speed {cfg.cruise_speed_m_s:g} m/s")]
-        heading: float | None = None
-        inspect = [k for k, q in enumerate(flight) if q.path_index >= 0]
-        first_vp, last_vp = (inspect[0], inspect[-1]) if inspect else (-1, -1)
         prev = plan.takeoff
-        for k, q in enumerate(flight):
-            if k == 0 and not q.poses and takeoff_alt >= climb_h - 1e-6:
-                prev = q.p          # the takeoff itself reaches the climb top
-                continue
-            heading = self._leg_heading(prev, q.p, heading)
-            geo = self._geo(q.p)
-            if not q.poses:
-                items.append(prof.waypoint(**geo, yaw_deg=heading or 0.0, label=q.label))
-            for n_pose, (pose_k, pose) in enumerate(q.poses):
-                yaw = float(pose["yaw_north_deg"])
-                turn = 180.0 if heading is None else yaw - heading
-                hold = cfg.hold_for_turn_s(turn)
-                items += prof.pose_items(**geo, pitch_deg=float(pose["pitch_deg"]), yaw_north_deg=yaw, hold_s=hold,
-                                         cfg=cfg, label=f"viewpoint {q.path_index} pose {pose_k}")
-                heading = yaw
-            if k == first_vp:
-                items.append(prof.change_speed(cfg.hover_speed_m_s,
-                                               label=f"inspection speed {cfg.hover_speed_m_s:g} m/s"))
-            if k == last_vp:
-                items.append(prof.change_speed(cfg.cruise_speed_m_s,
-                                               label=f"cruise speed {cfg.cruise_speed_m_s:g} m/s"))
-            prev = q.p
+        if flight and not flight[0].poses and takeoff_alt >= climb_h - 1e-6:
+            prev = flight[0].p          # the takeoff itself reaches the climb top
+            flight = flight[1:]
+        body, heading = self.body(flight, prev, None)
+        items += body
         items.append(prof.land(lat_deg=takeoff_geo["lat_deg"], lon_deg=takeoff_geo["lon_deg"],
                                alt_m=takeoff_geo["alt_m"], frame=self.pos_frame, yaw_deg=heading or 0.0,
                                label="land at the takeoff point"))
         return items
-
-    _checker: Any = None
 
     def mission(self, items: list[MissionItem]) -> Mission:
         return Mission(home=self.home, items=tuple(items), firmware=self.profile.name,
                        cruise_speed_m_s=self.cfg.cruise_speed_m_s, hover_speed_m_s=self.cfg.hover_speed_m_s)
 
 
+def _accepts_turn(profile: FirmwareProfile) -> bool:
+    """Whether the profile's pose items size the settle from the heading change."""
+    import inspect
+
+    return "heading_change_deg" in inspect.signature(profile.pose_items).parameters
+
+
 def _transit(points: NDArray[np.float64], label: str) -> list[_Pt]:
-    return [_Pt(p, f"{label} {i}", mergeable=True) for i, p in enumerate(points)]
+    return [_Pt(p, f"{label} {i}", mergeable=True, hold_s=TRANSIT_CORNER_HOLD_S) for i, p in enumerate(points)]
 
 
-def _full_flight(plan: _Plan) -> list[_Pt]:
-    climb = _Pt(plan.climb_top, "climb top")
-    out = _transit(plan.outbound[2:-1], "outbound")
-    path = plan.inspection_points(0, len(plan.path), True)
-    back = _transit(plan.ret[1:-2], "return")
-    descent = _Pt(plan.descent_top, "above the takeoff point")
-    if len(plan.outbound) == 2:      # the climb top is the first path point
-        return path + back + [descent] if np.allclose(path[0].p, climb.p) else [climb] + path + back + [descent]
-    return [climb] + out + path + back + [descent]
+def _capacity_error(n_items: int, cap: int, profile: FirmwareProfile, cfg: MissionConfig, what: str) -> ExportError:
+    extra = " (+ the home item)" if profile.home_item else ""
+    hint = (" (ArduPilot: BRD_SD_MISSION moves missions to the SD card; then set mission.max_items)"
+            if profile.name == "ardupilot" else "")
+    return ExportError(f"{what} has {n_items} items but {cfg.firmware} holds {cap}{extra}: plan it again so that "
+                       f"its sorties fit (missionplan plan splits the inspection by battery and capacity), or raise "
+                       f"mission.max_items if your board stores more{hint}")
 
 
-def build_mission(plan: Mapping[str, Any], frame: LocalFrame, cfg: MissionConfig, *,
-                  checker: Any | None = None) -> Mission:
-    """Build the mission of a plan (one flight).
+def build_missions(plan: Mapping[str, Any], frame: LocalFrame, cfg: MissionConfig, *,
+                   checker: Any | None = None) -> list[Mission]:
+    """Build one mission per sortie of a plan.
 
     Parameters
     ----------
     plan : dict
         A plan.json dict (docs/outputs.md): ``takeoff.local_m``, ``path.local_m``,
-        ``transit.outbound_local_m`` / ``return_local_m`` (with the vertical climb /
-        descent at the takeoff point), ``poses`` (``path_index``, ``pitch_deg``,
-        ``yaw_north_deg``, in path order).
+        ``poses`` (``path_index``, ``pitch_deg``, ``yaw_north_deg``, in path
+        order) and ``sorties`` (``path_start``, ``path_end``,
+        ``outbound_local_m``, ``return_local_m`` with the vertical climb /
+        descent at the takeoff point); without ``sorties``, one sortie over the
+        whole path from ``transit.outbound_local_m`` / ``return_local_m``.
     frame : geo.LocalFrame
         The plan's georeferenced local frame.
     cfg : MissionConfig
-        Firmware, speeds, holds, gimbal range, altitude mode.
+        Firmware, speeds, holds, gimbal range, altitude mode, capacity.
     checker : object, optional
         A safety checker (``segment_clearance_m``, ``segments_hit_zones``,
         ``safety_distance_m``); when given, every merged leg is re-checked.
 
     Returns
     -------
-    Mission
-        Home = the takeoff point; items as in the module docstring.
-
-    Raises
-    ------
-    ExportError
-        The plan is malformed, a pose is outside the gimbal range, or the
-        mission exceeds the capacity (use :func:`build_missions` with
-        ``mission.split = true`` to split it).
-    """
-    plan_ = _Plan(plan, cfg)
-    em = _Emitter(plan_, frame, cfg, get_profile(cfg.firmware))
-    em._checker = checker
-    items = em.items(_full_flight(plan_))
-    cap = em.profile.max_mission_items(cfg)
-    if len(items) > cap:
-        raise ExportError(
-            f"the mission has {len(items)} items but {cfg.firmware} holds {cap}"
-            f"{' (+ the home item)' if em.profile.home_item else ''}: set mission.split = true (build_missions), "
-            "raise mission.max_items if your board stores more (ArduPilot BRD_SD_MISSION), or plan fewer poses")
-    return em.mission(items)
-
-
-def build_missions(plan: Mapping[str, Any], frame: LocalFrame, cfg: MissionConfig, *,
-                   checker: Any | None = None) -> list[Mission]:
-    """Build one mission, or, with ``cfg.split`` and over capacity, several complete flights.
-
-    Each part takes off, flies the outbound transit and the inspection path
-    (without poses) up to its first viewpoint, does its share of the poses, and
-    returns either forward along the path and the return transit or back along
-    the path and the outbound transit (the shorter), then lands: every leg is a
-    leg of the checked plan, flown one way or the other.
-
-    Returns
-    -------
     list of Mission
-        One element unless split.
+        One per sortie, in order.
 
     Raises
     ------
     ExportError
-        Over capacity without ``split``, or a single viewpoint's items alone exceed it.
+        The plan is malformed, a pose is outside the gimbal range, or a sortie
+        exceeds the firmware's capacity.
     """
-    if not cfg.split:
-        return [build_mission(plan, frame, cfg, checker=checker)]
     plan_ = _Plan(plan, cfg)
-    em = _Emitter(plan_, frame, cfg, get_profile(cfg.firmware))
-    em._checker = checker
-    full = em.items(_full_flight(plan_))
+    em = _Emitter(plan_, frame, cfg, get_profile(cfg.firmware), checker)
     cap = em.profile.max_mission_items(cfg)
-    if len(full) <= cap:
-        return [em.mission(full)]
+    out = []
+    for k, s in enumerate(plan_.sorties):
+        items = em.items(plan_.flight(s), s)
+        if len(items) > cap:
+            what = "the mission" if len(plan_.sorties) == 1 else f"sortie {k + 1} of {len(plan_.sorties)}"
+            raise _capacity_error(len(items), cap, em.profile, cfg, what)
+        out.append(em.mission(items))
+    return out
+
+
+def build_mission(plan: Mapping[str, Any], frame: LocalFrame, cfg: MissionConfig, *,
+                  checker: Any | None = None) -> Mission:
+    """Build the mission of a one-sortie plan (see :func:`build_missions`).
+
+    Raises
+    ------
+    ExportError
+        As :func:`build_missions`, or the plan has more than one sortie.
+    """
+    missions = build_missions(plan, frame, cfg, checker=checker)
+    if len(missions) != 1:
+        raise ExportError(f"the plan has {len(missions)} sorties; build them with build_missions")
+    return missions[0]
+
+
+@dataclass(frozen=True, slots=True)
+class InspectionProfile:
+    """Per path point: mission items and estimated seconds of the inspection path flown as one piece.
+
+    Built by :func:`inspection_profile` for the planner's sortie split: the items
+    and time of a share ``s .. e`` of the path are sums over its points (exact
+    but for merges across the share's ends, which the planner re-checks on the
+    built missions).
+
+    Attributes
+    ----------
+    items : (n,) int64
+        Mission items each path point produces (its waypoint(s) and pose items; the
+        two speed changes of a sortie are not included).
+    leg_s : (n,) float64
+        Seconds of the leg into each point (from the previous path point).
+    dwell_s : (n,) float64
+        Seconds spent at each point (holds, turns, settles).
+    photos : (n,) int64
+        Photos taken at each point.
+    """
+
+    items: NDArray[np.int64]
+    leg_s: NDArray[np.float64]
+    dwell_s: NDArray[np.float64]
+    photos: NDArray[np.int64]
+
+
+def inspection_profile(plan: Mapping[str, Any], frame: LocalFrame, cfg: MissionConfig, *,
+                       checker: Any | None = None, model: Any | None = None) -> InspectionProfile:
+    """Items and time per path point of ``plan``'s inspection path (``takeoff``, ``path``, ``poses``).
+
+    Parameters
+    ----------
+    plan : dict
+        ``takeoff.local_m``, ``path.local_m`` and ``poses`` as in plan.json (sorties not needed).
+    frame : geo.LocalFrame
+    cfg : MissionConfig
+    checker : object, optional
+        As for :func:`build_missions` (merged legs re-checked).
+    model : exporters.timing.FlightTimeModel, optional
+        Default: :data:`exporters.timing.DEFAULT_TIME_MODEL`.
+    """
+    from exporters.timing import DEFAULT_TIME_MODEL, item_times_s
+
+    plan_ = _Plan(plan, cfg, need_sorties=False)
+    em = _Emitter(plan_, frame, cfg, get_profile(cfg.firmware), checker)
+    pts = _dedupe(plan_.inspection_points(0, len(plan_.path)))
+    if cfg.merge_collinear:
+        pts = _merge(pts, checker)
+    owners: list[int] = []
+    body, _ = em.body(pts, plan_.path[0], None, owners, speed_changes=False)
     n = len(plan_.path)
-    climb = _Pt(plan_.climb_top, "climb top")
-    descent = _Pt(plan_.descent_top, "above the takeoff point")
-
-    def part(s: int, e: int) -> list[MissionItem]:
-        approach = _transit(plan_.outbound[2:-1], "outbound") + plan_.inspection_points(0, s, False)
-        body = plan_.inspection_points(s, e + 1, True)
-        fwd = plan_.inspection_points(e + 1, n, False) + _transit(plan_.ret[1:-2], "return")
-        bwd = plan_.inspection_points(0, e, False)[::-1] + _transit(plan_.outbound[2:-1][::-1], "outbound (back)")
-        lf = _length([body[-1].p] + [q.p for q in fwd] + [descent.p])
-        lb = _length([body[-1].p] + [q.p for q in bwd] + [descent.p])
-        leave = fwd if lf <= lb else bwd
-        return em.items([climb] + approach + body + leave + [descent])
-
-    missions: list[Mission] = []
-    s = 0
-    while s < n:
-        lo, hi, best = s, n - 1, None
-        while lo <= hi:                      # largest e with part(s, e) within capacity
-            mid = (lo + hi) // 2
-            its = part(s, mid)
-            if len(its) <= cap:
-                best, lo = (mid, its), mid + 1
-            else:
-                hi = mid - 1
-        if best is None:
-            raise ExportError(f"path point {s} alone (with its approach and return) needs more than {cap} items; "
-                              "raise mission.max_items")
-        e, its = best
-        missions.append(em.mission(its))
-        s = e + 1
-    log.info("mission split into %d flights of at most %d items", len(missions), cap)
-    return missions
-
-
-def _length(points: list[NDArray[np.float64]]) -> float:
-    return float(sum(np.linalg.norm(b - a) for a, b in zip(points[:-1], points[1:])))
+    mission = em.mission([em.profile.change_speed(cfg.hover_speed_m_s, label="inspection speed")] + body)
+    t = item_times_s(mission, cfg, model=model or DEFAULT_TIME_MODEL, frame=frame)[1:]
+    own = np.asarray(owners, np.int64)
+    items = np.bincount(own, minlength=n).astype(np.int64)
+    total = np.bincount(own, weights=t, minlength=n)
+    leg = np.zeros(n)
+    first = {}
+    for k, (o, it) in enumerate(zip(owners, body)):
+        if o not in first and it.command in NAV_COMMANDS:
+            first[o] = k
+    for o, k in first.items():
+        leg[o] = t[k]
+    photos = np.bincount(own[[it.command == CMD.IMAGE_START_CAPTURE for it in body]], minlength=n).astype(np.int64)
+    return InspectionProfile(items=items, leg_s=leg, dwell_s=total - leg, photos=photos)

@@ -8,7 +8,8 @@ DESIGN.md, "Grid" and "Graph", decided as follows:
   ``structure.ground_z_m + min_height_m`` are counted (``below_min_height``)
   but never allocated.
 * A point is free when its exact distance to every target and obstacle
-  triangle is at least ``safety_distance_m`` (``too_close`` otherwise), it is
+  triangle is at least ``safety_distance_m`` plus :data:`PLANNING_MARGIN_M`
+  (``too_close`` otherwise), it is
   inside no closed mesh (``inside``, see :class:`missionplan.spatial.SolidTester`)
   and in no no-fly zone (``no_fly``). Rejections are counted in that order.
 * Edges join free points that differ by at most one interval on each axis
@@ -48,7 +49,8 @@ from .spatial import SolidTester, build_triangle_hash
 from .structure import Structure
 from .zones import Zone, points_in_zones, segments_hit_zones
 
-__all__ = ["GridConfig", "GridStats", "ViewpointSpace", "build_viewpoint_space", "NEIGHBOUR_OFFSETS"]
+__all__ = ["GridConfig", "GridStats", "ViewpointSpace", "build_viewpoint_space", "NEIGHBOUR_OFFSETS",
+           "PLANNING_MARGIN_M"]
 
 logger = logging.getLogger(__name__)
 
@@ -58,6 +60,14 @@ NEIGHBOUR_OFFSETS = np.array(
      if (di, dj, dk) > (0, 0, 0)], dtype=np.int64)
 
 Progress = Callable[[str, float], None]
+
+#: Extra clearance (m) every viewpoint, edge and climb keeps beyond ``grid.safety_distance_m``.
+#: Missions store positions as int32 1e-7 deg and ArduPilot truncates altitudes to whole
+#: centimetres, so a stored position can lie up to ``exporters.ROUNDING_MARGIN_M`` (2.5 cm,
+#: derived there) from the planned one. Planning with a larger margin lets the exporter check
+#: the positions as they will be stored against the plain safety distance, with no tolerance
+#: (exporters.validate); a test keeps this at least ``exporters.ROUNDING_MARGIN_M``.
+PLANNING_MARGIN_M = 0.03
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -152,13 +162,14 @@ class ViewpointSpace:
     origin_m : (3,) float64
         Lattice origin (ijk = 0), metres.
     safety_distance_m : float
-        Safety distance the space was built with, metres.
+        The user's safety distance, metres (every clearance test kept it plus
+        :data:`PLANNING_MARGIN_M`).
     min_z_m : float
         Lowest allowed viewpoint height (ground + minimum height), metres.
     clearance_m : (n,) float64
         Exact distance of each point to the meshes, capped at ``clearance_cap_m``.
     clearance_cap_m : float
-        safety + interval * sqrt(3) / 2.
+        safety + margin + interval * sqrt(3) / 2.
     nofly_points_m : (m, 3) float64
         Grid points rejected only because they lie in a no-fly zone (clear of the
         meshes, outside them, above the minimum height); for visibility's reasons.
@@ -246,7 +257,8 @@ def build_viewpoint_space(
     t_all = time.perf_counter()
     seconds: dict[str, float] = {}
     h = float(cfg.interval_m)
-    safety = float(cfg.safety_distance_m)
+    # every clearance test below keeps the rounding margin on top of the user's safety distance
+    safety = float(cfg.safety_distance_m) + PLANNING_MARGIN_M
     margin = float(visible_distance_m if cfg.margin_m is None else cfg.margin_m)
     if not math.isfinite(margin) or margin < 0:
         raise ConfigError(f"visible_distance_m / grid.margin_m must be finite and >= 0, got {margin}")
@@ -411,7 +423,7 @@ def build_viewpoint_space(
                                               thash.radius_m, np.inf)[0])
         raise GridError(
             f"no safe vertical climb from the takeoff point {takeoff.tolist()} to z = {top[2]:.2f} m "
-            f"(clearance {d:.2f} m, safety distance {safety} m"
+            f"(clearance {d:.2f} m, safety distance {cfg.safety_distance_m} m + {PLANNING_MARGIN_M} m rounding margin"
             f"{', or it crosses a no-fly zone' if len(zones) else ''}); move [takeoff] into the open")
     order = np.argsort(np.linalg.norm(fpts - top, axis=1), kind="stable")
     node = -1
@@ -476,7 +488,7 @@ def build_viewpoint_space(
         climb_m=readonly(np.array(climb_pts, np.float64)),
         interval_m=h,
         origin_m=readonly(lo.astype(np.float64)),
-        safety_distance_m=safety,
+        safety_distance_m=float(cfg.safety_distance_m),
         min_z_m=min_z,
         clearance_m=readonly(fclr[keep]),
         clearance_cap_m=float(cap),

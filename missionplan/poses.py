@@ -42,6 +42,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,7 +51,10 @@ from missionplan.camera import CameraConfig, _view_matrix, direction_pitch_yaw
 from missionplan.errors import PlannerError
 from missionplan.problem import CoverageProblem, readonly
 
-__all__ = ["Poses", "greedy_poses", "validate_path"]
+__all__ = ["Poses", "greedy_poses", "validate_path", "DirectionMap"]
+
+#: ``(c, 3) unit directions -> (c, 3) directions`` actually flown (see :func:`greedy_poses`).
+DirectionMap = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
 logger = logging.getLogger(__name__)
 
@@ -191,7 +195,8 @@ class _Candidates:
     visible_from_path: NDArray[np.bool_]  # (f,)
 
 
-def _build_candidates(problem: CoverageProblem, path: NDArray[np.int32], camera: CameraConfig) -> _Candidates:
+def _build_candidates(problem: CoverageProblem, path: NDArray[np.int32], camera: CameraConfig,
+                      direction_map: DirectionMap | None = None) -> _Candidates:
     _, first = np.unique(path, return_index=True)
     node_order = np.sort(first).astype(np.int64)
     nodes = path[node_order]
@@ -214,6 +219,9 @@ def _build_candidates(problem: CoverageProblem, path: NDArray[np.int32], camera:
         allowed = (pitch_deg >= camera.pitch_min_deg) & (pitch_deg <= camera.pitch_max_deg)
         dirs = vec[allowed]
         dirs = dirs / np.linalg.norm(dirs, axis=1)[:, None]
+        if direction_map is not None and dirs.shape[0]:
+            dirs = np.asarray(direction_map(dirs), np.float64).reshape(-1, 3)
+            dirs = dirs / np.linalg.norm(dirs, axis=1)[:, None]
         seen = _view_matrix(camera, dirs, vec)  # (c, m)
         rows, cols = np.nonzero(seen)  # row-major: ascending face order within each row
         slot_face_parts.append(faces.astype(np.int32))
@@ -345,6 +353,7 @@ def greedy_poses(
     camera: CameraConfig,
     *,
     honour_weights: bool = True,
+    direction_map: DirectionMap | None = None,
 ) -> Poses:
     """Camera poses along a path by the greedy of Algorithm 2 (see module notes).
 
@@ -359,6 +368,12 @@ def greedy_poses(
     honour_weights : bool, default True
         Give a face of weight ``w`` poses at ``w`` distinct nodes where it can
         (False: every face once, the paper's literal rule).
+    direction_map : callable, optional
+        ``direction_map(dirs (c, 3)) -> (c, 3)``: the direction the camera will
+        really point when asked for ``dirs`` (e.g. the firmware stores gimbal
+        angles as whole degrees). Every candidate is judged, and every pose is
+        returned, with its mapped direction, so coverage by poses holds with the
+        angles that will fly. The map must keep pitches within the camera's limits.
 
     Returns
     -------
@@ -373,7 +388,7 @@ def greedy_poses(
     """
     t0 = time.perf_counter()
     path_arr = validate_path(problem, path)
-    cand = _build_candidates(problem, path_arr, camera)
+    cand = _build_candidates(problem, path_arr, camera, direction_map)
     demand = _demand(problem, cand, honour_weights)
     state = _GainState(problem, cand, demand)
     chosen = np.array(sorted(_greedy_lazy(state)), dtype=np.int64)

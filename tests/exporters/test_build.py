@@ -1,4 +1,4 @@
-"""build_mission: item sequence, merging, poses, gimbal range, capacity, splitting, profiles.
+"""build_mission(s): item sequence, merging, poses, gimbal range, capacity, sorties, profiles.
 
 Also holds the shared test helpers (a tiny hand-made plan and an exact NumPy
 box checker) that the other exporter test files import.
@@ -144,7 +144,7 @@ def test_build__ardupilot_sequence_takeoff_speed_poses_land():
             assert chain[1].x_lat_deg == 16.0 and chain[1].param3 == chain[1].param4 == 0.0
             assert -180.0 <= chain[1].param2 < 180.0 and 0.0 <= chain[2].param1 < 360.0
             assert chain[2].param1 == pytest.approx(chain[1].param2 % 360.0)
-            assert chain[3].param1 == 1.5
+            assert chain[3].param1 >= 1.5       # settle_s, longer after large turns (tilt-only gimbal)
             assert (chain[4].param1, chain[4].param2, chain[4].param3, chain[4].param4) == (0, 0, 1, 0)
     assert not any(math.isnan(v) for it in m for v in it.params)
 
@@ -196,19 +196,23 @@ def test_build__merge_refused_when_checker_rejects_the_merged_leg():
     assert "path point 2" in [it.label for it in m]
 
 
-def test_build__hold_sized_from_heading_change():
-    cfg = MissionConfig()
-    # 0.5 + 90/60 + 1.5 + 1 = 4.5 s, rounded UP to whole seconds (Copter stores the hold as integer seconds)
+def test_build__hold_and_settle_sized_from_heading_change():
+    cfg = MissionConfig(gimbal="pan_tilt")
+    # pan-tilt: 0.5 + 90/60 + 1.5 + 1 = 4.5 s, rounded UP to whole seconds (Copter stores the hold as integer seconds)
     assert cfg.hold_for_turn_s(90.0) == 5.0
     assert cfg.hold_for_turn_s(-270.0) == 5.0      # shortest turn is 90 deg
     assert cfg.hold_for_turn_s(0.0) == 3.0
     assert MissionConfig(hold_s=2.2).hold_for_turn_s(0.0) == 3.0
     assert MissionConfig(hold_s=6.0).hold_for_turn_s(10.0) == 6.0
-    m = build_mission(tiny_plan(), tiny_frame(), cfg)
-    holds = [it.param1 for it in m if it.command == 16 and it.param1 > 0]
-    assert len(holds) == 5 and all(3.0 <= h <= 0.5 + 3.0 + 1.5 + 1.0 + 0.1 for h in holds)
-    # second pose at viewpoint 5 turns from the first pose's yaw (45 deg here)
-    assert holds[2] == pytest.approx(cfg.hold_for_turn_s(45.0), abs=0.1)
+    for cfg in (MissionConfig(gimbal="pan_tilt"), MissionConfig(gimbal="tilt")):
+        m = build_mission(tiny_plan(), tiny_frame(), cfg)
+        holds = [it.param1 for it in m if it.command == 16 and it.param1 > 0 and "pose" in it.label]
+        settles = [it.param1 for it in m if it.command == CMD.CONDITION_DELAY]
+        assert len(holds) == len(settles) == 5
+        # the second pose at viewpoint 5 turns from the first pose's yaw (45 deg here)
+        assert holds[2] == cfg.hold_for_turn_s(45.0)
+        assert settles[2] == pytest.approx(cfg.settle_for_turn_s(45.0))
+        assert all(h >= s + 1.0 for h, s in zip(holds, settles))
 
 
 def test_build__pose_outside_gimbal_range_refused_naming_the_pose():
@@ -244,19 +248,73 @@ def test_build__amsl_mode_uses_frame_0():
     assert m[0].z_alt_m == pytest.approx(233.0, abs=1e-3)
 
 
-def test_build__over_capacity_refused_or_split_into_valid_flights():
+def test_build__over_capacity_refused_naming_the_way_out():
     plan, frame = tiny_plan(), tiny_frame()
-    with pytest.raises(ExportError, match=r"items but ardupilot holds 29 \(\+ the home item\): set mission.split"):
+    with pytest.raises(ExportError, match=r"the mission has \d+ items but ardupilot holds 29 \(\+ the home item\): "
+                                          r"plan it again .* BRD_SD_MISSION"):
         build_mission(plan, frame, MissionConfig(max_items=30))
-    cfg = MissionConfig(max_items=30, split=True)
-    parts = build_missions(plan, frame, cfg)
-    assert len(parts) > 1
-    photos = [it.label for m in parts for it in m if it.command == CMD.IMAGE_START_CAPTURE]
-    assert photos == [it.label for it in build_mission(plan, frame, MissionConfig()) if it.command == 2000]
-    for m in parts:
-        assert len(m) <= 29
-        report = validate_mission(m, frame, BoxChecker(), cfg, [-5, -5, 0])
-        assert report.ok, report
+
+
+def _two_sortie_plan() -> dict:
+    """tiny_plan split after path point 5: each sortie has its own transits."""
+    plan = copy.deepcopy(tiny_plan())
+    t = plan.pop("transit")
+    plan["sorties"] = [
+        {"path_start": 0, "path_end": 5, "outbound_local_m": t["outbound_local_m"],
+         "return_local_m": [[5, -2, 3], [-5, -5, 3], [-5, -5, 0]]},
+        {"path_start": 6, "path_end": 8, "outbound_local_m": [[-5, -5, 0], [-5, -5, 6], [5, -2, 6], [5, -2, 4]],
+         "return_local_m": t["return_local_m"]},
+    ]
+    return plan
+
+
+def test_build__one_mission_per_sortie_each_a_complete_flight_of_its_own_share():
+    plan, frame = _two_sortie_plan(), tiny_frame()
+    cfg = MissionConfig()
+    ms = build_missions(plan, frame, cfg, checker=BoxChecker())
+    assert len(ms) == 2
+    whole = build_mission(tiny_plan(), frame, cfg)
+    photos = [[it.label for it in m if it.command == CMD.IMAGE_START_CAPTURE] for m in ms]
+    assert photos[0] + photos[1] == [it.label for it in whole if it.command == CMD.IMAGE_START_CAPTURE]
+    assert all(lbl.startswith(("viewpoint 0 ", "viewpoint 5 ")) for lbl in photos[0])
+    assert all(lbl.startswith(("viewpoint 6 ", "viewpoint 8 ")) for lbl in photos[1])
+    for m in ms:
+        cmds = [it.command for it in m]
+        assert cmds[0] == CMD.NAV_TAKEOFF and cmds[-1] == CMD.NAV_LAND
+        assert validate_mission(m, frame, BoxChecker(), cfg, [-5, -5, 0]).ok
+        # transit corners stop (1 s hold): ArduCopter would cut a corner it flies through
+        corners = [it for it in m if it.label.startswith(("outbound", "return"))]
+        assert all(it.param1 == 1.0 for it in corners)
+    assert [it.label for it in ms[1] if it.label.startswith(("outbound", "return"))] == ["outbound 0", "return 0",
+                                                                                          "return 1"]
+    # the second sortie never flies path points 0..5
+    labels = [it.label for it in ms[1]]
+    assert not any(lbl.startswith(("viewpoint 0", "viewpoint 5", "path point 1 ", "path point 2 ")) for lbl in labels)
+    with pytest.raises(ExportError, match=r"the plan has 2 sorties; build them with build_missions"):
+        build_mission(plan, frame, cfg)
+    with pytest.raises(ExportError, match=r"sortie 1 of 2 has \d+ items but ardupilot holds 19"):
+        build_missions(plan, frame, MissionConfig(max_items=20))
+
+
+def test_build__overlapping_sorties_refused():
+    plan = _two_sortie_plan()
+    plan["sorties"][1]["path_start"] = 5
+    with pytest.raises(ExportError, match=r"increasing, non-overlapping shares"):
+        build_missions(plan, tiny_frame(), MissionConfig())
+
+
+def test_inspection_profile__sums_match_the_built_mission():
+    from exporters.build import inspection_profile
+    from exporters.timing import estimated_flight_time_s
+
+    plan, frame, cfg = tiny_plan(), tiny_frame(), MissionConfig()
+    prof = inspection_profile(plan, frame, cfg)
+    whole = build_mission(plan, frame, cfg)
+    # the profile counts the path points' own items (not the takeoff, speeds, transit corners, landing)
+    n_inspection = sum(1 for it in whole if it.label.startswith(("viewpoint", "path point")))
+    assert int(prof.items.sum()) == n_inspection
+    assert int(prof.photos.sum()) == 5 and list(np.flatnonzero(prof.photos)) == [0, 5, 6, 8]
+    assert float((prof.leg_s + prof.dwell_s)[1:].sum()) < estimated_flight_time_s(whole, cfg)
 
 
 @pytest.mark.parametrize("mutate, match", [
@@ -266,6 +324,7 @@ def test_build__over_capacity_refused_or_split_into_valid_flights():
     (lambda p: p["poses"][1].__setitem__("path_index", 99), r"pose 1 has path_index 99 outside the path"),
     (lambda p: p["poses"].reverse(), r"out of path order"),
     (lambda p: p.pop("transit"), r"plan is missing transit.outbound_local_m"),
+    (lambda p: p.__setitem__("sorties", []), r"plan sorties must be a non-empty list"),
 ])
 def test_build__malformed_plan_refused(mutate, match):
     plan = copy.deepcopy(tiny_plan())
