@@ -9,9 +9,10 @@ on the open inspection path length. Which value we report:
 * ``"best_bound"`` - the integer program stopped early: ceil of HiGHS's dual bound;
 * ``"lp_bound"`` - no usable integer-program bound: ceil of the LP relaxation
   optimum (solved by row generation, :func:`~missionplan.solver.cover.lp_bound_rowgen`);
-* ``"lp_partial"`` - the row generation was stopped by its time limit: ceil of
-  the last LP it solved, which relaxes the LP relaxation (still a valid bound,
-  possibly weaker);
+* ``"lp_partial"`` - the row generation was stopped by one of its limits
+  (rounds, simplex iterations, or an opt-in wall-clock limit) before it
+  reached the full LP optimum: ceil of the Lagrangian bound of the last duals,
+  which relaxes the LP relaxation (still a valid bound, possibly weaker);
 * ``"counting"`` - no LP finished: the fewest viewpoints whose summed credits
   could reach the target (:func:`~missionplan.solver.cover.counting_bound`);
 * ``"none"`` - the solve was stopped before any bound (k* = 1, the trivial bound).
@@ -22,14 +23,15 @@ Whichever valid bounds were computed, the largest is reported.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
-from typing import Literal
+from typing import Callable, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..problem import CoverageProblem
-from .cover import IlpCoverResult, counting_bound, lp_bound_rowgen
+from .cover import IlpCoverResult, LpBoundResult, counting_bound, lp_bound_rowgen
 
 __all__ = ["BoundKind", "LowerBound", "lower_bound"]
 
@@ -70,8 +72,11 @@ def lower_bound(
     candidates: NDArray[np.bool_],
     ilp: IlpCoverResult | None,
     *,
-    lp_time_limit_s: float,
-) -> LowerBound:
+    lp_max_rounds: int,
+    lp_max_iterations: int,
+    lp_time_limit_s: float | None = None,
+    clock: Callable[[], float] = time.monotonic,
+) -> tuple[LowerBound, LpBoundResult | None]:
     """The best available lower bound k* (see the module docstring).
 
     Parameters
@@ -81,27 +86,35 @@ def lower_bound(
         The nodes the cover may use (the same set the ILP had).
     ilp : IlpCoverResult or None
         The integer program's outcome, when it was run.
-    lp_time_limit_s : float
-        Wall-clock limit of the LP row generation, run when the ILP gave no bound.
+    lp_max_rounds, lp_max_iterations : int
+        Work limits of the LP row generation (:func:`~missionplan.solver.cover.lp_bound_rowgen`),
+        run when the ILP gave no bound.
+    lp_time_limit_s : float or None
+        Its opt-in wall-clock limit, seconds; None for none.
+    clock : callable() -> float
+        Passed to the row generation (seconds).
 
     Returns
     -------
-    LowerBound
+    bound : LowerBound
         Never ``"none"``: at worst the counting bound.
+    lp : LpBoundResult or None
+        The row generation's outcome, None when the ILP's bound made it unnecessary.
     """
     if ilp is not None:
         if ilp.optimal and ilp.chosen is not None:
-            return LowerBound(k=int(ilp.chosen.size), kind="exact", value=float(ilp.chosen.size))
+            return LowerBound(k=int(ilp.chosen.size), kind="exact", value=float(ilp.chosen.size)), None
         if np.isfinite(ilp.dual_bound) and ilp.dual_bound > 0:
             # the MIP dual bound is at least its root LP: no separate LP needed
             found = [LowerBound(k=_ceil(ilp.dual_bound), kind="best_bound", value=float(ilp.dual_bound))]
             c = counting_bound(problem, candidates)
             found.append(LowerBound(k=_ceil(c), kind="counting", value=c))
-            return max(found, key=lambda b: b.value)
+            return max(found, key=lambda b: b.value), None
     c = counting_bound(problem, candidates)
     found = [LowerBound(k=_ceil(c), kind="counting", value=c)]
-    lp = lp_bound_rowgen(problem, candidates, time_limit_s=lp_time_limit_s)
+    lp = lp_bound_rowgen(problem, candidates, max_rounds=lp_max_rounds, max_iterations=lp_max_iterations,
+                         time_limit_s=lp_time_limit_s, clock=clock)
     if np.isfinite(lp.value):
         found.append(LowerBound(k=_ceil(lp.value), kind="lp_bound" if lp.optimal else "lp_partial", value=lp.value))
     # the largest valid bound; on equal values the LP's kind (listed last) says more
-    return max(reversed(found), key=lambda b: b.value)
+    return max(reversed(found), key=lambda b: b.value), lp

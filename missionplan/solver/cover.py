@@ -15,9 +15,14 @@ chosen nodes see it (Eq. 2 of the paper); a plan must cover at least
            sum_j area_j y_j >= target * total_area
            x, y binary
 
-  stopped by a deterministic branch-and-bound node limit and, as a safety, a
-  wall-clock limit. Its dual bound is the set-cover lower bound k* (see
-  :mod:`missionplan.solver.bound`).
+  stopped by a deterministic branch-and-bound node limit (and by a wall-clock
+  limit only when the caller opts into one). Its dual bound is the set-cover
+  lower bound k* (see :mod:`missionplan.solver.bound`).
+
+HiGHS runs single-threaded (``threads = 1``, ``parallel = "off"``) with a fixed
+``random_seed`` and no time limit unless one is asked for: its simplex and
+branch-and-bound then take the same path on any machine under any load (its
+internal refactorisation decisions use a synthetic operation count, not time).
 
 Only nodes reachable from the takeoff node over the safe graph are candidates:
 a viewpoint the vehicle cannot reach is useless.
@@ -29,6 +34,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
+from typing import Callable, Literal
 
 import numpy as np
 import scipy.sparse as sp
@@ -45,6 +51,7 @@ __all__ = [
     "check_feasible",
     "counting_bound",
     "cover_model_size",
+    "lagrangian_bound",
     "lp_bound_rowgen",
     "LpBoundResult",
     "undominated_candidates",
@@ -333,12 +340,17 @@ class IlpCoverResult:
         HiGHS's proven lower bound on the minimum number of viewpoints
         (-inf when it has none).
     hit_time_limit : bool
-        True when the wall-clock limit (not the deterministic node limit)
-        stopped the search: the result may then differ between runs.
+        True when the opt-in wall-clock limit (not the deterministic node
+        limit) stopped the search: the result may then differ between runs.
     n_vars : int
         Number of binary variables.
     time_s : float
-        Wall-clock time of the solve.
+        Duration of the solve by the caller's clock (seconds; for reports only).
+    n_nodes : int
+        Branch-and-bound nodes explored.
+    hit_node_limit : bool
+        True when the node limit (a work limit: deterministic) ended the search
+        before optimality was proven.
     """
 
     chosen: NDArray[np.int32] | None
@@ -349,6 +361,8 @@ class IlpCoverResult:
     hit_time_limit: bool
     n_vars: int
     time_s: float
+    n_nodes: int = 0
+    hit_node_limit: bool = False
 
 
 def build_cover_model(
@@ -455,12 +469,24 @@ def _quiet_highs() -> "object":
     return h
 
 
-def _new_highs(time_limit_s: float, seed: int) -> "object":
+def _new_highs(time_limit_s: float | None, seed: int) -> "object":
+    """A silent, single-threaded HiGHS with a fixed seed; a time limit only when one is given.
+
+    Parameters
+    ----------
+    time_limit_s : float or None
+        HiGHS's own wall-clock limit, seconds; None leaves HiGHS's default
+        (none), so only work limits can stop it.
+    seed : int
+        HiGHS ``random_seed``.
+    """
     h = _quiet_highs()
     h.setOptionValue("output_flag", False)
-    h.setOptionValue("time_limit", float(time_limit_s))
+    if time_limit_s is not None:
+        h.setOptionValue("time_limit", float(time_limit_s))
     h.setOptionValue("random_seed", int(seed))
     h.setOptionValue("threads", 1)
+    h.setOptionValue("parallel", "off")
     return h
 
 
@@ -469,9 +495,10 @@ def ilp_cover(
     candidates: NDArray[np.bool_],
     warm_start: NDArray[np.integer] | None,
     *,
-    time_limit_s: float,
     max_nodes: int,
+    time_limit_s: float | None = None,
     seed: int = 0,
+    clock: Callable[[], float] = time.monotonic,
 ) -> IlpCoverResult:
     """Solve the cover integer program with HiGHS (see the module docstring).
 
@@ -481,12 +508,14 @@ def ilp_cover(
         Nodes allowed as viewpoints.
     warm_start : (k,) int or None
         A feasible cover (node ids) handed to HiGHS as its first incumbent.
-    time_limit_s : float
-        Wall-clock safety limit, seconds.
     max_nodes : int
         Deterministic branch-and-bound node limit.
+    time_limit_s : float or None
+        Opt-in wall-clock limit, seconds (HiGHS's own clock); None for none.
     seed : int
         HiGHS random seed.
+    clock : callable() -> float
+        Measures ``time_s`` (seconds); never decides anything.
 
     Returns
     -------
@@ -496,7 +525,7 @@ def ilp_cover(
     """
     import highspy
 
-    t0 = time.perf_counter()
+    t0 = clock()
     lp, x_nodes, y_faces = build_cover_model(problem, candidates, integral=True)
     p, q = x_nodes.size, y_faces.size
     h = _new_highs(time_limit_s, seed)
@@ -536,8 +565,9 @@ def ilp_cover(
         else:
             logger.warning("ILP cover fails the exact coverage re-check (numerical tolerance); discarded")
             optimal = False
-    dt = time.perf_counter() - t0
-    logger.info("cover ILP: %s, %s viewpoints, dual bound %.3f, %d vars, %.2f s", status, obj, dual, p + q, dt)
+    dt = clock() - t0
+    logger.info("cover ILP: %s, %s viewpoints, dual bound %.3f, %d vars, %d nodes, %.2f s", status, obj, dual,
+                p + q, int(info.mip_node_count), dt)
     return IlpCoverResult(
         chosen=None if chosen is None else readonly(chosen),
         status=status,
@@ -547,11 +577,13 @@ def ilp_cover(
         hit_time_limit=bool(hit_time),
         n_vars=int(p + q),
         time_s=dt,
+        n_nodes=int(info.mip_node_count),
+        hit_node_limit=bool(not optimal and not hit_time and int(info.mip_node_count) >= max_nodes),
     )
 
 
 def lp_relaxation_value(
-    problem: CoverageProblem, candidates: NDArray[np.bool_], *, time_limit_s: float
+    problem: CoverageProblem, candidates: NDArray[np.bool_], *, time_limit_s: float | None = None
 ) -> tuple[float, bool]:
     """Optimal value of the LP relaxation of the cover ILP.
 
@@ -559,7 +591,7 @@ def lp_relaxation_value(
     -------
     value : float
         LP optimum (a lower bound on the minimum number of viewpoints), or
-        -inf when the LP did not finish within ``time_limit_s``.
+        -inf when the LP did not finish within the opt-in ``time_limit_s``.
     hit_time_limit : bool
     """
     import highspy
@@ -584,22 +616,30 @@ class LpBoundResult:
     Attributes
     ----------
     value : float
-        A proven lower bound on the minimum number of viewpoints: the optimum
-        of the last LP solved, which relaxes the full LP relaxation (faces not
-        yet added count as covered for free); -inf when no LP finished.
+        A proven lower bound on the minimum number of viewpoints: the largest
+        Lagrangian bound (:func:`lagrangian_bound`) of the row duals of the
+        LPs solved, each of which relaxes the full LP relaxation (faces not
+        yet added count as covered for free); -inf when no LP gave duals.
     optimal : bool
-        True when no face outside the LP was violated: ``value`` is the LP
-        relaxation optimum of the full cover ILP.
+        True when the last LP was solved and no face outside it was violated:
+        ``value`` is then the LP relaxation optimum of the full cover ILP.
     rounds : int
-        LPs solved.
+        LP solves run (the last one possibly stopped by a limit).
     n_rows : int
         Face rows in the last LP (of ``n_faces_lp`` achievable faces).
     n_faces_lp : int
     n_columns : int
         Viewpoint columns after removing dominated ones.
+    iterations : int
+        Dual simplex iterations, summed over the rounds.
+    stopped_by : {"optimal", "rounds", "iterations", "time", "status"}
+        What ended the row generation: the full LP optimum was reached, the
+        round limit, the iteration limit (both work limits, deterministic),
+        the opt-in wall-clock limit, or an unexpected HiGHS status (logged).
     hit_time_limit : bool
-        True when the wall-clock limit stopped the row generation.
+        ``stopped_by == "time"``.
     time_s : float
+        Duration by the caller's clock (seconds; for reports only).
     """
 
     value: float
@@ -608,8 +648,56 @@ class LpBoundResult:
     n_rows: int
     n_faces_lp: int
     n_columns: int
+    iterations: int
+    stopped_by: Literal["optimal", "rounds", "iterations", "time", "status"]
     hit_time_limit: bool
     time_s: float
+
+
+def lagrangian_bound(
+    cost: NDArray[np.float64],
+    col_upper: NDArray[np.float64],
+    row_lower: NDArray[np.float64],
+    row_upper: NDArray[np.float64],
+    a_rows: sp.csr_matrix,
+    row_dual: NDArray[np.float64],
+) -> float:
+    """Weak-duality lower bound of ``min c.x  s.t. row_lower <= A x <= row_upper, 0 <= x <= col_upper``.
+
+    For ANY row multipliers ``y`` (signs clipped: ``y_r >= 0`` only where
+    ``row_lower`` is finite, ``y_r <= 0`` only where ``row_upper`` is)::
+
+        L(y) = sum_r (y_r row_lower_r if y_r > 0 else y_r row_upper_r)
+               + sum_j min(0, (c - A^T y)_j) col_upper_j
+
+    is at most ``c.x`` for every feasible ``x``, so it is a valid bound
+    whatever the solver's tolerances or an early stop did to ``y``. At an
+    optimal basis it equals the LP optimum up to rounding.
+
+    Parameters
+    ----------
+    cost : (n,) float64
+    col_upper : (n,) float64
+        Finite, >= 0 (the lower bounds are 0).
+    row_lower, row_upper : (m,) float64
+        Row bounds; -inf / inf where absent.
+    a_rows : (m, n) scipy.sparse.csr_matrix
+    row_dual : (m,) float64
+        Multipliers (a solver's row duals, any values).
+
+    Returns
+    -------
+    float
+        ``L(y)``.
+    """
+    y = np.asarray(row_dual, dtype=np.float64).copy()
+    lo = np.asarray(row_lower, dtype=np.float64)
+    up = np.asarray(row_upper, dtype=np.float64)
+    y[(y > 0) & ~np.isfinite(lo)] = 0.0
+    y[(y < 0) & ~np.isfinite(up)] = 0.0
+    rows = float(np.dot(y[y > 0], lo[y > 0]) + np.dot(y[y < 0], up[y < 0]))
+    reduced = np.asarray(cost, dtype=np.float64) - np.asarray(a_rows.T @ y).ravel()
+    return rows + float(np.dot(np.minimum(reduced, 0.0), np.asarray(col_upper, dtype=np.float64)))
 
 
 def undominated_candidates(problem: CoverageProblem, candidates: NDArray[np.bool_]) -> NDArray[np.bool_]:
@@ -658,7 +746,10 @@ def lp_bound_rowgen(
     problem: CoverageProblem,
     candidates: NDArray[np.bool_],
     *,
-    time_limit_s: float,
+    max_rounds: int,
+    max_iterations: int,
+    time_limit_s: float | None = None,
+    clock: Callable[[], float] = time.monotonic,
     first_rows: int | None = None,
     batch_rows: int | None = None,
 ) -> LpBoundResult:
@@ -678,14 +769,26 @@ def lp_bound_rowgen(
     their weight) are added and the LP re-solved from its basis (dual simplex),
     until none is violated: the value is then the full LP optimum. Columns are
     the undominated candidates (:func:`undominated_candidates`), which leaves the
-    optimum unchanged. Single-threaded HiGHS: deterministic for a given input.
+    optimum unchanged.
+
+    The bound reported is the Lagrangian bound of each solve's row duals
+    (:func:`lagrangian_bound`), so a solve stopped by the iteration limit
+    still contributes a valid bound. Single-threaded HiGHS and work limits:
+    the same input gives the same rounds, iterations and value on any machine.
 
     Parameters
     ----------
     candidates : (n,) bool
-    time_limit_s : float
-        Wall-clock limit of the whole row generation (the value of the last
-        finished LP is kept).
+    max_rounds : int
+        Work limit: LP solves (>= 1).
+    max_iterations : int
+        Work limit: dual simplex iterations summed over the solves (>= 1).
+    time_limit_s : float or None
+        Opt-in wall-clock limit of the whole row generation, seconds, read
+        with ``clock`` between solves and given to HiGHS for the time left;
+        None (no clock is consulted).
+    clock : callable() -> float
+        Seconds; measures ``time_s`` and, only with ``time_limit_s``, the budget.
     first_rows, batch_rows : int, optional
         Initial and per-round number of face rows (>= 1); default
         ``max(1000, q // 4)`` and ``max(500, q // 8)`` for ``q`` achievable faces.
@@ -696,7 +799,7 @@ def lp_bound_rowgen(
     """
     import highspy
 
-    t0 = time.perf_counter()
+    t0 = clock()
     w_all = problem.face_weight.astype(np.int64)
     area_all = problem.face_area_m2
     cols_mask = undominated_candidates(problem, candidates)
@@ -716,13 +819,18 @@ def lp_bound_rowgen(
     area = area_all[lp_faces]
     # area the LP may leave uncovered: all LP faces' area minus the target
     budget = float(area.sum()) - target_area_m2(problem)
+    if q == 0 or budget >= float(area.sum()):
+        return LpBoundResult(0.0, True, 0, 0, q, p, 0, "optimal", False, clock() - t0)
     inf = highspy.kHighsInf
-    h = _new_highs(max(time_limit_s, 1e-3), 0)
+    h = _new_highs(None, 0)
     h.setOptionValue("solver", "simplex")
+    # no presolve: a solve stopped by the iteration limit then still has duals of this LP (for the bound)
+    h.setOptionValue("presolve", "off")
     h.addVars(p, np.zeros(p), np.ones(p))
     h.changeColsCost(p, np.arange(p, dtype=np.int32), np.ones(p))
     h.addRow(-inf, budget, 0, np.zeros(0, np.int32), np.zeros(0))
     in_r = np.zeros(q, dtype=bool)
+    row_faces: list[NDArray[np.int64]] = []  # LP face index of rows 1.. in HiGHS's row order
 
     def add(rows_new: NDArray[np.int64]) -> None:
         rows_new = np.sort(rows_new)
@@ -742,37 +850,75 @@ def lp_bound_rowgen(
         val[ends] = w[rows_new]
         h.addRows(m, w[rows_new], np.full(m, inf), idx.size, starts.astype(np.int32), idx, val)
         in_r[rows_new] = True
+        row_faces.append(rows_new)
 
-    value, optimal, rounds, hit = -math.inf, False, 0, False
-    if q == 0 or budget >= float(area.sum()):
-        return LpBoundResult(0.0, True, 0, 0, q, p, False, time.perf_counter() - t0)
+    def bound_of_duals() -> float:
+        """Lagrangian bound of HiGHS's current row duals (-inf when it has none)."""
+        sol = h.getSolution()
+        if not sol.dual_valid:
+            return -math.inf
+        fr = np.concatenate(row_faces)
+        m = fr.size
+        # rows: 0 = area budget over the s columns, 1..m = faces; columns: x (p), then s (one per face row)
+        s_cols = p + np.arange(m)
+        a_x = a_fx[fr]
+        a = sp.vstack([
+            sp.csr_matrix((area[fr], (np.zeros(m, np.int64), s_cols)), shape=(1, p + m)),
+            sp.hstack([a_x, sp.diags(w[fr])], format="csr"),
+        ], format="csr")
+        return lagrangian_bound(
+            np.concatenate([np.ones(p), np.zeros(m)]), np.ones(p + m),
+            np.concatenate([[-math.inf], w[fr]]), np.concatenate([[budget], np.full(m, math.inf)]),
+            a, np.asarray(sol.row_dual, dtype=np.float64),
+        )
+
+    value, optimal, rounds, iterations = -math.inf, False, 0, 0
+    stopped_by: Literal["optimal", "rounds", "iterations", "time", "status"] = "status"
     viewers = np.diff(a_fx.indptr)
     add(np.argsort(viewers, kind="stable")[: max(1, min(first_rows, q))])
     while True:
-        left = time_limit_s - (time.perf_counter() - t0)
-        if left <= 0:
-            hit = True
+        if rounds >= max_rounds:
+            stopped_by = "rounds"
             break
-        # HiGHS's time_limit is on its own clock, which runs on across calls to run()
-        h.setOptionValue("time_limit", float(h.getRunTime() + left))
+        if iterations >= max_iterations:
+            stopped_by = "iterations"
+            break
+        if time_limit_s is not None:
+            left = time_limit_s - (clock() - t0)
+            if left <= 0:
+                stopped_by = "time"
+                break
+            # HiGHS's time_limit is on its own clock, which runs on across calls to run()
+            h.setOptionValue("time_limit", float(h.getRunTime() + left))
+        h.setOptionValue("simplex_iteration_limit", int(max_iterations - iterations))
         h.run()
-        if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
-            hit = h.getModelStatus() == highspy.HighsModelStatus.kTimeLimit
-            break
         rounds += 1
-        value = float(h.getInfo().objective_function_value)
+        iterations += int(h.getInfo().simplex_iteration_count)
+        status = h.getModelStatus()
+        value = max(value, bound_of_duals())
+        if status != highspy.HighsModelStatus.kOptimal:
+            if status == highspy.HighsModelStatus.kIterationLimit:
+                stopped_by = "iterations"
+            elif status == highspy.HighsModelStatus.kTimeLimit:
+                stopped_by = "time"
+            else:
+                logger.warning("LP bound: HiGHS stopped with status %r", h.modelStatusToString(status))
+            break
         x = np.asarray(h.getSolution().col_value)[:p]
         cov = a_fx @ x
         viol = np.flatnonzero(~in_r & (cov < w - 1e-9))
         if viol.size == 0:
             optimal = True
+            stopped_by = "optimal"
             break
         viol = viol[np.lexsort((viol, cov[viol] - w[viol]))][: max(1, batch_rows)]
         add(viol)
-    dt = time.perf_counter() - t0
-    logger.info("LP bound (row generation): %.4f, %s, %d rounds, %d of %d face rows, %d columns, %.2f s",
-                value, "optimal" if optimal else "partial", rounds, int(in_r.sum()), q, p, dt)
-    return LpBoundResult(value, optimal, rounds, int(in_r.sum()), q, p, hit, dt)
+    dt = clock() - t0
+    logger.info("LP bound (row generation): %.4f, %s, %d rounds, %d iterations, %d of %d face rows, %d columns, "
+                "%.2f s", value, "optimal" if optimal else f"partial (stopped by {stopped_by})", rounds, iterations,
+                int(in_r.sum()), q, p, dt)
+    return LpBoundResult(value, optimal, rounds, int(in_r.sum()), q, p, iterations, stopped_by,
+                         stopped_by == "time", dt)
 
 
 def counting_bound(problem: CoverageProblem, candidates: NDArray[np.bool_]) -> float:

@@ -14,8 +14,13 @@ counted with DISTINCT path nodes and face weights, and the objective drops):
 Objective: closed tour - graph length takeoff -> first viewpoint -> ... ->
 last viewpoint -> takeoff; open path - graph length first -> ... -> last
 (equal to the Euclidean length of the expanded path). Every operator is
-deterministic; rounds repeat while one improves, up to a round limit
-(deterministic) and a deadline (wall clock, flagged when it stops the search).
+deterministic; rounds repeat while one improves, up to a round limit.
+
+Stop rules (:class:`SearchLimits`, one object shared by every step of a
+solve): a work limit on move evaluations (trial orders whose coverage is
+checked, plus insertion steps of repairs), the user's interruption
+(``should_stop``), and an opt-in deadline on an injected clock. Only the last
+depends on the machine; a search it stops says so (``stopped_by == "time"``).
 
 Feasibility tests are incremental (:class:`~missionplan.solver.incremental.IncrementalCoverage`):
 a trial order is judged by the nodes its changed connectors add or remove,
@@ -25,9 +30,8 @@ which gives exactly the full recomputation's answer at a fraction of its cost.
 from __future__ import annotations
 
 import logging
-import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Literal
 
 import numpy as np
 import scipy.sparse as sp
@@ -39,7 +43,16 @@ from .expand import expand_order
 from .incremental import IncrementalCoverage
 from .tour import DistanceOracle
 
-__all__ = ["LocalSearchResult", "PathEvaluator", "improve_order", "ruin_and_recreate", "repair_order", "visibility_matrix"]
+__all__ = [
+    "LocalSearchResult",
+    "PathEvaluator",
+    "SearchLimits",
+    "StopReason",
+    "improve_order",
+    "repair_order",
+    "ruin_and_recreate",
+    "visibility_matrix",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -110,8 +123,9 @@ class LocalSearchResult:
         Its objective (metres).
     rounds : int
         Rounds run.
-    hit_time_limit : bool
-        True when the deadline (not the round limit or convergence) stopped it.
+    stopped_by : {"evaluations", "time", "interrupt"} or None
+        The :class:`SearchLimits` rule that stopped the search, None when it
+        ended by convergence or its round / iteration limit.
     history : tuple of (str, float)
         (operator name, objective after that pass) for every improving pass.
     """
@@ -119,12 +133,84 @@ class LocalSearchResult:
     order: NDArray[np.int32]
     objective_m: float
     rounds: int
-    hit_time_limit: bool
+    stopped_by: "StopReason | None"
     history: tuple[tuple[str, float], ...] = field(default=())
+
+    @property
+    def hit_time_limit(self) -> bool:
+        """True when the opt-in deadline stopped the search (the result then depends on the machine)."""
+        return self.stopped_by == "time"
 
 
 class _Stop(Exception):
     pass
+
+
+#: Why :class:`SearchLimits` stopped a search.
+StopReason = Literal["evaluations", "time", "interrupt"]
+
+
+class SearchLimits:
+    """Stop rules shared by the path-improvement steps of one solve.
+
+    Parameters
+    ----------
+    max_evaluations : int or None
+        Work limit: move evaluations (each trial order whose coverage is
+        checked, and each insertion step of a repair, counts one) summed over
+        every search given this object. None: no limit.
+    deadline : float or None
+        Opt-in wall-clock stop: the value of ``clock()`` at which to stop.
+        None (the default): the clock is never read.
+    clock : callable() -> float, optional
+        Seconds; read only when ``deadline`` is set.
+    should_stop : callable() -> bool, optional
+        The user's interruption (Ctrl-C), polled at every step.
+
+    Attributes
+    ----------
+    evaluations : int
+        Move evaluations spent so far.
+    stopped_by : {"evaluations", "time", "interrupt"} or None
+        The first rule that fired; once set, every later poll stops at once.
+    """
+
+    def __init__(
+        self,
+        max_evaluations: int | None = None,
+        *,
+        deadline: float | None = None,
+        clock: Callable[[], float] | None = None,
+        should_stop: Callable[[], bool] | None = None,
+    ) -> None:
+        if deadline is not None and clock is None:
+            raise ValueError("SearchLimits: a deadline needs the clock it is measured on")
+        self.max_evaluations = max_evaluations
+        self.deadline = deadline
+        self.clock = clock
+        self.should_stop = should_stop
+        self.evaluations = 0
+        self.stopped_by: StopReason | None = None
+
+    def _fire(self, reason: StopReason) -> None:
+        self.stopped_by = reason
+        raise _Stop
+
+    def poll(self) -> None:
+        """Stop (raise the internal stop signal) when a rule has fired or fires now."""
+        if self.stopped_by is not None:
+            raise _Stop
+        if self.should_stop is not None and self.should_stop():
+            self._fire("interrupt")
+        if self.deadline is not None and self.clock is not None and self.clock() >= self.deadline:
+            self._fire("time")
+
+    def spend(self, n: int = 1) -> None:
+        """Count ``n`` move evaluations, then :meth:`poll`; stop when the work limit would be passed."""
+        if self.stopped_by is None and self.max_evaluations is not None and self.evaluations + n > self.max_evaluations:
+            self._fire("evaluations")
+        self.evaluations += n
+        self.poll()
 
 
 def visibility_matrix(problem: CoverageProblem) -> sp.csr_matrix:
@@ -145,13 +231,13 @@ def _seq_nodes(ev: PathEvaluator, order: list[int]) -> tuple[list[int], NDArray[
 
 
 def _drop(
-    ev: PathEvaluator, st: IncrementalCoverage, order: list[int], check: Callable[[], None]
+    ev: PathEvaluator, st: IncrementalCoverage, order: list[int], lim: SearchLimits
 ) -> tuple[list[int], bool]:
     st.sync(order)
     improved = False
     tried: set[int] = set()
     while len(order) > 1:
-        check()
+        lim.poll()
         seq, dm = _seq_nodes(ev, order)
         idx = np.arange(1, len(order) + 1)
         a, b = np.r_[0, idx[:-1]], np.r_[idx[1:], 0]
@@ -159,7 +245,7 @@ def _drop(
         cand = [k for k in np.argsort(-saving, kind="stable") if saving[k] > _EPS_M and order[k] not in tried]
         done = False
         for k in cand:
-            check()
+            lim.spend()
             v = order[k]
             tried.add(v)
             trial = order[:k] + order[k + 1 :]
@@ -179,7 +265,7 @@ def _move(
     order: list[int],
     n_candidates: int,
     vis: sp.csr_matrix,
-    check: Callable[[], None],
+    lim: SearchLimits,
 ) -> tuple[list[int], bool]:
     problem = ev.problem
     st.sync(order)
@@ -188,7 +274,7 @@ def _move(
     area = problem.face_area_m2
     k = 0
     while k < len(order):
-        check()
+        lim.poll()
         v = order[k]
         prev = order[k - 1] if k > 0 else (ev.takeoff if ev.closed else None)
         nxt = order[k + 1] if k + 1 < len(order) else (ev.takeoff if ev.closed else None)
@@ -219,7 +305,7 @@ def _move(
         cand = cand[np.lexsort((cand, det[cand]))][:n_candidates]
         moved = False
         for u in cand:
-            check()
+            lim.spend()
             trial = order[:k] + [int(u)] + order[k + 1 :]
             if st.feasible_if(trial):
                 st.commit(trial)
@@ -238,17 +324,18 @@ def _feasible_or_repaired(
     trial: list[int],
     current: list[int],
     vis: sp.csr_matrix,
-    check: Callable[[], None],
+    lim: SearchLimits,
 ) -> list[int] | None:
     """``trial`` if feasible; else its repair if that still beats ``current``; else None.
 
     On return ``st`` holds the returned order, or ``current`` when None is returned.
     """
     st.sync(current)
+    lim.spend()
     if st.feasible_if(trial):
         st.commit(trial)
         return trial
-    rep = repair_order(ev, trial, vis, check, state=st)
+    rep = repair_order(ev, trial, vis, lim, state=st)
     if rep is not None and ev.objective(rep) < ev.objective(current) - _EPS_M:
         return rep
     st.commit(current)
@@ -256,12 +343,12 @@ def _feasible_or_repaired(
 
 
 def _two_opt(
-    ev: PathEvaluator, st: IncrementalCoverage, order: list[int], vis: sp.csr_matrix, check: Callable[[], None]
+    ev: PathEvaluator, st: IncrementalCoverage, order: list[int], vis: sp.csr_matrix, lim: SearchLimits
 ) -> tuple[list[int], bool]:
     improved = False
     rejected: set[tuple[int, int]] = set()
     while len(order) > 2:
-        check()
+        lim.poll()
         seq, dm = _seq_nodes(ev, order)
         m = len(order)
         # positions in seq: 0 = depot, 1..m = order, m+1 = depot (matrix index 0)
@@ -280,7 +367,7 @@ def _two_opt(
             break
         _, i, j = best
         trial = order[: i - 1] + order[i - 1 : j][::-1] + order[j:]
-        trial = _feasible_or_repaired(ev, st, trial, order, vis, check)
+        trial = _feasible_or_repaired(ev, st, trial, order, vis, lim)
         if trial is not None:
             order = trial
             improved = found = True
@@ -292,12 +379,12 @@ def _two_opt(
 
 
 def _or_opt(
-    ev: PathEvaluator, st: IncrementalCoverage, order: list[int], vis: sp.csr_matrix, check: Callable[[], None]
+    ev: PathEvaluator, st: IncrementalCoverage, order: list[int], vis: sp.csr_matrix, lim: SearchLimits
 ) -> tuple[list[int], bool]:
     improved = False
     rejected: set[tuple[int, int, int, bool]] = set()
     while len(order) > 2:
-        check()
+        lim.poll()
         seq, dm = _seq_nodes(ev, order)
         m = len(order)
         pos = np.r_[np.arange(m + 1), 0]
@@ -331,7 +418,7 @@ def _or_opt(
         rest = rest_before + rest_after
         # insertion after sequence position tpos (0 = depot): index in `rest`
         ins = tpos if tpos < i else tpos - seg_len
-        trial = _feasible_or_repaired(ev, st, rest[:ins] + seg + rest[ins:], order, vis, check)
+        trial = _feasible_or_repaired(ev, st, rest[:ins] + seg + rest[ins:], order, vis, lim)
         if trial is not None:
             order = trial
             improved = True
@@ -347,7 +434,7 @@ def repair_order(
     ev: PathEvaluator,
     order: list[int],
     vis: sp.csr_matrix,
-    check: Callable[[], None] | None = None,
+    limits: SearchLimits | None = None,
     forbidden: list[int] | None = None,
     state: IncrementalCoverage | None = None,
 ) -> list[int] | None:
@@ -361,7 +448,9 @@ def repair_order(
 
     ``forbidden`` nodes are not inserted (the ones a ruin step just removed).
     ``state``, when given, is synchronised to ``order`` and left holding the
-    last order built (the returned one on success).
+    last order built (the returned one on success). ``limits``, when given, is
+    charged one move evaluation per insertion step and may stop the repair
+    (the internal stop signal propagates to the search that called it).
 
     Returns
     -------
@@ -373,10 +462,10 @@ def repair_order(
     st = IncrementalCoverage(problem, ev.oracle, order) if state is None else state
     st.sync(order)
     while True:
-        if check is not None:
-            check()
         if order and st.covered_m2 >= ev.target_m2:
             return order
+        if limits is not None:
+            limits.spend()  # one insertion step
         gain = st.incomplete_gain()  # == vis @ (area / w on incomplete faces)
         gain[st.mult > 0] = 0.0
         if forbidden:
@@ -425,8 +514,7 @@ def improve_order(
     closed: bool,
     max_rounds: int,
     move_candidates: int,
-    deadline_s: float,
-    should_stop: Callable[[], bool] | None = None,
+    limits: SearchLimits | None = None,
     on_pass: Callable[[str, float], None] | None = None,
 ) -> LocalSearchResult:
     """Improve a feasible visiting order by drop / move / 2-opt / Or-opt.
@@ -444,10 +532,10 @@ def improve_order(
         Round limit (deterministic stop).
     move_candidates : int
         Replacement nodes fully evaluated per viewpoint in the move operator.
-    deadline_s : float
-        ``time.perf_counter()`` value at which to stop (wall-clock safety).
-    should_stop : callable, optional
-        Polled often; True stops the search (result flagged ``hit_time_limit``).
+    limits : SearchLimits, optional
+        Work limit, interruption and opt-in deadline, shared with the other
+        searches of the solve (default: none). When one fires, the best order
+        of the rounds finished so far is returned (``stopped_by`` says which).
     on_pass : callable(name, objective_m), optional
         Called after every improving pass.
 
@@ -462,18 +550,13 @@ def improve_order(
     st = IncrementalCoverage(problem, oracle, cur)
     history: list[tuple[str, float]] = []
     best = ev.objective(cur)
-    hit = False
+    lim = SearchLimits() if limits is None else limits
     rounds = 0
-
-    def check() -> None:
-        if time.perf_counter() >= deadline_s or (should_stop is not None and should_stop()):
-            raise _Stop
-
     ops: list[tuple[str, Callable[[list[int]], tuple[list[int], bool]]]] = [
-        ("drop", lambda o: _drop(ev, st, o, check)),
-        ("move", lambda o: _move(ev, st, o, move_candidates, vis, check)),
-        ("2-opt", lambda o: _two_opt(ev, st, o, vis, check)),
-        ("or-opt", lambda o: _or_opt(ev, st, o, vis, check)),
+        ("drop", lambda o: _drop(ev, st, o, lim)),
+        ("move", lambda o: _move(ev, st, o, move_candidates, vis, lim)),
+        ("2-opt", lambda o: _two_opt(ev, st, o, vis, lim)),
+        ("or-opt", lambda o: _or_opt(ev, st, o, vis, lim)),
     ]
     try:
         for rounds in range(1, max_rounds + 1):
@@ -491,15 +574,16 @@ def improve_order(
             if not any_imp:
                 break
     except _Stop:
-        hit = True
+        pass
     if max_rounds == 0:
         rounds = 0
-    logger.info("local search: %d rounds, objective %.2f m, %d viewpoints", rounds, best, len(cur))
+    logger.info("local search: %d rounds, objective %.2f m, %d viewpoints, %d evaluations so far%s", rounds, best,
+                len(cur), lim.evaluations, f" (stopped: {lim.stopped_by})" if lim.stopped_by else "")
     return LocalSearchResult(
         order=np.asarray(cur, dtype=np.int32),
         objective_m=float(best),
         rounds=int(rounds),
-        hit_time_limit=hit,
+        stopped_by=lim.stopped_by,
         history=tuple(history),
     )
 
@@ -513,9 +597,9 @@ def ruin_and_recreate(
     closed: bool,
     iterations: int,
     max_remove: int,
-    deadline_s: float,
-    should_stop: Callable[[], bool] | None = None,
+    limits: SearchLimits | None = None,
     on_pass: Callable[[str, float], None] | None = None,
+    on_iteration: Callable[[int], None] | None = None,
 ) -> LocalSearchResult:
     """Large-neighbourhood search: remove viewpoints, re-insert greedily, keep improvements.
 
@@ -534,8 +618,12 @@ def ruin_and_recreate(
         Iteration limit (deterministic stop).
     max_remove : int
         Largest number of viewpoints removed per iteration (>= 1).
-    deadline_s : float
-        ``time.perf_counter()`` wall-clock safety stop.
+    limits : SearchLimits, optional
+        As for :func:`improve_order`; when one fires, the best order so far is returned.
+    on_pass : callable(name, objective_m), optional
+        Called after every improving iteration.
+    on_iteration : callable(iterations_done), optional
+        Called after every iteration (progress).
 
     Returns
     -------
@@ -549,16 +637,11 @@ def ruin_and_recreate(
     st = IncrementalCoverage(problem, oracle, cur)
     best = ev.objective(cur)
     history: list[tuple[str, float]] = []
-    hit = False
+    lim = SearchLimits() if limits is None else limits
     it = 0
-
-    def check() -> None:
-        if time.perf_counter() >= deadline_s or (should_stop is not None and should_stop()):
-            raise _Stop
-
     try:
         for it in range(1, iterations + 1):
-            check()
+            lim.poll()
             m = len(cur)
             k = int(rng.integers(1, min(max_remove, m) + 1))
             if rng.random() < 0.5:
@@ -570,21 +653,23 @@ def ruin_and_recreate(
             gone = set(pos)
             trial = [v for q, v in enumerate(cur) if q not in gone]
             st.sync(cur)
-            rep = repair_order(ev, trial, vis, check, forbidden=removed, state=st)
-            if rep is None:
-                continue
-            rep, _ = _drop(ev, st, rep, check)
-            rep, _ = _two_opt(ev, st, rep, vis, check)
-            val = ev.objective(rep)
-            if val < best - _EPS_M:
-                cur, best = rep, val
-                history.append(("ruin-recreate", best))
-                if on_pass is not None:
-                    on_pass("ruin-recreate", best)
+            rep = repair_order(ev, trial, vis, lim, forbidden=removed, state=st)
+            if rep is not None:
+                rep, _ = _drop(ev, st, rep, lim)
+                rep, _ = _two_opt(ev, st, rep, vis, lim)
+                val = ev.objective(rep)
+                if val < best - _EPS_M:
+                    cur, best = rep, val
+                    history.append(("ruin-recreate", best))
+                    if on_pass is not None:
+                        on_pass("ruin-recreate", best)
+            if on_iteration is not None:
+                on_iteration(it)
     except _Stop:
-        hit = True
-    logger.info("ruin-and-recreate: %d iterations, objective %.2f m, %d viewpoints", it, best, len(cur))
+        pass
+    logger.info("ruin-and-recreate: %d iterations, objective %.2f m, %d viewpoints, %d evaluations so far%s", it,
+                best, len(cur), lim.evaluations, f" (stopped: {lim.stopped_by})" if lim.stopped_by else "")
     return LocalSearchResult(
-        order=np.asarray(cur, dtype=np.int32), objective_m=float(best), rounds=int(it), hit_time_limit=hit,
+        order=np.asarray(cur, dtype=np.int32), objective_m=float(best), rounds=int(it), stopped_by=lim.stopped_by,
         history=tuple(history),
     )

@@ -10,10 +10,13 @@
   zero-cost dummy depot, so both ends of the path are free.
 * :func:`nearest_neighbour_order`, :func:`two_opt` - the plain baseline.
 
-Reproducibility: OR-Tools' routing search is single-threaded and
-deterministic for a given ``solution_limit``; the wall-clock limit is a
-safety net only, and a solve it stops is reported (``hit_time_limit``) since
-where it stops then depends on the machine.
+Reproducibility: OR-Tools' routing search is single-threaded and stops on
+its ``solution_limit`` (a work limit), so the same matrix gives the same tour
+on any machine. Two clocks inside OR-Tools are set so that they cannot
+decide: the overall ``time_limit`` is left unset unless the caller opts into
+one (a solve it stops is reported, ``hit_time_limit``), and the per-neighbour
+``lns_time_limit`` (100 ms by default, which a loaded machine can hit) is set
+to :data:`LNS_TIME_LIMIT_S`.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -44,6 +48,11 @@ logger = logging.getLogger(__name__)
 
 #: OR-Tools works on integer arc costs: metres are scaled to this unit.
 COST_SCALE_PER_M = 1000.0
+
+#: OR-Tools' time limit per large-neighbourhood sub-search (default 0.1 s): a
+#: day, so that it never stops one (completing a neighbour of a plain TSP
+#: takes microseconds; the limit would only ever fire on a stalled process).
+LNS_TIME_LIMIT_S = 86400
 
 
 def edge_graph(problem: CoverageProblem) -> sp.csr_matrix:
@@ -202,14 +211,18 @@ class TspResult:
         Cost of the sequence depot -> order -> depot (closed) or of the open
         path through ``order`` (open), metres.
     hit_time_limit : bool
-        True when the wall-clock limit, not the solution limit, ended the search.
+        True when the opt-in wall-clock limit, not the solution limit, ended the search.
     time_s : float
+        Duration by the caller's clock (seconds; for reports only).
+    n_solutions : int
+        Solutions the search visited (at most the solution limit).
     """
 
     order: NDArray[np.int64]
     cost_m: float
     hit_time_limit: bool
     time_s: float
+    n_solutions: int = 0
 
 
 def _sequence(order: NDArray[np.int64], closed: bool) -> NDArray[np.int64]:
@@ -228,9 +241,10 @@ def solve_tsp(
     dist: NDArray[np.float64],
     *,
     closed: bool,
-    time_limit_s: float,
     solution_limit: int,
+    time_limit_s: float | None = None,
     initial_order: NDArray[np.integer] | None = None,
+    clock: Callable[[], float] = time.monotonic,
 ) -> TspResult:
     """Order the viewpoints with OR-Tools routing (guided local search).
 
@@ -243,12 +257,14 @@ def solve_tsp(
         True: the tour starts and ends at index 0 (takeoff). False: index 0's
         arcs cost nothing, so the result is the shortest open path through
         the viewpoints with free ends.
-    time_limit_s : float
-        Wall-clock safety limit (seconds).
     solution_limit : int
-        Deterministic stop: number of solutions the search may visit.
+        Work limit: number of solutions the search may visit.
+    time_limit_s : float or None
+        Opt-in wall-clock limit (seconds, OR-Tools' own clock); None for none.
     initial_order : (m,) int, optional
         An order of 1..m to start from (else the path-cheapest-arc construction).
+    clock : callable() -> float
+        Measures ``time_s`` (seconds); never decides anything.
 
     Returns
     -------
@@ -256,14 +272,14 @@ def solve_tsp(
     """
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
-    t0 = time.perf_counter()
+    t0 = clock()
     m1 = dist.shape[0]
     d = dist if closed else _open_dist(dist)
     if m1 <= 3:
         order = np.arange(1, m1, dtype=np.int64)
         if m1 == 3 and not closed:
             order = np.array([1, 2], dtype=np.int64)
-        return TspResult(order, tour_cost(d, _sequence(order, True)), False, time.perf_counter() - t0)
+        return TspResult(order, tour_cost(d, _sequence(order, True)), False, clock() - t0)
     if not np.all(np.isfinite(d)):
         raise PlannerError("some viewpoints are not connected to each other by safe graph edges")
     cost = np.rint(d * COST_SCALE_PER_M).astype(np.int64)
@@ -275,7 +291,9 @@ def solve_tsp(
     params = pywrapcp.DefaultRoutingSearchParameters()
     params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
     params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
-    params.time_limit.FromMilliseconds(max(1, int(time_limit_s * 1000)))
+    if time_limit_s is not None:
+        params.time_limit.FromMilliseconds(max(1, int(time_limit_s * 1000)))
+    params.lns_time_limit.FromSeconds(LNS_TIME_LIMIT_S)
     params.solution_limit = int(solution_limit)
     params.log_search = False
     if initial_order is not None:
@@ -293,11 +311,14 @@ def solve_tsp(
         order.append(manager.IndexToNode(idx))
         idx = sol.Value(routing.NextVar(idx))
     order_a = np.asarray(order, dtype=np.int64)
-    dt = time.perf_counter() - t0
-    hit = dt >= 0.98 * time_limit_s
+    dt = clock() - t0
+    n_sol = int(routing.solver().Solutions())
+    # guided local search runs until a limit stops it: short of the solution limit, the clock did
+    hit = time_limit_s is not None and n_sol < solution_limit and routing.solver().WallTime() >= 900.0 * time_limit_s
     c = tour_cost(d, _sequence(order_a, True))
-    logger.info("TSP over %d viewpoints: %.2f m, %.2f s%s", m1 - 1, c, dt, " (time limit)" if hit else "")
-    return TspResult(order_a, c, bool(hit), dt)
+    logger.info("TSP over %d viewpoints: %.2f m, %d solutions, %.2f s%s", m1 - 1, c, n_sol, dt,
+                " (time limit)" if hit else "")
+    return TspResult(order_a, c, bool(hit), dt, n_sol)
 
 
 def nearest_neighbour_order(dist: NDArray[np.float64], *, closed: bool) -> NDArray[np.int64]:

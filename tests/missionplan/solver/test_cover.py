@@ -51,13 +51,13 @@ def test_ilp__optimal_on_small_and_bound_exact(medium_problem):
     p = medium_problem
     cand = reachable_mask(p)
     g = prune_redundant(p, greedy_cover(p, cand))
-    r = ilp_cover(p, cand, g, time_limit_s=20.0, max_nodes=10000)
+    r = ilp_cover(p, cand, g, max_nodes=10000)
     assert r.chosen is not None and r.optimal
     assert r.chosen.size <= g.size
     assert coverage_by_sets(p, r.chosen) >= p.coverage_target - 1e-9
-    b = lower_bound(p, cand, r, lp_time_limit_s=10.0)
+    b, _ = lower_bound(p, cand, r, lp_max_rounds=50, lp_max_iterations=100000)
     assert b.kind == "exact" and b.k == r.chosen.size
-    lp = lower_bound(p, cand, None, lp_time_limit_s=10.0)
+    lp, _ = lower_bound(p, cand, None, lp_max_rounds=50, lp_max_iterations=100000)
     assert lp.kind == "lp_bound" and lp.k <= b.k
 
 
@@ -70,8 +70,8 @@ def test_tour__two_opt_never_worse_and_tsp_deterministic():
     opt = two_opt(dm, nn, closed=True)
     assert sorted(opt.tolist()) == list(range(1, nodes.size))
     assert tour_cost(dm, np.r_[0, opt, 0]) <= tour_cost(dm, np.r_[0, nn, 0]) + 1e-12
-    a = solve_tsp(dm, closed=False, time_limit_s=10.0, solution_limit=50)
-    b = solve_tsp(dm, closed=False, time_limit_s=10.0, solution_limit=50)
+    a = solve_tsp(dm, closed=False, solution_limit=50)
+    b = solve_tsp(dm, closed=False, solution_limit=50)
     assert np.array_equal(a.order, b.order) and sorted(a.order.tolist()) == list(range(1, nodes.size))
 
 

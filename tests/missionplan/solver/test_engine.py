@@ -14,7 +14,7 @@ from missionplan.problem import CoverageProblem
 from missionplan.solver import CoverTourConfig, plain_greedy_tour, solve_cover_tour
 from missionplan.solver.tour import edge_graph
 
-FAST = CoverTourConfig(time_limit_s=30.0, ilp_time_limit_s=10.0, tour_time_limit_s=10.0, tour_solution_limit=100)
+FAST = CoverTourConfig(tour_solution_limit=100)
 
 
 # ----------------------------------------------------------------- independent checks (plain sets)
@@ -96,7 +96,7 @@ def brute_force_optimum(problem: CoverageProblem, closed: bool) -> tuple[float, 
 @pytest.mark.parametrize("closed", [True, False])
 def test_solve__coverage_target_met_and_path_continuous(medium_problem, closed):
     cfg = CoverTourConfig(
-        time_limit_s=30.0, closed_tour=closed, ilp_time_limit_s=5.0, tour_solution_limit=100
+        closed_tour=closed, tour_solution_limit=100
     )
     r = solve_cover_tour(medium_problem, cfg, np.random.default_rng(0))
     cov = coverage_by_sets(medium_problem, r.path)
@@ -174,7 +174,7 @@ def test_solve__tiny_equals_brute_force_optimum(seed, closed):
         weight2=0.3 if seed > 3 else 0.0,
     )
     opt, k_min = brute_force_optimum(p, closed)
-    cfg = CoverTourConfig(time_limit_s=20.0, closed_tour=closed, tour_solution_limit=100)
+    cfg = CoverTourConfig(closed_tour=closed, tour_solution_limit=100)
     r = solve_cover_tour(p, cfg, np.random.default_rng(seed))
     got = r.tour_length_m
     assert got >= opt - 1e-9  # nothing valid beats the optimum

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -128,7 +129,7 @@ def test_oracle_rows__equal_dist_rows(box_problem):
 
 def _full_lp_value(p, cand):
     lp, _, _ = build_cover_model(p, cand, integral=False)
-    h = _new_highs(60.0, 0)
+    h = _new_highs(None, 0)
     h.passModel(lp)
     h.run()
     return float(h.getInfo().objective_function_value)
@@ -139,7 +140,7 @@ def test_lp_rowgen__equals_full_lp(seed):
     p = random_rule_problem(seed, shape=(6, 6, 3), n_faces=60, p_see=0.06, weight2=0.2 if seed % 2 else 0.0,
                             target=0.8)
     cand = reachable_mask(p)
-    r = lp_bound_rowgen(p, cand, time_limit_s=30.0, first_rows=5, batch_rows=7)
+    r = lp_bound_rowgen(p, cand, max_rounds=1000, max_iterations=10**6, first_rows=5, batch_rows=7)
     assert r.optimal and r.rounds >= 1
     assert r.value == pytest.approx(_full_lp_value(p, cand), rel=1e-7, abs=1e-7)
 
@@ -147,10 +148,10 @@ def test_lp_rowgen__equals_full_lp(seed):
 def test_lp_rowgen__medium_equals_full_lp_and_bound_kind(medium_problem):
     p = medium_problem
     cand = reachable_mask(p)
-    r = lp_bound_rowgen(p, cand, time_limit_s=30.0, first_rows=50, batch_rows=50)
+    r = lp_bound_rowgen(p, cand, max_rounds=1000, max_iterations=10**6, first_rows=50, batch_rows=50)
     assert r.optimal and r.rounds > 1 and r.n_rows < r.n_faces_lp  # rows were really generated lazily
     assert r.value == pytest.approx(_full_lp_value(p, cand), rel=1e-7)
-    b = lower_bound(p, cand, None, lp_time_limit_s=30.0)
+    b, _ = lower_bound(p, cand, None, lp_max_rounds=1000, lp_max_iterations=10**6)
     assert b.kind == "lp_bound" and b.k == math.ceil(r.value - 1e-6)
 
 
@@ -161,8 +162,8 @@ def test_undominated__same_ilp_optimum(medium_problem):
     red = undominated_candidates(p, cand)
     assert red.sum() < cand.sum() and not np.any(red & ~cand)
     assert achievable_equal(p, cand, red)
-    full = ilp_cover(p, cand, None, time_limit_s=30.0, max_nodes=100000)
-    less = ilp_cover(p, red, None, time_limit_s=30.0, max_nodes=100000)
+    full = ilp_cover(p, cand, None, max_nodes=100000)
+    less = ilp_cover(p, red, None, max_nodes=100000)
     assert full.optimal and less.optimal and full.objective == less.objective
 
 
@@ -175,30 +176,60 @@ def achievable_equal(p, a, b):
 def test_counting_bound__valid_and_weak(medium_problem):
     p = medium_problem
     cand = reachable_mask(p)
-    exact = ilp_cover(p, cand, None, time_limit_s=30.0, max_nodes=100000)
+    exact = ilp_cover(p, cand, None, max_nodes=100000)
     c = counting_bound(p, cand)
     assert exact.optimal and 1 <= c <= exact.objective
 
 
-def test_bound__kinds_when_time_runs_out(medium_problem):
+def _jumping_clock(step_s: float = 3600.0):
+    """A clock that jumps ``step_s`` forward at every read (an NTP step, a suspended laptop)."""
+    ticks = itertools.count()
+    return lambda: step_s * next(ticks)
+
+
+def test_bound__kinds_when_limits_stop_the_row_generation(medium_problem):
     p = medium_problem
     cand = reachable_mask(p)
-    exact = ilp_cover(p, cand, None, time_limit_s=30.0, max_nodes=100000)
-    b = lower_bound(p, cand, None, lp_time_limit_s=1e-9)  # no LP can finish
+    exact = ilp_cover(p, cand, None, max_nodes=100000)
+    full = lp_bound_rowgen(p, cand, max_rounds=1000, max_iterations=10**6, first_rows=20, batch_rows=1)
+    assert full.optimal and full.stopped_by == "optimal" and not full.hit_time_limit
+    # an opt-in wall-clock limit on a clock that jumps: no LP gets to run, the counting bound is left
+    b, lp = lower_bound(p, cand, None, lp_max_rounds=1000, lp_max_iterations=10**6, lp_time_limit_s=1.0,
+                        clock=_jumping_clock())
+    assert lp is not None and lp.hit_time_limit and lp.stopped_by == "time" and lp.rounds == 0
     assert b.kind == "counting" and b.k == math.ceil(counting_bound(p, cand) - 1e-6)
     assert b.k <= exact.objective
-    r = lp_bound_rowgen(p, cand, time_limit_s=30.0, first_rows=20, batch_rows=1)
-    assert r.optimal
-    # a partial row generation is still a bound: one round only with tiny row sets
-    part = lp_bound_rowgen(p, cand, time_limit_s=30.0, first_rows=1, batch_rows=1)
-    assert part.value <= r.value + 1e-9
+    # work limits: a partial row generation is still a bound, and the same one every time
+    for kw, reason in ((dict(max_rounds=1, max_iterations=10**6), "rounds"),
+                       (dict(max_rounds=1000, max_iterations=full.iterations // 2), "iterations")):
+        part = lp_bound_rowgen(p, cand, first_rows=20, batch_rows=1, **kw)
+        again = lp_bound_rowgen(p, cand, first_rows=20, batch_rows=1, **kw)
+        assert not part.optimal and part.stopped_by == reason and not part.hit_time_limit
+        assert part.iterations <= kw["max_iterations"] and part.rounds <= kw["max_rounds"]
+        assert part.value <= full.value + 1e-9
+        assert (part.value, part.rounds, part.iterations, part.n_rows) == (
+            again.value, again.rounds, again.iterations, again.n_rows)
+    b, lp = lower_bound(p, cand, None, lp_max_rounds=10, lp_max_iterations=60)
+    assert lp is not None and lp.stopped_by == "iterations"
+    assert b.kind in ("lp_partial", "counting") and b.k <= exact.objective
+
+
+def test_lp_rowgen__iteration_limit_keeps_a_bound_from_the_unfinished_solve(medium_problem):
+    # one solve stopped by the iteration limit still gives the Lagrangian bound of its duals
+    p = medium_problem
+    cand = reachable_mask(p)
+    one = lp_bound_rowgen(p, cand, max_rounds=1, max_iterations=10**6)
+    assert one.rounds == 1 and one.iterations > 10
+    cut = lp_bound_rowgen(p, cand, max_rounds=1, max_iterations=one.iterations // 2)
+    assert cut.stopped_by == "iterations" and cut.iterations == one.iterations // 2
+    assert cut.value <= one.value + 1e-9
 
 
 def test_solve__ilp_gate_skips_large_model(medium_problem):
     p = medium_problem
     size = cover_model_size(p, reachable_mask(p))
-    base = dict(time_limit_s=30.0, tour_solution_limit=50, lns_iterations=10)
+    base = dict(tour_solution_limit=50, lns_iterations=10)
     gated = solve_cover_tour(p, CoverTourConfig(ilp_max_vars=size - 1, **base), np.random.default_rng(0))
     assert gated.lower_bound.kind == "lp_bound"
-    run = solve_cover_tour(p, CoverTourConfig(ilp_max_vars=size, ilp_time_limit_s=30.0, **base), np.random.default_rng(0))
+    run = solve_cover_tour(p, CoverTourConfig(ilp_max_vars=size, **base), np.random.default_rng(0))
     assert run.lower_bound.kind == "exact" and run.lower_bound.k >= gated.lower_bound.k
