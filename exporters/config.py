@@ -15,10 +15,11 @@ taken while stopped, so speed causes no motion blur.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from typing import Literal
 
-from exporters.errors import ExportConfigError
+from exporters.errors import ExportConfigError, ExportError
 
 __all__ = ["MissionConfig"]
 
@@ -53,9 +54,17 @@ class MissionConfig:
         top; a higher one is refused (it would leave the checked climb).
     settle_s : float
         CONDITION_DELAY between pointing and the photo (gimbal settle), [0, 30] s.
+        With a tilt-only gimbal it is lengthened after large turns, see
+        :meth:`settle_for_turn_s`.
+    turn_settle_factor : float
+        Tilt-only gimbals: extra settle per second of turn, [0, 10]; the settle
+        after a turn of ``dheading`` is ``settle_s + turn_settle_factor *
+        |dheading| / yaw_rate_deg_s`` (:meth:`settle_for_turn_s`).  0 keeps the
+        plain ``settle_s``.  Ignored for pan-tilt gimbals.
     hold_s : float or None
         Hold at the viewpoint per pose.  None: sized per pose from the expected
-        heading change, ``0.5 + |dheading| / yaw_rate_deg_s + settle_s + 1``.
+        heading change, ``0.5 + |dheading| / yaw_rate_deg_s + settle + 1`` with the
+        settle of :meth:`settle_for_turn_s`, rounded up to whole seconds.
     yaw_rate_deg_s : float
         Vehicle turn rate assumed for the hold sizing, (0, 360] deg/s (ArduPilot
         ATC_SLEW_YAW default 60 deg/s).
@@ -63,7 +72,11 @@ class MissionConfig:
         Drop pose-less connector points on straight runs (the merged legs are
         re-checked).
     max_items : int or None
-        Mission capacity; None = the firmware profile's (ArduPilot ~700, PX4 500).
+        Mission capacity in rows the vehicle stores, the ArduPilot home row
+        included; None = the firmware profile's (ArduPilot Copter 650 = 649
+        mission items + home, measured in SITL; PX4 500).  Raise it only for a
+        board that stores more (ArduPilot: missions on the SD card with
+        ``BRD_SD_MISSION``).
     split : bool
         Over capacity: split into several missions (each a complete flight) if
         True, else refuse.
@@ -85,6 +98,7 @@ class MissionConfig:
     hover_speed_m_s: float = 2.0
     takeoff_alt_m: float | None = None
     settle_s: float = 1.5
+    turn_settle_factor: float = 1.0
     hold_s: float | None = None
     yaw_rate_deg_s: float = 60.0
     merge_collinear: bool = True
@@ -105,7 +119,8 @@ class MissionConfig:
                 raise _bad(key, value, " | ".join(repr(c) for c in choices))
             object.__setattr__(self, key, norm)
         for key, lo, hi, lo_open in (("cruise_speed_m_s", 0.0, 20.0, True), ("hover_speed_m_s", 0.0, 20.0, True),
-                                     ("settle_s", 0.0, 30.0, False), ("yaw_rate_deg_s", 0.0, 360.0, True),
+                                     ("settle_s", 0.0, 30.0, False), ("turn_settle_factor", 0.0, 10.0, False),
+                                     ("yaw_rate_deg_s", 0.0, 360.0, True),
                                      ("min_height_m", 0.0, 500.0, False), ("pitch_min_deg", -90.0, 90.0, False),
                                      ("pitch_max_deg", -90.0, 90.0, False)):
             self._check_range(key, getattr(self, key), lo, hi, lo_open)
@@ -131,8 +146,75 @@ class MissionConfig:
         if (value <= lo if lo_open else value < lo) or value > hi:
             raise _bad(key, value, f"{'(' if lo_open else '['}{lo}, {hi}]")
 
+    @staticmethod
+    def _turn_deg(heading_change_deg: float) -> float:
+        """|heading change| wrapped to [0, 180] degrees (the shortest turn)."""
+        if isinstance(heading_change_deg, bool) or not isinstance(heading_change_deg, numbers.Real) \
+                or not math.isfinite(heading_change_deg):
+            raise ExportError(f"heading change {heading_change_deg!r} deg must be a finite number")
+        return abs((float(heading_change_deg) + 180.0) % 360.0 - 180.0)
+
+    def settle_for_turn_s(self, heading_change_deg: float) -> float:
+        """CONDITION_DELAY (settle) after a turn of ``heading_change_deg`` at a viewpoint.
+
+        Rule: pan-tilt gimbal: ``settle_s``.  Tilt-only gimbal (``gimbal = "tilt"``)::
+
+            settle_s + turn_settle_factor * |dheading| / yaw_rate_deg_s
+
+        rounded up to 0.1 s (default 1.5 s + the turn's own duration: 10 deg ->
+        1.7 s, 74 deg -> 2.8 s, 180 deg -> 4.5 s).
+
+        Why: with a tilt-only gimbal the camera yaw IS the vehicle heading, and a
+        pose must not be photographed before the heading is within 1 deg of its
+        target.  ArduCopter ends CONDITION_YAW as soon as the heading is within
+        2 deg (``AutoYaw::reached_fixed_yaw_target``, 200 cdeg), and no mission
+        item waits for less, so the only lever is the delay after it.  In the
+        202-photo SITL flight of the built-in bridge (research/ardupilot_sitl.md
+        section 6, settle 1.5 s) the two photos more than 2 deg off (2.06 and
+        2.17 deg) followed 58-74 deg turns: the heading had not closed further
+        during the 1.5 s, while the 4-pose runs of section 4 (turns of 31-165 deg,
+        1 s settle) ended within 0.9 deg.  The residual is what the turn leaves in
+        the yaw controller (it slews at ATC_SLEW_YAW for ``|dheading| / yaw_rate``
+        seconds, the rate loop's integrator winds up meanwhile, and unwinds on a
+        comparable time scale), so the extra wait is sized from the turn's duration.
+        A pan-tilt gimbal's yaw is earth-locked by DO_GIMBAL_MANAGER_PITCHYAW
+        (YAW_LOCK) and right at once whatever the heading, so it keeps ``settle_s``.
+
+        NOT FLOWN: this rule could not be flown here (no SITL on this machine).
+        It rests on the two photos above and on the assumption that the heading
+        keeps converging when given more time; the next SITL flight should
+        measure the heading error at each photo against this settle and
+        recalibrate ``mission.turn_settle_factor``.
+
+        Parameters
+        ----------
+        heading_change_deg : float
+            Expected vehicle turn at the viewpoint, degrees (sign ignored, wrapped to [0, 180]).
+
+        Returns
+        -------
+        float
+            Seconds.
+
+        Raises
+        ------
+        ExportError
+            ``heading_change_deg`` is not a finite number.
+        """
+        turn = self._turn_deg(heading_change_deg)
+        if self.gimbal != "tilt" or self.turn_settle_factor == 0.0:
+            return float(self.settle_s)
+        extra = self.turn_settle_factor * turn / self.yaw_rate_deg_s
+        return math.ceil((self.settle_s + extra) * 10.0 - 1e-6) / 10.0
+
     def hold_for_turn_s(self, heading_change_deg: float) -> float:
         """Viewpoint hold for a pose: ``hold_s`` if set, else the measured sizing rule.
+
+        Rule (research/ardupilot_sitl.md section 1, settle of :meth:`settle_for_turn_s`)::
+
+            0.5 + |dheading| / yaw_rate_deg_s + settle_for_turn_s(dheading) + 1
+
+        so the hold covers the turn, the (turn-sized) settle and a 1 s margin.
 
         Parameters
         ----------
@@ -149,5 +231,5 @@ class MissionConfig:
         """
         if self.hold_s is not None:
             return float(math.ceil(self.hold_s - 1e-9))
-        turn = abs((heading_change_deg + 180.0) % 360.0 - 180.0)
-        return float(math.ceil(0.5 + turn / self.yaw_rate_deg_s + self.settle_s + 1.0 - 1e-9))
+        turn = self._turn_deg(heading_change_deg)
+        return float(math.ceil(0.5 + turn / self.yaw_rate_deg_s + self.settle_for_turn_s(turn) + 1.0 - 1e-9))

@@ -10,12 +10,25 @@ ArduPilot Copter 4.x (flown in SITL, pattern P5)
       CONDITION_YAW turns the vehicle, which is the only camera yaw of a tilt-only
       gimbal; it holds back delay and photo until the heading is within 2 deg).
     * NAV_WAYPOINT p2..p4 are discarded by Copter (we write 0); NaN only in p4 of
-      16/21/22; DO/CONDITION items in frame 2; item 0 is the home placeholder
-      (counted in the capacity of ~700 items on common boards).
+      16/21/22; DO/CONDITION items in frame 2; item 0 is the home placeholder.
+    * capacity: the default mission storage holds 650 rows INCLUDING home, so 649
+      mission items (measured in SITL: a larger upload is refused as a whole with
+      ``MAV_MISSION_NO_SPACE`` and STATUSTEXT "Only 650 items are supported";
+      2422 + 2132 + 5204 - 4 bytes of storage / 15 bytes per command).
+      ``BRD_SD_MISSION`` (kB) moves missions to the SD card; with it set, the user
+      sets ``mission.max_items`` to the new capacity.
+    * DO_GIMBAL_MANAGER_PITCHYAW stores pitch as int8 and yaw as int16 whole
+      degrees, truncated toward zero (-1.1048 -> -1, 103.3804 -> 103, -0.855 -> 0;
+      ``AP_Mission`` ``gimbal_manager_pitchyaw_Command``) and flies the stored
+      value (measured pitch = truncated value within 0.03 deg).  So this profile
+      WRITES whole degrees (rounded to nearest, :meth:`FirmwareProfile.flown_pose_angles`),
+      and CONDITION_YAW gets the same whole degree (with a tilt-only gimbal the
+      camera yaw is the vehicle heading, so both must agree).
 PX4 (designed from the notes, **not flown**)
     * CONDITION_YAW (115) is rejected; NAV_WAYPOINT p4 yaw is honoured for
       multicopters; 1000 and 2000 are accepted in frame 2; no home row; capacity
-      500 on default NuttX builds.
+      500 on default NuttX builds.  Gimbal angles are stored as float32: written
+      as planned.
     * per pose: ``WP(viewpoint, hold 0, yaw) -> DO_GIMBAL_MANAGER_PITCHYAW(pitch,
       earth yaw, 0, 0, 16) -> WP(same, hold H, yaw) -> IMAGE_START_CAPTURE(0, 0, 1, 0)``:
       the hold H covers the turn and the gimbal settle, and the photo item runs when
@@ -29,8 +42,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import Mapping, overload
 
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from pymavlink.dialects.v20 import common as mav
 
 from exporters.config import MissionConfig
@@ -93,9 +108,14 @@ class FirmwareProfile:
     firmware_type : int
         MAV_AUTOPILOT number (QGC ``firmwareType``): 3 ArduPilot, 12 PX4.
     capacity_items : int
-        Items the vehicle stores, including the home item where ``home_item``.
+        Rows the vehicle stores, including the home row where ``home_item``
+        (ArduPilot Copter 650, measured; PX4 500).
     home_item : bool
         The vehicle keeps item 0 as home (ArduPilot): uploads carry one more item.
+    gimbal_whole_degrees : bool
+        The vehicle stores DO_GIMBAL_MANAGER_PITCHYAW pitch / yaw as whole
+        degrees (ArduPilot: int8 / int16, truncated toward zero); the profile
+        then writes whole degrees so that what is stored is what was sent.
     allowed_frames : Mapping[int, frozenset[int]]
         Accepted command -> frames accepted for it.
     nan_params : Mapping[int, frozenset[int]]
@@ -106,6 +126,7 @@ class FirmwareProfile:
     firmware_type: int
     capacity_items: int
     home_item: bool
+    gimbal_whole_degrees: bool = False
     allowed_frames: Mapping[int, frozenset[int]] = field(default_factory=dict)
     nan_params: Mapping[int, frozenset[int]] = field(default_factory=dict)
 
@@ -161,8 +182,89 @@ class FirmwareProfile:
         return MissionItem(command=CMD.DO_CHANGE_SPEED, frame=FRAME.MISSION, param1=1.0,
                            param2=float(speed_m_s), param3=-1.0, label=label)
 
+    @overload
+    def flown_pose_angles(self, pitch_deg: float, yaw_north_deg: float,
+                          cfg: MissionConfig) -> tuple[float, float]: ...
+
+    @overload
+    def flown_pose_angles(self, pitch_deg: ArrayLike, yaw_north_deg: ArrayLike,
+                          cfg: MissionConfig) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+
+    def flown_pose_angles(self, pitch_deg: ArrayLike, yaw_north_deg: ArrayLike,
+                          cfg: MissionConfig) -> tuple[float, float] | tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The gimbal pitch and camera yaw the vehicle will actually fly for planned poses.
+
+        The one rule for pose angles: :meth:`pose_items` writes exactly these, so a
+        planner that re-checks coverage with them checks what will fly.
+
+        * ArduPilot (``gimbal_whole_degrees``): the firmware stores and flies
+          DO_GIMBAL_MANAGER_PITCHYAW pitch / yaw as whole degrees truncated toward
+          zero, so whole degrees are written, rounded to the NEAREST degree (so the
+          stored value equals the sent one; half a degree rounds up); a pitch is
+          never rounded out of ``[cfg.pitch_min_deg, cfg.pitch_max_deg]``: where
+          the nearest degree lies outside, the next whole degree inside is taken.
+          CONDITION_YAW gets the same whole-degree yaw (with a tilt-only gimbal
+          the camera yaw is the vehicle heading, so both must agree).
+        * PX4: float32 angles, flown as planned (the float32 rounding, < 1e-5 deg,
+          is ignored).
+
+        Parameters
+        ----------
+        pitch_deg : float or (n,) float64
+            Planned gimbal pitch, degrees, + up, within ``[cfg.pitch_min_deg, cfg.pitch_max_deg]``.
+        yaw_north_deg : float or (n,) float64
+            Planned camera earth yaw, degrees clockwise from north (any range).
+        cfg : MissionConfig
+            For the gimbal's pitch range.
+
+        Returns
+        -------
+        pitch_deg : float or (n,) float64
+            Flown pitch, degrees, within the gimbal range.
+        yaw_north_deg : float or (n,) float64
+            Flown earth yaw, degrees in [0, 360).
+            Floats for scalar inputs, arrays (broadcast shape) otherwise.
+
+        Raises
+        ------
+        ExportError
+            A non-finite angle, a pitch outside the gimbal range, or (ArduPilot)
+            a gimbal range that holds no whole degree.
+        """
+        pitch = np.asarray(pitch_deg, dtype=np.float64)
+        yaw = np.asarray(yaw_north_deg, dtype=np.float64)
+        scalar = pitch.ndim == 0 and yaw.ndim == 0
+        pitch, yaw = np.broadcast_arrays(pitch, yaw)
+        lo, hi = float(cfg.pitch_min_deg), float(cfg.pitch_max_deg)
+        if not (np.all(np.isfinite(pitch)) and np.all(np.isfinite(yaw))):
+            raise ExportError("gimbal pitch and yaw must be finite numbers of degrees, got NaN or infinity")
+        outside = (pitch < lo) | (pitch > hi)
+        if np.any(outside):
+            bad = float(pitch[outside].flat[0])
+            raise ExportError(f"gimbal pitch {bad:g} deg is outside the gimbal range [{lo:g}, {hi:g}] "
+                              "(mission.pitch_min_deg / mission.pitch_max_deg, from camera.pitch_min_deg / "
+                              "camera.pitch_max_deg)")
+        if self.gimbal_whole_degrees:
+            inside_lo, inside_hi = math.ceil(lo), math.floor(hi)
+            if inside_lo > inside_hi:
+                raise ExportError(f"the gimbal range [{lo:g}, {hi:g}] deg holds no whole degree, and {self.name} "
+                                  "stores gimbal angles as whole degrees: widen camera.pitch_min_deg / "
+                                  "camera.pitch_max_deg to include one")
+            flown_pitch = np.clip(np.floor(pitch + 0.5), inside_lo, inside_hi)
+            flown_yaw = np.mod(np.floor(yaw + 0.5), 360.0)
+        else:
+            flown_pitch = pitch
+            flown_yaw = np.mod(yaw, 360.0)
+            flown_yaw = np.where(flown_yaw >= 360.0, 0.0, flown_yaw)     # -1e-20 % 360 == 360.0
+        flown_pitch = np.asarray(flown_pitch, dtype=np.float64) + 0.0   # no negative zero in the files
+        flown_yaw = np.asarray(flown_yaw, dtype=np.float64) + 0.0
+        if scalar:
+            return float(flown_pitch), float(flown_yaw)
+        return flown_pitch, flown_yaw
+
     def pose_items(self, *, lat_deg: float, lon_deg: float, alt_m: float, frame: int, pitch_deg: float,
-                   yaw_north_deg: float, hold_s: float, cfg: MissionConfig, label: str) -> list[MissionItem]:
+                   yaw_north_deg: float, hold_s: float, cfg: MissionConfig, label: str,
+                   heading_change_deg: float | None = None) -> list[MissionItem]:
         """Items that stop at a viewpoint, point vehicle and gimbal, and take one photo.
 
         Parameters
@@ -174,40 +276,56 @@ class FirmwareProfile:
         frame : int
             Positional frame (3 or 0).
         pitch_deg : float
-            Gimbal pitch, degrees, + up, within [-90, 90].
+            Planned gimbal pitch, degrees, + up, within the gimbal range of ``cfg``.
         yaw_north_deg : float
-            Camera earth yaw, degrees clockwise from north.
+            Planned camera earth yaw, degrees clockwise from north.
         hold_s : float
-            Hold at the viewpoint while pointing and shooting (H), seconds.
+            Hold at the viewpoint while pointing and shooting (H), seconds
+            (``cfg.hold_for_turn_s(turn)``).
         cfg : MissionConfig
-            For ``settle_s`` and ``camera_id``.
+            For the settle, ``camera_id`` and the gimbal range.
         label : str
             Prefix of the items' labels, e.g. ``"pose 3"``.
+        heading_change_deg : float, optional
+            The vehicle turn at this pose, degrees: sizes the ArduPilot settle
+            (CONDITION_DELAY p1) by ``cfg.settle_for_turn_s``.  None: with a
+            sized hold (``cfg.hold_s`` unset) the turn is taken as the largest
+            that ``hold_s`` covers by ``cfg.hold_for_turn_s``, so the settle is
+            never shorter than the actual turn needs and always fits in the
+            hold; with a fixed ``cfg.hold_s``, the plain ``cfg.settle_s``.
 
         Returns
         -------
         list of MissionItem
             The first item is the arrival waypoint (hold 0) at the viewpoint.
+            Angles are those of :meth:`flown_pose_angles`.
+
+        Raises
+        ------
+        ExportError
+            The pitch is outside the gimbal range (the message starts with ``label``).
         """
-        if not (math.isfinite(pitch_deg) and -90.0 <= pitch_deg <= 90.0):
-            raise ExportError(f"{label}: gimbal pitch {pitch_deg} deg is outside [-90, 90]")
-        yaw360 = _yaw360(yaw_north_deg)
+        try:
+            pitch, yaw360 = self.flown_pose_angles(float(pitch_deg), float(yaw_north_deg), cfg)
+        except ExportError as exc:
+            raise ExportError(f"{label}: {exc}") from None
         yaw180 = (yaw360 + 180.0) % 360.0 - 180.0
         pos = dict(lat_deg=lat_deg, lon_deg=lon_deg, alt_m=alt_m, frame=frame)
-        gimbal = MissionItem(command=CMD.DO_GIMBAL_MANAGER_PITCHYAW, frame=FRAME.MISSION, param1=float(pitch_deg),
+        gimbal = MissionItem(command=CMD.DO_GIMBAL_MANAGER_PITCHYAW, frame=FRAME.MISSION, param1=pitch,
                              param2=yaw180, param3=0.0, param4=0.0,
                              x_lat_deg=float(mav.GIMBAL_MANAGER_FLAGS_YAW_LOCK), y_lon_deg=0.0, z_alt_m=0.0,
-                             label=f"{label} gimbal pitch {pitch_deg:.1f} yaw {yaw360:.1f} (earth)")
+                             label=f"{label} gimbal pitch {pitch:g} yaw {yaw360:g} (earth)")
         photo = MissionItem(command=CMD.IMAGE_START_CAPTURE, frame=FRAME.MISSION, param1=float(cfg.camera_id),
                             param2=0.0, param3=1.0, param4=0.0, label=f"{label} photo")
         if self.name == "ardupilot":
+            settle = _settle_s(cfg, hold_s, heading_change_deg)
             return [
                 self.waypoint(**pos, hold_s=0.0, label=f"{label} arrive"),
                 gimbal,
                 MissionItem(command=CMD.CONDITION_YAW, frame=FRAME.MISSION, param1=yaw360, param2=0.0,
-                            param3=0.0, param4=0.0, label=f"{label} vehicle yaw {yaw360:.1f}"),
-                MissionItem(command=CMD.CONDITION_DELAY, frame=FRAME.MISSION, param1=float(cfg.settle_s),
-                            label=f"{label} settle {cfg.settle_s:g} s"),
+                            param3=0.0, param4=0.0, label=f"{label} vehicle yaw {yaw360:g}"),
+                MissionItem(command=CMD.CONDITION_DELAY, frame=FRAME.MISSION, param1=settle,
+                            label=f"{label} settle {settle:g} s"),
                 photo,
                 self.waypoint(**pos, hold_s=hold_s, label=f"{label} hold {hold_s:g} s"),
             ]
@@ -219,6 +337,26 @@ class FirmwareProfile:
         ]
 
 
+def _settle_s(cfg: MissionConfig, hold_s: float, heading_change_deg: float | None) -> float:
+    """CONDITION_DELAY of one pose (see :meth:`FirmwareProfile.pose_items`, ``heading_change_deg``)."""
+    if heading_change_deg is not None:
+        return cfg.settle_for_turn_s(heading_change_deg)
+    if cfg.hold_s is not None:
+        return float(cfg.settle_s)
+    # the largest turn (whole degrees, 0..180) whose sized hold is still within hold_s;
+    # hold_for_turn_s is non-decreasing in the turn
+    lo, hi = 0, 180
+    if cfg.hold_for_turn_s(0.0) > hold_s + 1e-9:
+        return cfg.settle_for_turn_s(0.0)
+    while lo < hi:                       # invariant: hold_for_turn_s(lo) <= hold_s
+        mid = (lo + hi + 1) // 2
+        if cfg.hold_for_turn_s(float(mid)) <= hold_s + 1e-9:
+            lo = mid
+        else:
+            hi = mid - 1
+    return cfg.settle_for_turn_s(float(lo))
+
+
 def _yaw360(yaw_deg: float) -> float:
     y = float(yaw_deg) % 360.0
     return 0.0 if y >= 360.0 else y + 0.0
@@ -227,8 +365,9 @@ def _yaw360(yaw_deg: float) -> float:
 ARDUPILOT = FirmwareProfile(
     name="ardupilot",
     firmware_type=mav.MAV_AUTOPILOT_ARDUPILOTMEGA,
-    capacity_items=700,
+    capacity_items=650,
     home_item=True,
+    gimbal_whole_degrees=True,
     allowed_frames={
         CMD.NAV_WAYPOINT: _POS_FRAMES, CMD.NAV_LAND: _POS_FRAMES, CMD.NAV_TAKEOFF: _POS_FRAMES,
         CMD.NAV_RETURN_TO_LAUNCH: _DO_FRAME,

@@ -99,7 +99,8 @@ def test_validate__start_and_end_must_be_at_takeoff():
 def test_validate__pitch_height_frame_and_range_problems():
     m = _mission()
     seq = next(i for i, it in enumerate(m) if it.command == 1000 and it.param1 > 20)
-    assert any(i == seq and "gimbal pitch 30.96 deg is outside" in r
+    assert m[seq].param1 == 31.0                                   # 30.96 written as a whole degree
+    assert any(i == seq and "gimbal pitch 31.00 deg is outside" in r
                for i, r in _validate(m, pitch_max_deg=20.0).problems)
     low = _moved(m, 2, [-4.0, -4.4, 1.0])
     assert any(i == 2 and "below mission.min_height_m = 2.0" in r for i, r in _validate(low).problems)
