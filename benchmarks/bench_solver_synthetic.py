@@ -1,13 +1,16 @@
 """Benchmark: cover-and-tour solver vs the plain greedy baseline on a bridge-sized synthetic problem.
 
-Run:  /work/venv/bin/python benchmarks/bench_solver_synthetic.py [--time-limit 60] [--open] [--no-ilp]
+Run:  /work/venv/bin/python benchmarks/bench_solver_synthetic.py [--open] [--no-ilp] [--time-limit S] [--check-clock]
 
 The problem (tests/missionplan/solver/_solver_synth.py: ``bridge_problem``) is a
 25 x 9 x 1 m deck on two pier walls and two abutments, a 0.6 m grid (~15.7k
 free nodes, 26-neighbours), ~5.8k faces of ~0.1 m2, 5 % of them weight 2,
 visible distance 3 m, 45 deg incidence, target 0.90 of the total area.
 Prints wall and CPU times (the machine may be shared), viewpoints, k* and
-lengths, and the load average; no assertions.
+lengths, the work limits that ended a step, and the load average; no
+assertions. The solver runs on its work limits alone unless ``--time-limit``
+opts into a wall-clock budget; ``--check-clock`` solves again with a clock
+that runs 50 times fast and says whether the plan is the same.
 """
 
 from __future__ import annotations
@@ -35,7 +38,10 @@ def _load_synth():
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--time-limit", type=float, default=60.0)
+    ap.add_argument("--time-limit", type=float, default=None,
+                    help="opt-in wall-clock budget of the solve, seconds (default: none, work limits decide)")
+    ap.add_argument("--check-clock", action="store_true",
+                    help="solve again with a 50x-fast clock and compare the plans")
     ap.add_argument("--open", action="store_true", help="open path instead of a closed tour")
     ap.add_argument("--no-ilp", action="store_true")
     ap.add_argument("--seed", type=int, default=0)
@@ -54,12 +60,23 @@ def main(argv: list[str] | None = None) -> int:
     t, c = time.perf_counter(), time.process_time()
     r = solve_cover_tour(p, cfg, np.random.default_rng(args.seed))
     tr, cr = time.perf_counter() - t, time.process_time() - c
-    for name, res, dt, dc in (("plain greedy+NN+2-opt", base, tb, cb), ("cover-and-tour", r, tr, cr)):
+    rows = [("plain greedy+NN+2-opt", base, tb, cb), ("cover-and-tour", r, tr, cr)]
+    if args.check_clock:
+        real = time.monotonic
+        start = real()
+        t, c = time.perf_counter(), time.process_time()
+        fast = solve_cover_tour(p, cfg, np.random.default_rng(args.seed), clock=lambda: start + 50.0 * (real() - start))
+        rows.append(("cover-and-tour, 50x clock", fast, time.perf_counter() - t, time.process_time() - c))
+    for name, res, dt, dc in rows:
         print(f"{name:>22}: {dt:6.1f} s ({dc:5.1f} s CPU)  viewpoints {res.n_viewpoints:4d}  distinct path nodes "
               f"{np.unique(res.path).size:4d}  inspection {res.inspection_length_m:7.2f} m  "
               f"tour {res.tour_length_m:7.2f} m  coverage {res.coverage:.4f}")
     print(f"k* = {r.lower_bound.k} ({r.lower_bound.kind}, value {r.lower_bound.value:.2f}); "
-          f"length lower bound {r.length_lower_bound_m:.1f} m; deterministic {r.deterministic}")
+          f"length lower bound {r.length_lower_bound_m:.1f} m; deterministic {r.deterministic}; "
+          f"limits hit {list(r.limits_hit) or 'none'}; move evaluations {r.move_evaluations}")
+    if args.check_clock:
+        same = np.array_equal(r.path, fast.path) and r.history == fast.history and r.lower_bound == fast.lower_bound
+        print(f"same plan with a 50x-fast clock: {'yes' if same else 'NO'}")
     print("timings:", {k: round(v, 2) for k, v in r.timings_s.items()})
     print(f"tour ratio cover-and-tour / baseline: {r.tour_length_m / base.tour_length_m:.3f}; "
           f"inspection ratio {r.inspection_length_m / base.inspection_length_m:.3f}")

@@ -204,8 +204,10 @@ def compare_site(spec: str, overrides: list[str], seeds: int, quick: bool, out_d
         "solver_transit_return_m": float(ct.transit_return_m), "n_viewpoints_chosen": int(ct.n_viewpoints),
         "lower_bound_k": int(lb.k), "lower_bound_kind": str(lb.kind), "lower_bound_value": float(lb.value),
         "length_lower_bound_m": float(ct.length_lower_bound_m), "timings_s": {k: float(v) for k, v in ct.timings_s.items()},
-        "interrupted": bool(ct.interrupted), "deterministic": bool(ct.deterministic)})
-    log(f"  cover-and-tour: {ct.inspection_length_m:.1f} m, {ct.n_viewpoints} viewpoints (k* >= {lb.k}), {dt:.1f} s")
+        "interrupted": bool(ct.interrupted), "deterministic": bool(ct.deterministic),
+        "limits_hit": list(ct.limits_hit), "move_evaluations": int(ct.move_evaluations)})
+    log(f"  cover-and-tour: {ct.inspection_length_m:.1f} m, {ct.n_viewpoints} viewpoints (k* >= {lb.k}, {lb.kind}), "
+        f"{dt:.1f} s ({dc:.1f} s CPU), deterministic {ct.deterministic}, limits hit {list(ct.limits_hit) or 'none'}")
 
     ga_rows = run_ga(prep, seeds, quick, log) if seeds > 0 else []
     rows["ga"] = ga_rows
