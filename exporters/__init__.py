@@ -16,11 +16,12 @@ from exporters.errors import ExportConfigError, ExportError, MissionFileError, M
 from exporters.mission import HomePosition, Mission, MissionItem
 from exporters.qgc_plan import write_plan
 from exporters.qgc_wpl import write_waypoints
+from exporters.raw import ROUNDING_MARGIN_M
 from exporters.readers import read_mission_file
 
 __all__ = ["EXPORTERS", "export", "build_mission", "build_missions", "MissionConfig", "Mission", "MissionItem",
            "HomePosition", "read_mission_file", "ExportError", "ExportConfigError", "MissionFileError",
-           "MissionValidationError", "UploadError"]
+           "MissionValidationError", "UploadError", "ROUNDING_MARGIN_M"]
 
 #: file type -> writer(mission, path, **kwargs) -> Path
 EXPORTERS: Mapping[str, Callable[..., Path]] = {"plan": write_plan, "waypoints": write_waypoints}

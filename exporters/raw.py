@@ -16,29 +16,46 @@ has ``current = 1`` (row 0), which MAVSDK requires (it refuses an upload with no
 current item: ``CURRENT_INVALID``).
 
 Read-back: ArduPilot Copter legitimately changes some items when it stores them
-(ardupilot_sitl.md §3.10). :func:`compare_missions` knows those changes and accepts
-them when asked (``expect_ardupilot_normalisation=True``):
+(ardupilot_sitl.md §3.10 and §6). :func:`ardupilot_normalised_row` states those changes
+and :func:`compare_missions` accepts them when asked
+(``expect_ardupilot_normalisation=True``):
 
 * non-location items sent with frame 2 (MISSION) come back with frame 0;
 * NAV_WAYPOINT (16) params 2..4 come back 0 (Copter stores only the hold time);
 * NAV_LAND (21) param 4 comes back 1;
 * DO_MOUNT_CONTROL (205) param 7 (``z``) comes back 2;
-* the altitude ``z`` of a positional item comes back truncated to whole centimetres
-  (``AP_Mission`` stores ``int32(z * 100)``), so it may differ by less than 1 cm;
+* DO_GIMBAL_MANAGER_PITCHYAW (1000) pitch (p1) comes back as an int8 and yaw (p2) as
+  an int16 whole degree, truncated toward zero (-1.1048 -> -1, 103.3804 -> 103,
+  -0.855 -> 0, measured); its rates p3 / p4 are int8 as well (``AP_Mission.h``
+  ``gimbal_manager_pitchyaw_Command``, from the source);
+* the altitude ``z`` of a positional item comes back truncated toward zero to whole
+  centimetres (``AP_Mission`` stores ``int32(float(z) * 100.0f)``);
 * row 0 (home) is the vehicle's real home, so it is not compared.
 
-Each accepted change is "either the sent value or the normalised one", so a vehicle
-that stores exactly what it received also passes.
+Anything else that differs is reported (a NAV_WAYPOINT hold p1, which Copter keeps
+as whole seconds, too: a fractional hold flies shorter than written).  Each accepted
+change is "either the sent value or the stored one", so a vehicle that stores
+exactly what it received also passes.
+
+Positions as stored
+-------------------
+:func:`stored_position` is the one place that says where a vehicle will put a
+position it is sent: latitude / longitude as int32 1e-7 degrees (exactly as
+:func:`to_raw_items` rounds them), the altitude as float32 and, on ArduPilot,
+truncated toward zero to whole centimetres.  :mod:`exporters.validate` checks the
+mission at these positions, and :data:`ROUNDING_MARGIN_M` bounds how far they can
+be from the planned ones.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Iterable, Literal, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from exporters.errors import ExportError
 from exporters.mission import HomePosition, Mission, MissionItem
@@ -50,7 +67,12 @@ __all__ = [
     "to_raw_items",
     "from_raw_items",
     "compare_missions",
+    "ardupilot_normalised_row",
     "home_row",
+    "latlon_to_e7",
+    "stored_altitude_m",
+    "stored_position",
+    "ROUNDING_MARGIN_M",
     "RAW_FIELDS",
     "COMPARED_FIELDS",
     "POSITIONAL_FRAMES",
@@ -75,8 +97,32 @@ _FIRMWARES = ("ardupilot", "px4")
 _CMD_NAV_WAYPOINT = 16
 _CMD_NAV_LAND = 21
 _CMD_DO_MOUNT_CONTROL = 205
-# ArduPilot keeps location altitudes in int32 centimetres (truncated): 1 cm plus float32 slack.
-_ALT_CM_TOL_M = 0.01 + 1e-5
+_CMD_DO_GIMBAL_MANAGER_PITCHYAW = 1000
+#: ArduPilot stores DO_GIMBAL_MANAGER_PITCHYAW p1..p4 as these integer types (AP_Mission.h).
+_AP_GIMBAL_INT_PARAMS = {"param1": (-128, 127), "param2": (-32768, 32767), "param3": (-128, 127),
+                         "param4": (-128, 127)}
+
+#: Largest distance (m) between a planned position and the position a vehicle stores
+#: for it, rounded up to a safe value.  A planner that keeps ``safety + ROUNDING_MARGIN_M``
+#: from every mesh can never have the storage eat into the safety distance.
+#:
+#: Derivation (WGS84):
+#:
+#: * latitude: int32 1e-7 deg; 1e-7 deg of latitude is at most 1.117 cm (meridian
+#:   radius at the poles, 6,399,594 m), so rounding to nearest moves a point by at
+#:   most 0.559 cm;
+#: * longitude: 1e-7 deg is 1.113 cm * cos(latitude) <= 1.113 cm: at most 0.557 cm;
+#: * altitude: float32 (half an ulp: 0.003 cm below 1,024 m), then on ArduPilot
+#:   ``int32(z * 100.0f)`` truncates toward zero to whole centimetres: < 1 cm, plus
+#:   the float32 product's rounding (< 0.005 cm below 1,024 m): < 1.01 cm;
+#: * together: sqrt(0.559^2 + 0.557^2 + 1.01^2) = 1.28 cm for what this package
+#:   uploads.  A ground station that re-reads the 8-decimal ``.waypoints`` file
+#:   (0.056 cm more per horizontal axis) and TRUNCATES to 1e-7 deg instead of
+#:   rounding (a full step, 1.117 / 1.113 cm) stays within
+#:   sqrt(1.173^2 + 1.169^2 + 1.01^2) = 1.94 cm.
+#:
+#: Rounded up to 2.5 cm (headroom for float32 altitudes of a few km AMSL).
+ROUNDING_MARGIN_M: float = 0.025
 
 
 class RawMissionError(ExportError):
@@ -162,6 +208,75 @@ def _describe(seq: int, item: MissionItem) -> str:
     return f"item seq {seq} (command {item.command}, frame {item.frame}){label}"
 
 
+def latlon_to_e7(value_deg: ArrayLike) -> NDArray[np.int64]:
+    """Latitude / longitude as MISSION_ITEM_INT carries them: int32 1e-7 degrees.
+
+    ``rint(value * 1e7)`` (round to nearest, half to even).  The single rule used by
+    :func:`to_raw_items` (what is uploaded) and :func:`stored_position` (what is checked).
+
+    Parameters
+    ----------
+    value_deg : float or (n,) float64
+        Degrees, finite.
+
+    Returns
+    -------
+    int64 ndarray, same shape (0-d for a scalar)
+        Degrees * 1e7.
+    """
+    return np.rint(np.asarray(value_deg, dtype=np.float64) * 1e7).astype(np.int64)
+
+
+def stored_altitude_m(alt_m: ArrayLike, firmware: str) -> NDArray[np.float64]:
+    """The altitude a vehicle stores, and flies, for a positional item sent with ``z = alt_m``.
+
+    ``z`` travels as float32; ArduPilot then keeps ``int32(z * 100.0f)`` centimetres
+    (``AP_Mission::mavlink_int_to_mission_cmd``; C's float -> int conversion
+    truncates toward zero), PX4 keeps the float32.
+
+    Parameters
+    ----------
+    alt_m : float or (n,) float64
+        Metres, in the item's frame (above home for frame 3, AMSL for frame 0).
+    firmware : {"ardupilot", "px4"}
+
+    Returns
+    -------
+    (n,) float64 (0-d for a scalar)
+        Metres (NaN stays NaN).
+    """
+    fw = _check_firmware(firmware)
+    with np.errstate(invalid="ignore", over="ignore"):
+        z32 = np.asarray(alt_m, dtype=np.float64).astype(np.float32)
+        if fw == "ardupilot":
+            cm = np.trunc(z32 * np.float32(100.0))
+            return cm.astype(np.float64) / 100.0
+    return z32.astype(np.float64)
+
+
+def stored_position(lat_deg: ArrayLike, lon_deg: ArrayLike, alt_m: ArrayLike,
+                    firmware: str) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Where a vehicle will put positions it is sent (the positions to check).
+
+    Latitude / longitude are quantised exactly as :func:`to_raw_items` sends them
+    (:func:`latlon_to_e7`), the altitude as :func:`stored_altitude_m`.  The distance
+    to the planned position is at most :data:`ROUNDING_MARGIN_M`.
+
+    Parameters
+    ----------
+    lat_deg, lon_deg : float or (n,) float64
+        Degrees, finite, within [-90, 90] / [-180, 180].
+    alt_m : float or (n,) float64
+        Metres, in the item's frame.
+    firmware : {"ardupilot", "px4"}
+
+    Returns
+    -------
+    lat_deg, lon_deg, alt_m : (n,) float64 (0-d for scalars)
+    """
+    return (latlon_to_e7(lat_deg) / 1e7, latlon_to_e7(lon_deg) / 1e7, stored_altitude_m(alt_m, firmware))
+
+
 def _degrees_to_e7(value_deg: float, what: str, limit_deg: float, where: str) -> int:
     if not math.isfinite(value_deg):
         raise RawMissionError(f"{where}: {what} = {value_deg!r} is not a finite number; "
@@ -169,7 +284,7 @@ def _degrees_to_e7(value_deg: float, what: str, limit_deg: float, where: str) ->
     if abs(value_deg) > limit_deg:
         raise RawMissionError(f"{where}: {what} = {value_deg!r} deg is outside "
                               f"[-{limit_deg:g}, {limit_deg:g}]")
-    return int(round(value_deg * 1e7))
+    return int(latlon_to_e7(value_deg))
 
 
 def _integral_param(value: float, name: str, where: str) -> int:
@@ -305,27 +420,60 @@ def _same_f32(a: float, b: float) -> bool:
     return bool(fa == fb)
 
 
-def _within_cm(sent: float, got: float) -> bool:
-    """ArduPilot's centimetre storage: |got - sent| < 1 cm (float32 slack included)."""
-    a, b = float(np.float32(sent)), float(np.float32(got))
-    return math.isfinite(a) and math.isfinite(b) and abs(a - b) < _ALT_CM_TOL_M
+def _trunc_int(value: float, limits: tuple[int, int]) -> float:
+    """float32 ``value`` converted to a C integer type: truncated toward zero (NaN kept)."""
+    v = float(np.float32(value))
+    if not math.isfinite(v):
+        return v
+    return float(min(max(math.trunc(v), limits[0]), limits[1]))
 
 
-def _allowed_values(sent: RawItem, name: str, normalise: bool) -> list[float | int]:
-    """Values the vehicle may legitimately report for ``sent.<name>``."""
-    value = getattr(sent, name)
-    allowed: list[float | int] = [value]
-    if not normalise:
-        return allowed
-    if name == "frame" and value == MISSION_FRAME:
-        allowed.append(0)
-    elif sent.command == _CMD_NAV_WAYPOINT and name in ("param2", "param3", "param4"):
-        allowed.append(0.0)
-    elif sent.command == _CMD_NAV_LAND and name == "param4":
-        allowed.append(1.0)
-    elif sent.command == _CMD_DO_MOUNT_CONTROL and name == "z":
-        allowed.append(2.0)
-    return allowed
+def ardupilot_normalised_row(row: RawItem) -> RawItem:
+    """``row`` with the storage normalisations ArduPilot Copter is known to apply, as read back.
+
+    The changes of the module docstring, the ones :func:`compare_missions` accepts:
+    frame 2 -> 0 for non-location items, NAV_WAYPOINT p2..p4 -> 0, NAV_LAND p4 -> 1,
+    DO_MOUNT_CONTROL z -> 2, DO_GIMBAL_MANAGER_PITCHYAW p1 / p2 (and rates p3 / p4)
+    -> whole degrees truncated toward zero, positional altitudes truncated toward
+    zero to whole centimetres (:func:`stored_altitude_m`).  Row 0 (home) is returned
+    unchanged: the vehicle replaces it with its real home.  Copter also keeps the
+    NAV_WAYPOINT hold (p1) as whole seconds; that is deliberately NOT applied here,
+    so a fractional hold, which would fly shorter than written, is reported.
+
+    Parameters
+    ----------
+    row : RawItem
+        As uploaded (:func:`to_raw_items`).
+
+    Returns
+    -------
+    RawItem
+    """
+    if row.seq == 0:
+        return row
+    changes: dict[str, float | int] = {}
+    if row.frame == MISSION_FRAME:
+        changes["frame"] = 0
+    elif row.frame in POSITIONAL_FRAMES:
+        changes["z"] = float(stored_altitude_m(row.z, "ardupilot"))
+    if row.command == _CMD_NAV_WAYPOINT:
+        changes.update(param2=0.0, param3=0.0, param4=0.0)
+    elif row.command == _CMD_NAV_LAND:
+        changes["param4"] = 1.0
+    elif row.command == _CMD_DO_MOUNT_CONTROL:
+        changes["z"] = 2.0
+    elif row.command == _CMD_DO_GIMBAL_MANAGER_PITCHYAW:
+        for name, limits in _AP_GIMBAL_INT_PARAMS.items():
+            changes[name] = _trunc_int(getattr(row, name), limits)
+    return replace(row, **changes)  # type: ignore[arg-type]
+
+
+def _same_stored_alt(stored: float, got: float) -> bool:
+    """A read-back altitude equals a whole-centimetre value up to float32 rounding (4 ulps)."""
+    a, b = float(stored), float(got)
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return False
+    return abs(a - b) <= 4.0 * float(np.spacing(np.float32(max(abs(a), 1.0))))
 
 
 #: Fields compared on read-back. ``current`` is the vehicle's execution state, not part of
@@ -349,9 +497,9 @@ def compare_missions(sent_raw: Sequence[RawItem], received_raw: Sequence[object]
     firmware : {"ardupilot", "px4"}
         Selects whether row 0 is home.
     expect_ardupilot_normalisation : bool
-        Accept the changes ArduPilot makes on storage (module docstring) and skip row 0.
-        Only meaningful with ``firmware="ardupilot"``. Default False: every field must
-        come back as sent.
+        Accept the changes ArduPilot makes on storage (:func:`ardupilot_normalised_row`)
+        and skip row 0. Only meaningful with ``firmware="ardupilot"``. Default False:
+        every field must come back as sent.
 
     Returns
     -------
@@ -367,13 +515,14 @@ def compare_missions(sent_raw: Sequence[RawItem], received_raw: Sequence[object]
     for seq, (s, g) in enumerate(zip(sent_raw, received_raw)):
         if normalise and seq == 0:
             continue  # the vehicle's real home replaces the placeholder
+        stored = ardupilot_normalised_row(s) if normalise else s
         for name in COMPARED_FIELDS:
             got = getattr(g, name)
-            allowed = _allowed_values(s, name, normalise)
+            allowed = [getattr(s, name), getattr(stored, name)]
             if name in _FLOAT_FIELDS:
                 ok = any(_same_f32(a, got) for a in allowed)
                 if not ok and normalise and name == "z" and s.frame in POSITIONAL_FRAMES:
-                    ok = _within_cm(s.z, got)
+                    ok = _same_stored_alt(stored.z, got)
             else:
                 ok = int(got) in [int(a) for a in allowed]
             if not ok:

@@ -13,9 +13,14 @@ descends vertically.  The lowest ``safety_distance_m`` of the takeoff climb
 and of the final descent are not checked for clearance (the ground is there by
 definition); they are still checked for no-fly zones.
 
-Positions are re-read from the items' lat/lon/alt (so a hand-edited file is
-checked as it is), with ``tolerance_m`` (1 cm) for the int32 1e-7 deg storage
-of MISSION_ITEM_INT and the 8-decimal files.
+What is checked is what the vehicle will store: positions are re-read from the
+items' lat/lon/alt (so a hand-edited file is checked as it is) and quantised as
+the vehicle stores them (:func:`exporters.raw.stored_position`: int32 1e-7 deg
+lat/lon exactly as the upload rounds them, the altitude as float32 and, on
+ArduPilot, truncated toward zero to whole centimetres); every leg between these
+positions must keep at least the safety distance, with NO tolerance.  A planner
+keeps ``safety + ROUNDING_MARGIN_M`` (:data:`exporters.raw.ROUNDING_MARGIN_M`) so
+that the rounding can never eat into it.
 """
 
 from __future__ import annotations
@@ -32,10 +37,11 @@ from exporters.config import MissionConfig
 from exporters.errors import MissionValidationError
 from exporters.mission import Mission, MissionItem
 from exporters.profiles import CMD, FRAME, NAV_COMMANDS, POSITIONAL_COMMANDS, get_profile
+from exporters.raw import ROUNDING_MARGIN_M, stored_position
 from geo import GeoAnchor, LocalFrame
 
 __all__ = ["ValidationReport", "validate_mission", "require_valid", "estimated_flight_time_s", "min_rtl_alt_m",
-           "summary_notes", "WHOLE_MISSION"]
+           "summary_notes", "WHOLE_MISSION", "ROUNDING_MARGIN_M"]
 
 log = logging.getLogger(__name__)
 
@@ -73,24 +79,36 @@ class ValidationReport:
         return "\n".join(f"item {i}: {r}" if i >= 0 else f"mission: {r}" for i, r in self.problems)
 
 
-def _position_local(mission: Mission, frame: LocalFrame, items: Sequence[tuple[int, MissionItem]]) -> NDArray[np.float64]:
-    q = np.array([[it.x_lat_deg, it.y_lon_deg,
-                   it.z_alt_m + (mission.home.alt_amsl_m if it.frame == FRAME.GLOBAL_RELATIVE_ALT else 0.0)]
-                  for _, it in items], dtype=np.float64).reshape(-1, 3)
-    return frame.from_wgs84(q)
+def _position_local(mission: Mission, frame: LocalFrame, items: Sequence[tuple[int, MissionItem]], *,
+                    stored: bool = True) -> NDArray[np.float64]:
+    """Local positions of ``items``: as the vehicle stores them (:func:`exporters.raw.stored_position`)
+    or, with ``stored=False``, as written."""
+    raw = np.array([[it.x_lat_deg, it.y_lon_deg, it.z_alt_m] for _, it in items], dtype=np.float64).reshape(-1, 3)
+    if stored:
+        lat, lon, alt = stored_position(raw[:, 0], raw[:, 1], raw[:, 2], mission.firmware)
+    else:
+        lat, lon, alt = raw[:, 0], raw[:, 1], raw[:, 2]
+    relative = np.array([it.frame == FRAME.GLOBAL_RELATIVE_ALT for _, it in items], dtype=bool)
+    amsl = alt + np.where(relative, mission.home.alt_amsl_m, 0.0)
+    return frame.from_wgs84(np.column_stack([lat, lon, amsl]))
 
 
 def validate_mission(mission: Mission, frame: LocalFrame, checker: Any, cfg: MissionConfig,
-                     takeoff_local_m: ArrayLike, *, tolerance_m: float = 0.01) -> ValidationReport:
+                     takeoff_local_m: ArrayLike) -> ValidationReport:
     """Check everything the exporter promises before a file is written.
 
     Checks: firmware profile (commands, frames, NaN, inf), lat/lon ranges, capacity,
     home at the takeoff point, first NAV item a NAV_TAKEOFF at the takeoff point,
     last item a NAV_LAND there (within 0.5 m horizontally), no RTL, waypoint
     altitudes >= ``cfg.min_height_m`` above the takeoff point, gimbal pitch within
-    ``cfg.pitch_min_deg .. pitch_max_deg``, and every leg between consecutive
-    positions (takeoff climb and landing too) keeps ``checker.safety_distance_m``
-    (minus ``tolerance_m``) and enters no no-fly zone.
+    ``cfg.pitch_min_deg .. pitch_max_deg`` (as sent and, on ArduPilot, as stored:
+    whole degrees truncated toward zero), and every leg between consecutive
+    positions AS THE VEHICLE STORES THEM (module docstring; takeoff climb and
+    landing too) keeps at least ``checker.safety_distance_m``, with no tolerance,
+    and enters no no-fly zone.  The minimum height is a planning floor applied to
+    the plan's points (which sit exactly on it), so it is checked on the altitude
+    as written (the ground itself, where it is a mesh, is covered by the
+    clearance check at the stored positions).
 
     Parameters
     ----------
@@ -102,8 +120,6 @@ def validate_mission(mission: Mission, frame: LocalFrame, checker: Any, cfg: Mis
     cfg : MissionConfig
     takeoff_local_m : (3,) float64, local metres
         The takeoff ground point.
-    tolerance_m : float
-        Allowed clearance shortfall from coordinate rounding (default 1 cm).
 
     Returns
     -------
@@ -128,9 +144,14 @@ def validate_mission(mission: Mission, frame: LocalFrame, checker: Any, cfg: Mis
             problems.append((seq, "RTL flies a straight line that ignores the structure; end with the checked "
                                   "return leg and NAV_LAND instead"))
         if it.command == CMD.DO_GIMBAL_MANAGER_PITCHYAW and math.isfinite(it.param1):
+            stored = float(math.trunc(float(np.float32(it.param1)))) if profile.gimbal_whole_degrees else it.param1
             if not cfg.pitch_min_deg <= it.param1 <= cfg.pitch_max_deg:
                 problems.append((seq, f"gimbal pitch {it.param1:.2f} deg is outside the gimbal range "
                                       f"[{cfg.pitch_min_deg}, {cfg.pitch_max_deg}]"))
+            elif not cfg.pitch_min_deg <= stored <= cfg.pitch_max_deg:
+                problems.append((seq, f"gimbal pitch {it.param1:.2f} deg is stored by {mission.firmware} as "
+                                      f"{stored:g} deg (whole degrees, truncated toward zero), outside the gimbal "
+                                      f"range [{cfg.pitch_min_deg}, {cfg.pitch_max_deg}]: write a whole degree"))
             if not -180.0 <= it.param2 <= 180.0:
                 problems.append((seq, f"gimbal yaw {it.param2} deg is outside [-180, 180]"))
         if it.command == CMD.CONDITION_YAW and math.isfinite(it.param1) and not 0.0 <= it.param1 <= 360.0:
@@ -159,6 +180,7 @@ def validate_mission(mission: Mission, frame: LocalFrame, checker: Any, cfg: Mis
         problems.append((0, "the mission has no takeoff, waypoint or landing"))
         return _report(problems)
     pos = _position_local(mission, frame, nav)
+    written = _position_local(mission, frame, nav, stored=False)
     first_nav = next(seq for seq, it in items if it.command in NAV_COMMANDS or it.command == CMD.NAV_RETURN_TO_LAUNCH)
     if nav[0][1].command != CMD.NAV_TAKEOFF or nav[0][0] != first_nav:
         problems.append((first_nav, "the mission must start with NAV_TAKEOFF at the takeoff point"))
@@ -191,8 +213,9 @@ def validate_mission(mission: Mission, frame: LocalFrame, checker: Any, cfg: Mis
             clear_check += [True, True, False]
             cur = ground
         else:
-            if p[2] - takeoff[2] < cfg.min_height_m - 1e-6:
-                problems.append((seq, f"waypoint is {p[2] - takeoff[2]:.2f} m above the takeoff point, below "
+            height = written[k, 2] - takeoff[2]
+            if height < cfg.min_height_m - 1e-6:
+                problems.append((seq, f"waypoint is {height:.2f} m above the takeoff point, below "
                                       f"mission.min_height_m = {cfg.min_height_m}"))
             a_list.append(cur); b_list.append(p); who.append(seq); clear_check.append(True)
             cur = p
@@ -202,16 +225,25 @@ def validate_mission(mission: Mission, frame: LocalFrame, checker: Any, cfg: Mis
     reported: set[tuple[int, str]] = set()
     for j in range(len(A)):
         seq = who[j]
-        if clear_check[j] and clear[j] < safety - tolerance_m and (seq, "clear") not in reported:
+        if clear_check[j] and clear[j] < safety and (seq, "clear") not in reported:
             reported.add((seq, "clear"))
             problems.append((seq, f"the leg to {items[seq][1].label or f'mission item {seq}'} comes "
-                                  f"{clear[j]:.3f} m from the structure, closer than the safety distance {safety} m"))
+                                  f"{_metres(clear[j], safety)} from the structure (at the positions the vehicle "
+                                  f"stores), closer than the safety distance {safety} m"))
         if hit[j] and (seq, "zone") not in reported:
             reported.add((seq, "zone"))
             problems.append((seq, f"the leg to {items[seq][1].label or f'mission item {seq}'} enters a no-fly zone"))
     if np.asarray(checker.points_in_zones(takeoff[None]), dtype=bool)[0]:
         problems.append((nav[0][0], "the takeoff point is inside a no-fly zone"))
     return _report(problems)
+
+
+def _metres(value: float, safety: float) -> str:
+    """A clearance with enough decimals to show it is below ``safety`` (0.499996 m, not 0.500 m)."""
+    for decimals in (3, 4, 5, 6, 7, 8, 9):
+        if round(value, decimals) < safety:
+            return f"{value:.{decimals}f} m"
+    return f"{value!r} m"
 
 
 def _report(problems: list[tuple[int, str]]) -> ValidationReport:
@@ -353,7 +385,23 @@ def summary_notes(cfg: MissionConfig, *, max_pitch_deg: float | None = None, min
         if cfg.gimbal == "pan_tilt":
             notes.append("pan-tilt gimbal: MNT1_YAW_MIN/MAX may be limited; the vehicle turns to each pose anyway")
         else:
-            notes.append("tilt-only gimbal: the camera yaw comes from the vehicle heading (CONDITION_YAW)")
+            notes.append("tilt-only gimbal: the camera yaw comes from the vehicle heading (CONDITION_YAW); the "
+                         "settle after each turn grows with the turn (mission.turn_settle_factor)")
+        notes.append("gimbal angles are written as whole degrees: ArduPilot stores DO_GIMBAL_MANAGER_PITCHYAW "
+                     "pitch / yaw as whole degrees (truncated toward zero) and flies the stored value")
+        profile = get_profile(cfg.firmware)
+        if cfg.max_items is None:
+            notes.append(f"mission storage: a stock ArduPilot Copter holds {profile.capacity_items} rows "
+                         f"({profile.capacity_items - 1} mission items + home); each mission here fits in it. "
+                         "For longer missions set BRD_SD_MISSION (kB of SD card for missions) and then "
+                         "mission.max_items to the capacity it gives")
+        elif cfg.max_items <= profile.capacity_items:
+            notes.append(f"mission storage: mission.max_items = {cfg.max_items} rows (home included), within the "
+                         f"{profile.capacity_items} rows a stock ArduPilot Copter holds (BRD_SD_MISSION raises that)")
+        else:
+            notes.append(f"mission storage: mission.max_items = {cfg.max_items} rows (home included) is assumed; "
+                         f"a stock ArduPilot Copter holds {profile.capacity_items}, so BRD_SD_MISSION (kB of SD "
+                         f"card for missions) must be set to a size that stores {cfg.max_items} rows")
         if rtl_alt_m is not None:
             notes.append(f"RTL_ALT must be >= {math.ceil(rtl_alt_m * 100):d} cm ({rtl_alt_m:.1f} m) so an RTL clears "
                          "the structure; set RTL_CONE_SLOPE 0 so RTL does not lower it near home")
@@ -368,6 +416,8 @@ def summary_notes(cfg: MissionConfig, *, max_pitch_deg: float | None = None, min
             "a camera must be configured so IMAGE_START_CAPTURE triggers it",
             "the vehicle heading comes from NAV_WAYPOINT yaw (param 4); MIS_YAW_TMT / MIS_YAW_ERR decide how long "
             "PX4 waits for it",
+            f"mission storage: {get_profile('px4').capacity_items if cfg.max_items is None else cfg.max_items} "
+            "items assumed (PX4 default NuttX builds hold 500; mission.max_items)",
         ]
         if rtl_alt_m is not None:
             notes.append(f"RTL_RETURN_ALT must be >= {rtl_alt_m:.1f} m so an RTL clears the structure")

@@ -24,10 +24,25 @@ Behaviour switches (constructor keywords) for failure tests:
   protocol (heartbeats continue unless ``stall_heartbeats``, which models a dropped link).
 * ``alter_on_storage``: ``{seq: {field: value}}`` applied to what is stored, so a
   read-back differs from what was sent.
-* ``normalise_like_ardupilot``: store like ArduPilot Copter does (research notes
-  ardupilot_sitl.md §3.10): frame 2 -> 0, NAV_WAYPOINT p2..p4 -> 0, NAV_LAND p4 -> 1,
-  DO_MOUNT_CONTROL p7 -> 2, positional altitudes truncated to cm, and seq 0 overwritten by the vehicle's own home
-  (``real_home``).
+* ``normalise_like_ardupilot``: behave like ArduPilot Copter's mission storage as
+  measured in SITL (research notes ardupilot_sitl.md §3.10 and §6):
+
+  - store: frame 2 -> 0, NAV_WAYPOINT p2..p4 -> 0 and its hold p1 kept as whole
+    seconds (uint16, truncated), NAV_LAND p4 -> 1, DO_MOUNT_CONTROL p7 -> 2,
+    DO_GIMBAL_MANAGER_PITCHYAW pitch p1 / rates p3, p4 as int8 and yaw p2 as int16,
+    truncated toward zero (-1.1048 -> -1, 103.3804 -> 103, -0.855 -> 0), positional
+    altitudes truncated toward zero to whole cm, and seq 0 overwritten by the
+    vehicle's own home (``real_home``);
+  - capacity: 650 rows including home (``capacity_rows``); a MISSION_COUNT above it
+    is refused as a whole, before any item is requested, with STATUSTEXT
+    "Only 650 items are supported" then MISSION_ACK ``MAV_MISSION_NO_SPACE``
+    (GCS_MAVLink ``MissionItemProtocol::handle_mission_count``); the stored mission
+    is kept.
+
+  This is written here from the measurements, independently of
+  ``exporters.raw.ardupilot_normalised_row``, which the tests check against it.
+* ``capacity_rows``: the row limit above (default: 650 with
+  ``normalise_like_ardupilot``, else unlimited); set it to model another board.
 """
 
 from __future__ import annotations
@@ -49,9 +64,17 @@ logger = logging.getLogger(__name__)
 
 _REQUEST_RETRY_S = 0.5
 _REQUEST_RETRIES = 6
+#: ArduPilot Copter's default mission storage, rows including home (measured in SITL).
+ARDUPILOT_CAPACITY_ROWS = 650
 
 ITEM_FIELDS = ("seq", "frame", "command", "current", "autocontinue",
                "param1", "param2", "param3", "param4", "x", "y", "z", "mission_type")
+
+
+def _c_int(value: float) -> float:
+    """A float32 parameter stored in a C integer field: truncated toward zero (NaN / inf kept)."""
+    v = float(np.float32(value))
+    return float(int(v)) if np.isfinite(v) else v
 
 
 @dataclass(slots=True)
@@ -113,9 +136,10 @@ class PymavlinkVehicle:
     heartbeat_period_s : float
         Heartbeat period, seconds.
     reject_seq, reject_type, stall_at_seq, stall_heartbeats, alter_on_storage,
-    normalise_like_ardupilot, real_home
+    normalise_like_ardupilot, real_home, capacity_rows
         Behaviour switches, see the module docstring. ``real_home`` is
-        ``(lat_deg, lon_deg, alt_amsl_m)``.
+        ``(lat_deg, lon_deg, alt_amsl_m)``; ``capacity_rows`` None = 650 with
+        ``normalise_like_ardupilot``, else unlimited.
     """
 
     def __init__(self, *, transport: Literal["udp_client", "udp_server", "tcp_server"] = "udp_client",
@@ -126,7 +150,8 @@ class PymavlinkVehicle:
                  stall_at_seq: int | None = None, stall_heartbeats: bool = False,
                  alter_on_storage: dict[int, dict[str, float | int]] | None = None,
                  normalise_like_ardupilot: bool = False,
-                 real_home: tuple[float, float, float] = (-35.3632621, 149.1652374, 584.09)) -> None:
+                 real_home: tuple[float, float, float] = (-35.3632621, 149.1652374, 584.09),
+                 capacity_rows: int | None = None) -> None:
         if transport not in ("udp_client", "udp_server", "tcp_server"):
             raise ValueError(f"transport must be udp_client, udp_server or tcp_server, got {transport!r}")
         if transport == "udp_client" and not 0 < port < 65536:
@@ -141,6 +166,9 @@ class PymavlinkVehicle:
         self.alter_on_storage = dict(alter_on_storage or {})
         self.normalise_like_ardupilot = normalise_like_ardupilot
         self.real_home = real_home
+        self.capacity_rows = (capacity_rows if capacity_rows is not None
+                              else ARDUPILOT_CAPACITY_ROWS if normalise_like_ardupilot else None)
+        self.statustexts_sent: list[str] = []        # every STATUSTEXT we sent
 
         self.stored: list[StoredItem] = []          # the mission on "storage"
         self.received_uploads: list[list[StoredItem]] = []  # every completed upload, as received
@@ -178,7 +206,8 @@ class PymavlinkVehicle:
 
     def stop(self) -> None:
         self._stop.set()
-        self._thread.join(timeout=5.0)
+        if self._thread.ident is not None:
+            self._thread.join(timeout=5.0)
         for s in (self._tcp_client, self._sock):
             if s is not None:
                 try:
@@ -271,6 +300,10 @@ class PymavlinkVehicle:
                 self._commit([])
                 self._ack(mavlink2.MAV_MISSION_ACCEPTED)
                 return
+            if self.capacity_rows is not None and msg.count > self.capacity_rows:
+                self._statustext(mavlink2.MAV_SEVERITY_WARNING, f"Only {self.capacity_rows} items are supported")
+                self._ack(mavlink2.MAV_MISSION_NO_SPACE)
+                return
             self._transfer = _Transfer("upload", msg.count)
             self._request(0)
         elif kind == "MISSION_ITEM_INT":
@@ -340,6 +373,10 @@ class PymavlinkVehicle:
         self._commit(t.items)
         self._ack(mavlink2.MAV_MISSION_ACCEPTED)
 
+    def _statustext(self, severity: int, text: str) -> None:
+        self.statustexts_sent.append(text)
+        self._mav.statustext_send(severity, text.encode("ascii")[:50])
+
     def _ack(self, result: int, mission_type: int = mavlink2.MAV_MISSION_TYPE_MISSION) -> None:
         self.acks_sent.append(result)
         self._mav.mission_ack_send(*self._gcs, result, mission_type)
@@ -347,14 +384,15 @@ class PymavlinkVehicle:
     def _commit(self, items: list[StoredItem]) -> None:
         stored = [StoredItem(**{f: getattr(i, f) for f in ITEM_FIELDS}) for i in items]
         if self.normalise_like_ardupilot:
-            stored = [self._normalise(i) for i in stored]
+            stored = [self.stored_like_ardupilot(i) for i in stored]
         for item in stored:
             for name, value in self.alter_on_storage.get(item.seq, {}).items():
                 setattr(item, name, value)
         with self._lock:
             self.stored = stored
 
-    def _normalise(self, item: StoredItem) -> StoredItem:
+    def stored_like_ardupilot(self, item: StoredItem) -> StoredItem:
+        """What ArduPilot Copter stores for ``item`` (module docstring); changes ``item`` in place."""
         if item.seq == 0:
             lat, lon, alt = self.real_home
             return StoredItem(0, 0, 16, 0, 1, 0.0, 0.0, 0.0, 0.0,
@@ -364,11 +402,19 @@ class PymavlinkVehicle:
         elif item.frame in (0, 3, 5, 6, 10, 11):  # AP_Mission: alt_cm = int32(z * 100.0f)
             item.z = float(np.float32(int(np.float32(item.z) * np.float32(100.0))) * np.float32(0.01))
         if item.command == mavlink2.MAV_CMD_NAV_WAYPOINT:
+            item.param1 = _c_int(item.param1)     # Copter: uint16 whole seconds (cmd.p1)
             item.param2 = item.param3 = item.param4 = 0.0
         elif item.command == mavlink2.MAV_CMD_NAV_LAND:
             item.param4 = 1.0
         elif item.command == mavlink2.MAV_CMD_DO_MOUNT_CONTROL:
             item.z = 2.0
+        elif item.command == mavlink2.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW:
+            # AP_Mission gimbal_manager_pitchyaw_Command: int8 pitch, int16 yaw, int8 rates;
+            # C float -> int conversion truncates toward zero (int() does the same)
+            item.param1 = _c_int(item.param1)
+            item.param2 = _c_int(item.param2)
+            item.param3 = _c_int(item.param3)
+            item.param4 = _c_int(item.param4)
         item.current = 0
         return item
 

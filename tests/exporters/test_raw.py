@@ -312,3 +312,123 @@ def test_raw_mission_error__is_an_export_error() -> None:
     from exporters.errors import ExportError
 
     assert issubclass(RawMissionError, ExportError) and issubclass(RawMissionError, ValueError)
+
+
+# --- positions as stored, the rounding margin ------------------------------------------------
+
+def test_latlon_to_e7__is_what_to_raw_items_sends() -> None:
+    from exporters.raw import latlon_to_e7, stored_position
+
+    lats = np.array([47.12345678, -0.00000006, 40.07173849499999, 89.99999996])
+    np.testing.assert_array_equal(latlon_to_e7(lats), [471234568, -1, 400717385, 900000000])
+    m = Mission(home=HOME, firmware="px4", items=tuple(
+        MissionItem(command=16, frame=3, x_lat_deg=float(a), y_lon_deg=149.0, z_alt_m=1.0) for a in lats))
+    assert [r.x for r in to_raw_items(m)] == latlon_to_e7(lats).tolist()
+    lat, lon, alt = stored_position(lats, np.full(4, -8.00000004), np.full(4, 12.349), "ardupilot")
+    np.testing.assert_array_equal(lat, latlon_to_e7(lats) / 1e7)
+    np.testing.assert_array_equal(lon, np.full(4, -8.0))
+    np.testing.assert_array_equal(alt, np.full(4, 12.34))
+
+
+@pytest.mark.parametrize(("z", "ardupilot", "px4"), [
+    (12.349, 12.34, float(np.float32(12.349))),          # truncated, not rounded, to whole cm
+    (2.999996, 2.99, float(np.float32(2.999996))),       # a plan point 4 um under 3 m loses almost 1 cm
+    (-0.005, 0.0, float(np.float32(-0.005))),            # toward zero for negative altitudes
+    (584.09, 584.09, float(np.float32(584.09))),
+])
+def test_stored_altitude__ardupilot_truncates_to_cm_px4_float32(z: float, ardupilot: float, px4: float) -> None:
+    from exporters.raw import stored_altitude_m
+
+    assert float(stored_altitude_m(z, "ardupilot")) == pytest.approx(ardupilot, abs=1e-9)
+    assert float(stored_altitude_m(z, "px4")) == px4
+    assert math.isnan(float(stored_altitude_m(math.nan, "ardupilot")))
+
+
+def test_rounding_margin__bounds_the_storage_displacement_measured_with_pyproj() -> None:
+    """Random positions on the whole globe: the geodesic (pyproj) + vertical distance between the
+    planned and the stored position stays within 1.3 cm (our rounding) < ROUNDING_MARGIN_M; a
+    ground station that truncates the 8-decimal .waypoints values to 1e-7 deg stays within 1.95 cm."""
+    from pyproj import Geod
+
+    from exporters.raw import ROUNDING_MARGIN_M, stored_position
+
+    rng = np.random.default_rng(11)
+    n = 20000
+    lat = rng.uniform(-89.9, 89.9, n)
+    lon = rng.uniform(-180, 180, n)
+    alt = rng.uniform(0, 1000, n)
+    geod = Geod(ellps="WGS84")
+    slat, slon, salt = stored_position(lat, lon, alt, "ardupilot")
+    _, _, horiz = geod.inv(lon, lat, slon, slat)
+    ours = np.hypot(horiz, alt - salt)
+    assert ours.max() < 0.0130 and ours.max() > 0.009          # the bound is tight, not vacuous
+    tlat = np.trunc(np.round(lat, 8) * 1e7) / 1e7               # Mission Planner / QGC style: (int)(x * 1e7)
+    tlon = np.trunc(np.round(lon, 8) * 1e7) / 1e7
+    _, _, horiz_t = geod.inv(lon, lat, tlon, tlat)
+    theirs = np.hypot(horiz_t, alt - salt)
+    assert theirs.max() < 0.0195
+    assert ROUNDING_MARGIN_M >= 0.0195
+
+
+def test_ardupilot_normalised_row__matches_the_emulated_vehicle() -> None:
+    """The normalisations compare_missions accepts are exactly what the independent pymavlink
+    vehicle (tests/exporters/pymavlink_vehicle.py, written from the SITL measurements) stores."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from pymavlink_vehicle import PymavlinkVehicle, StoredItem
+
+    from exporters.raw import ardupilot_normalised_row
+
+    items = (
+        MissionItem(command=22, frame=3, param4=math.nan, z_alt_m=10.004, label="takeoff"),
+        MissionItem(command=16, frame=3, param1=2.0, param4=math.nan,
+                    x_lat_deg=-35.36320, y_lon_deg=149.16530, z_alt_m=12.5, label="viewpoint 0"),
+        MissionItem(command=1000, frame=2, param1=-1.1048, param2=103.3804, param3=5.7, param4=-2.2,
+                    x_lat_deg=16.0, label="gimbal 0"),
+        MissionItem(command=1000, frame=2, param1=-0.855, param2=-0.855, x_lat_deg=16.0, label="gimbal 1"),
+        MissionItem(command=115, frame=2, param1=270.5, label="yaw"),
+        MissionItem(command=112, frame=2, param1=2.7, label="settle"),
+        MissionItem(command=205, frame=2, param1=-45.5, z_alt_m=0.0, label="mount"),
+        MissionItem(command=21, frame=3, x_lat_deg=HOME.lat_deg, y_lon_deg=HOME.lon_deg, z_alt_m=-0.005,
+                    label="land"),
+    )
+    rows = to_raw_items(Mission(home=HOME, items=items, firmware="ardupilot"))
+    vehicle = PymavlinkVehicle(transport="udp_server", normalise_like_ardupilot=True)
+    try:
+        emulated = [vehicle.stored_like_ardupilot(StoredItem(**{f: getattr(r, f) for f in
+                                                     ("seq", "frame", "command", "current", "autocontinue",
+                                                      "param1", "param2", "param3", "param4", "x", "y", "z",
+                                                      "mission_type")})) for r in rows]
+    finally:
+        vehicle.stop()
+    ours = [ardupilot_normalised_row(r) for r in rows]
+    for o, e in zip(ours[1:], emulated[1:]):
+        for name in ("frame", "command", "param1", "param2", "param3", "param4", "x", "y"):
+            a, b = getattr(o, name), getattr(e, name)
+            assert (math.isnan(a) and math.isnan(b)) or a == b, (o.seq, name, a, b)
+        assert o.z == pytest.approx(e.z, abs=1e-6), o.seq
+    assert (ours[3].param1, ours[3].param2, ours[3].param3, ours[3].param4) == (-1.0, 103.0, 5.0, -2.0)
+    assert (ours[4].param1, ours[4].param2) == (0.0, 0.0)                 # -0.855 -> 0 (toward zero)
+    assert ours[5].param1 == 270.5 and ours[6].param1 == 2.7              # float fields are kept
+    assert compare_missions(rows, emulated, "ardupilot", expect_ardupilot_normalisation=True) == []
+
+
+def test_compare_missions__fractional_gimbal_angles_truncated_accepted_anything_else_reported() -> None:
+    m = Mission(home=HOME, items=(
+        MissionItem(command=1000, frame=2, param1=-1.1048, param2=103.3804, x_lat_deg=16.0),
+        MissionItem(command=16, frame=3, param1=2.5, x_lat_deg=-35.0, y_lon_deg=149.0, z_alt_m=12.345),
+    ))
+    rows = to_raw_items(m)
+    truncated = _with(_with(_with(rows, 1, param1=-1.0, param2=103.0, frame=0), 2, z=12.34), 2, param1=2.0)
+    diffs = compare_missions(rows, truncated, "ardupilot", expect_ardupilot_normalisation=True)
+    assert [(d.seq, d.field) for d in diffs] == [(2, "param1")]          # a shortened hold is reported
+    assert [(d.seq, d.field) for d in compare_missions(rows, truncated, "ardupilot")] == [
+        (1, "frame"), (1, "param1"), (1, "param2"), (2, "param1"), (2, "z")]
+    rounded = _with(rows, 1, param1=-2.0, frame=0)                      # away from zero: not ArduPilot
+    assert [(d.seq, d.field) for d in compare_missions(rows, rounded, "ardupilot",
+                                                       expect_ardupilot_normalisation=True)] == [(1, "param1")]
+    half_cm = _with(rows, 2, z=12.337)                                  # within 1 cm, not a whole cm
+    assert [(d.seq, d.field) for d in compare_missions(rows, _with(half_cm, 2, param1=2.5), "ardupilot",
+                                                       expect_ardupilot_normalisation=True)] == [(2, "z")]

@@ -139,3 +139,108 @@ def test_min_rtl_alt_and_summary_notes():
     assert any("IMAGE_START_CAPTURE" in n for n in notes)
     assert any("RTL_ALT must be >= 700 cm" in n for n in notes)
     assert any("NOT flown" in n for n in summary_notes(MissionConfig(firmware="px4")))
+
+
+# --- what is written is what was checked -----------------------------------------------------
+
+def _hand_mission(point_local, *, firmware="ardupilot"):
+    """takeoff (climb to 6 m) -> WP at ``point_local`` -> WP back over the takeoff point -> land."""
+    from exporters.mission import Mission
+
+    frame = tiny_frame()
+    home_lat, home_lon, home_amsl = frame.to_wgs84([TAKEOFF])[0]
+    lat, lon, amsl = frame.to_wgs84([point_local])[0]
+    top = frame.to_wgs84([[TAKEOFF[0], TAKEOFF[1], 6.0]])[0]
+    rel = amsl - home_amsl
+    # make the WRITTEN point (float64, read back through the frame) sit at or just beyond the plan point
+    while frame.from_wgs84([[lat, lon, home_amsl + rel]])[0][2] < point_local[2]:
+        rel += 1e-9
+    from exporters.mission import HomePosition
+    items = (
+        MissionItem(command=22, frame=3, x_lat_deg=home_lat, y_lon_deg=home_lon, z_alt_m=top[2] - home_amsl,
+                    label="takeoff"),
+        MissionItem(command=16, frame=3, x_lat_deg=lat, y_lon_deg=lon, z_alt_m=rel, label="the point"),
+        MissionItem(command=16, frame=3, x_lat_deg=top[0], y_lon_deg=top[1], z_alt_m=top[2] - home_amsl,
+                    label="back"),
+        MissionItem(command=21, frame=3, x_lat_deg=home_lat, y_lon_deg=home_lon, z_alt_m=0.0, label="land"),
+    )
+    return Mission(home=HomePosition(lat_deg=home_lat, lon_deg=home_lon, alt_amsl_m=home_amsl), items=items,
+                   firmware=firmware)
+
+
+def _written_and_stored_local(m, seq):
+    """The item's local position as written and as ArduPilot stores it, computed here by hand:
+    lat/lon rounded to 1e-7 deg, altitude int32(float32(z) * 100.0f) cm."""
+    it, frame = m[seq], tiny_frame()
+    written = frame.from_wgs84([[it.x_lat_deg, it.y_lon_deg, m.home.alt_amsl_m + it.z_alt_m]])[0]
+    cm = int(np.float32(it.z_alt_m) * np.float32(100.0))
+    stored = frame.from_wgs84([[round(it.x_lat_deg * 1e7) / 1e7, round(it.y_lon_deg * 1e7) / 1e7,
+                                m.home.alt_amsl_m + cm / 100.0]])[0]
+    return written, stored
+
+
+def test_validate__point_exactly_at_the_safety_distance_fails_once_stored_lower():
+    m = _hand_mission([5.0, 2.0, 5.5])                       # 0.5 m above the box top (z = 5)
+    written, stored = _written_and_stored_local(m, 1)
+    checker = BoxChecker()
+    clear_written = float(checker.segment_clearance_m(written[None], written[None])[0])
+    assert 0.5 <= clear_written < 0.5 + 1e-6                 # exactly the safety distance in float64
+    assert stored[2] < written[2] - 0.005                   # truncation to cm stores it lower
+    report = _validate(m)
+    assert not report.ok
+    assert [(i, r) for i, r in report.problems if i == 1] == [
+        (1, f"the leg to the point comes {float(checker.segment_clearance_m(stored[None], stored[None])[0]):.3f} m "
+            "from the structure (at the positions the vehicle stores), closer than the safety distance 0.5 m")]
+    from exporters.raw import ROUNDING_MARGIN_M
+    assert _validate(_hand_mission([5.0, 2.0, 5.5 + ROUNDING_MARGIN_M])).ok
+
+
+def test_validate__point_exactly_at_the_safety_distance_fails_once_latlon_rounded_closer():
+    from exporters.raw import ROUNDING_MARGIN_M
+
+    checker = BoxChecker()
+    closer = None
+    for x in np.linspace(2.0, 8.0, 61):                     # a side-face point whose lat/lon round toward the face
+        m = _hand_mission([float(x), -0.5, 2.5])            # 0.5 m from the face y = 0
+        written, stored = _written_and_stored_local(m, 1)
+        if stored[1] > written[1] + 1e-4:
+            closer = (m, written, stored)
+            break
+    assert closer is not None
+    m, written, stored = closer
+    assert 0.5 - 1e-9 <= float(checker.segment_clearance_m(written[None], written[None])[0])
+    assert float(checker.segment_clearance_m(stored[None], stored[None])[0]) < 0.4999
+    report = _validate(m)
+    assert any(i == 1 and "closer than the safety distance 0.5 m" in r for i, r in report.problems), report
+    assert _validate(_hand_mission([float(written[0]), -0.5 - ROUNDING_MARGIN_M, 2.5])).ok
+
+
+def test_validate__px4_altitude_is_not_truncated():
+    m = _hand_mission([5.0, 2.0, 5.5], firmware="px4")
+    # PX4 keeps the float32 altitude: at most a few micrometres off, still a (tiny) shortfall or not,
+    # but never the centimetre ArduPilot loses
+    report = validate_mission(m, tiny_frame(), BoxChecker(), MissionConfig(firmware="px4"), TAKEOFF)
+    shortfalls = [r for i, r in report.problems if i == 1]
+    assert all("0.49999" in r for r in shortfalls), shortfalls
+
+
+def test_validate__gimbal_pitch_checked_as_ardupilot_stores_it():
+    m = _mission()
+    seq = next(i for i, it in enumerate(m) if it.command == 1000)
+    items = list(m.items)
+    items[seq] = replace(items[seq], param1=-10.6)          # stored as -10 (toward zero)
+    bad = m.with_items(items)
+    problems = _validate(bad, pitch_min_deg=-90.0, pitch_max_deg=-10.5).problems
+    assert (seq, "gimbal pitch -10.60 deg is stored by ardupilot as -10 deg (whole degrees, truncated toward "
+                 "zero), outside the gimbal range [-90.0, -10.5]: write a whole degree") in problems
+
+
+def test_summary_notes__name_the_capacity_and_brd_sd_mission():
+    notes = summary_notes(MissionConfig())
+    storage = [n for n in notes if n.startswith("mission storage")]
+    assert len(storage) == 1
+    assert "650 rows (649 mission items + home)" in storage[0] and "BRD_SD_MISSION" in storage[0]
+    assert "mission.max_items" in storage[0]
+    big = [n for n in summary_notes(MissionConfig(max_items=5000)) if n.startswith("mission storage")][0]
+    assert "mission.max_items = 5000 rows" in big and "BRD_SD_MISSION" in big and "stores 5000 rows" in big
+    assert any("whole degrees" in n for n in notes)
