@@ -86,6 +86,10 @@ _CONNECT_MARGIN_S = 2.0       # extra wall time allowed beyond MAVSDK's own time
 _CANCEL_GRACE_S = 3.0         # wait for a cancelled call to return before abandoning it
 _STALE_HEARTBEAT_S = 2.0      # no heartbeat for this long at a timeout = link lost
 _NACK_GRACE_S = 0.5           # wait for the raw MISSION_ACK after a failed transfer
+_STATUSTEXT_GRACE_S = 0.5     # wait for the "Only N items are supported" STATUSTEXT after NO_SPACE
+_MAV_MISSION_NO_SPACE = 4
+#: ArduPilot's STATUSTEXT when a MISSION_COUNT exceeds its storage (GCS_MAVLink MissionItemProtocol).
+_CAPACITY_RE = re.compile(r"Only (\d+) items are supported")
 _PER_ITEM_S = 0.05            # default transfer budget per row on top of timeout_s
 
 # Mavsdk instances whose blocking call did not return even after cancel: they are kept
@@ -226,6 +230,8 @@ class _Observer:
         self.link_lost = False
         self._t_start = time.monotonic()
         self.nack_seen = threading.Event()
+        self.capacity_seen = threading.Event()
+        self._capacity: int | None = None
 
     def on_request(self, msg: Any, _ud: Any) -> None:
         f = _fields(msg)
@@ -247,8 +253,19 @@ class _Observer:
     def on_statustext(self, msg: Any, _ud: Any) -> None:
         text = str(_fields(msg).get("text", "")).strip()
         if text:
+            m = _CAPACITY_RE.search(text)
             with self._lock:
                 self.statustexts = (self.statustexts + [text])[-5:]
+                if m:
+                    self._capacity = int(m.group(1))
+            if m:
+                self.capacity_seen.set()
+
+    def capacity_rows(self, wait_s: float) -> int | None:
+        """The capacity the vehicle announced ("Only N items are supported"), waiting up to ``wait_s``."""
+        self.capacity_seen.wait(wait_s)
+        with self._lock:
+            return self._capacity
 
     def on_connected(self, connected: bool, _ud: Any) -> None:
         if not connected:
@@ -348,27 +365,36 @@ def _run_bounded(fn: Callable[[], T], wall_s: float, what: str,
 
 
 class _MavsdkLogRoute:
-    """Send MAVSDK's own log lines to ``logging`` for the duration of a call."""
+    """Send MAVSDK's own log lines to ``logging``, at DEBUG, for the duration of a call.
+
+    MAVSDK prints its own lines (``Connect error: Connection refused`` once a second on a
+    dead TCP port, ``Timeout: retries exceeded``, ``MAVSDK version: ...``) to stdout unless a
+    log callback takes them.  Every line it reports is a detail of what the one
+    :class:`UploadError` message already says, so all of them go to the logger
+    ``exporters.mavsdk_upload.mavsdk`` at DEBUG, with MAVSDK's own level in the text
+    (``MAVSDK warn: ...``): a command line shows them only when asked to be verbose.
+    While an abandoned Mavsdk instance may still run (:data:`_ABANDONED`), the route
+    stays subscribed so it never prints on its own.
+    """
 
     def __init__(self, enabled: bool) -> None:
         self.enabled = enabled
 
     def __enter__(self) -> "_MavsdkLogRoute":
         if self.enabled:
-            from mavsdk import LogLevel, log_subscribe
-
-            levels = {LogLevel.DEBUG: logging.DEBUG, LogLevel.INFO: logging.INFO,
-                      LogLevel.WARN: logging.WARNING, LogLevel.ERROR: logging.ERROR}
+            from mavsdk import log_subscribe
 
             def route(level: Any, message: str, file: str | None, line: int) -> bool:
-                _mavsdk_logger.log(levels.get(level, logging.INFO), "%s", message)
+                name = str(getattr(level, "name", level)).lower()
+                where = f" ({file}:{line})" if file else ""
+                _mavsdk_logger.debug("MAVSDK %s: %s%s", name, message, where)
                 return True
 
             log_subscribe(route)
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self.enabled:
+        if self.enabled and not _ABANDONED:
             from mavsdk import log_unsubscribe
 
             log_unsubscribe()
@@ -405,8 +431,9 @@ def upload_mission(mission: Mission, connect_url: str, *, timeout_s: float = 10.
         ``timeout_s + 0.05 s`` per row. MAVSDK normally ends a stalled transfer itself
         after ~2.5 s of silence; this is the backstop.
     route_mavsdk_log : bool
-        Send MAVSDK's log lines to ``logging`` (logger ``exporters.mavsdk_upload.mavsdk``)
-        during the call instead of stdout (process-wide while the call runs).
+        Send MAVSDK's log lines to ``logging`` at DEBUG (logger
+        ``exporters.mavsdk_upload.mavsdk``) during the call instead of stdout
+        (process-wide while the call runs).
 
     Returns
     -------
@@ -540,6 +567,29 @@ def _upload_to_system(system: Any, sdk: Any, mission: Mission, rows: list[RawIte
                         autopilot=autopilot, connect_url=target.url)
 
 
+def _no_space_error(obs: _Observer, mission: Mission, rows: list[RawItem], target: ConnectTarget, name: str,
+                    origin: str) -> UploadError:
+    """MAV_MISSION_NO_SPACE: the rows sent, the vehicle's limit (from its STATUSTEXT) and what to set."""
+    limit = obs.capacity_rows(_STATUSTEXT_GRACE_S)
+    n = len(rows)
+    if mission.firmware == "ardupilot":
+        sent = f"{n} rows ({n - 1} mission items + the home row)"
+        holds = (f"it holds at most {limit} rows (it said \"Only {limit} items are supported\")"
+                 if limit is not None else "its limit is not known (it sent no \"Only N items are supported\")")
+        todo = ("On ArduPilot, set BRD_SD_MISSION (kB of SD card for mission storage, then reboot) to store more, "
+                "and set mission.max_items to the new capacity; or keep mission.max_items at or below the "
+                "vehicle's capacity (unset = the stock 650 rows) so that missionplan splits the plan into "
+                "flights that fit")
+    else:
+        sent = f"{n} items"
+        holds = (f"it holds at most {limit} items" if limit is not None else "its limit is not known")
+        todo = ("PX4 default NuttX builds hold 500 items: set mission.max_items to the vehicle's capacity so that "
+                "missionplan splits the plan into flights that fit")
+    return UploadError(f"the vehicle on {target.url} has no space for this mission: it was sent {sent}, {holds}. "
+                       f"{todo} (MAV_MISSION_NO_SPACE, MAVSDK {name} from {origin}).{obs.said()}",
+                       result="MAV_MISSION_NO_SPACE", origin=origin, seq=None)
+
+
 def _item_name(seq: int, mission: Mission, rows: list[RawItem]) -> str:
     if not 0 <= seq < len(rows):
         return f"seq {seq}"
@@ -561,6 +611,8 @@ def _transfer_error(exc: Any, obs: _Observer, mission: Mission, rows: list[RawIt
         obs.nack_seen.wait(_NACK_GRACE_S)
     meaning = MISSION_RAW_RESULT_TEXT.get(name, name)
     seq = obs.last_requested_seq
+    if obs.nack_type == _MAV_MISSION_NO_SPACE:
+        return _no_space_error(obs, mission, rows, target, name, origin)
     if obs.nack_type is not None:
         ack = obs.nack_type
         where = _item_name(seq, mission, rows) if seq is not None else "the mission as a whole"

@@ -18,6 +18,7 @@ import threading
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
 import pytest
 
 from exporters.mission import HomePosition, Mission, MissionItem
@@ -408,3 +409,129 @@ def test_upload_mission__udpin_port_in_use() -> None:
         with pytest.raises(UploadError, match=rf"could not open {url}: BIND_ERROR: port \d+ is already in use") as info:
             _bounded(lambda: upload_mission(_mission(), url, timeout_s=1.0))
     assert info.value.result == "BIND_ERROR"
+
+
+# --- ArduPilot's storage as measured: 650 rows, whole-degree gimbal angles --------------------
+
+def _rows_mission(n_rows: int, firmware: str = "ardupilot") -> Mission:
+    """A mission of exactly ``n_rows`` upload rows (ArduPilot: items + home) whose gimbal angles
+    are fractional, as in a hand-edited .plan (the builder writes whole degrees)."""
+    n_items = n_rows - (1 if firmware == "ardupilot" else 0)
+    items = [MissionItem(command=22, frame=3, z_alt_m=10.0, label="takeoff")]
+    i = 0
+    while len(items) + 6 <= n_items - 1:
+        lat, lon, alt = HOME.lat_deg + 1e-6 * i, HOME.lon_deg + 2e-6 * (i % 7), 8.0 + 0.0137 * i
+        pitch = -1.1048 - (i * 0.37) % 88.0                 # fractional, within the gimbal range
+        yaw = (103.3804 + 7.13 * i) % 360.0 - 180.0         # fractional, +-180
+        items += [
+            MissionItem(command=16, frame=3, x_lat_deg=lat, y_lon_deg=lon, z_alt_m=alt, label=f"pose {i} arrive"),
+            MissionItem(command=1000, frame=2, param1=pitch, param2=yaw, x_lat_deg=16.0, label=f"pose {i} gimbal"),
+            MissionItem(command=115, frame=2, param1=yaw % 360.0, label=f"pose {i} yaw"),
+            MissionItem(command=112, frame=2, param1=2.8, label=f"pose {i} settle"),
+            MissionItem(command=2000, frame=2, param3=1.0, label=f"pose {i} photo"),
+            MissionItem(command=16, frame=3, param1=6.0, x_lat_deg=lat, y_lon_deg=lon, z_alt_m=alt,
+                        label=f"pose {i} hold"),
+        ]
+        i += 1
+    while len(items) < n_items - 1:
+        items.append(MissionItem(command=16, frame=3, param1=1.0, x_lat_deg=HOME.lat_deg, y_lon_deg=HOME.lon_deg,
+                                 z_alt_m=12.3456, label=f"pad {len(items)}"))
+    items.append(MissionItem(command=21, frame=3, x_lat_deg=HOME.lat_deg, y_lon_deg=HOME.lon_deg, label="land"))
+    m = Mission(home=HOME, items=tuple(items), firmware=firmware)
+    assert len(to_raw_items(m)) == n_rows
+    return m
+
+
+@pytest.mark.network
+def test_upload_mission__650_rows_fractional_angles_to_ardupilot_like_vehicle_read_back_clean() -> None:
+    mission = _rows_mission(650)
+    port = _free_udp_port()
+    with PymavlinkVehicle(transport="udp_client", port=port, normalise_like_ardupilot=True) as vehicle:
+        assert vehicle.capacity_rows == 650                 # the measured default
+        report = _bounded(lambda: upload_mission(mission, f"udpin://127.0.0.1:{port}", timeout_s=5.0))
+    assert report.verified and report.n_items == 650 and report.differences == ()
+    stored = vehicle.stored_items()
+    gimbals = [(r, s) for r, s in zip(to_raw_items(mission), stored) if r.command == 1000]
+    assert len(gimbals) == 107
+    # the vehicle really truncated them, and the read-back was still clean
+    assert any(r.param1 != s.param1 for r, s in gimbals)
+    assert all(s.param1 == float(int(np.float32(r.param1))) and s.param2 == float(int(np.float32(r.param2)))
+               for r, s in gimbals)
+    assert (gimbals[0][1].param1, gimbals[0][1].param2) == (-1.0, -76.0)   # -1.1048 -> -1, -76.6196 -> -76
+    assert vehicle.acks_sent == [0] and vehicle.statustexts_sent == []
+
+
+@pytest.mark.network
+def test_upload_mission__651_rows_refused_naming_brd_sd_mission_and_the_counts() -> None:
+    mission = _rows_mission(651)
+    port = _free_udp_port()
+    with PymavlinkVehicle(transport="udp_client", port=port, normalise_like_ardupilot=True) as vehicle:
+        with pytest.raises(UploadError, match=r"has no space for this mission: it was sent 651 rows \(650 mission "
+                                              r"items \+ the home row\), it holds at most 650 rows \(it said \"Only "
+                                              r"650 items are supported\"\)\. On ArduPilot, set BRD_SD_MISSION") as info:
+            _bounded(lambda: upload_mission(mission, f"udpin://127.0.0.1:{port}", timeout_s=5.0))
+    err = info.value
+    assert err.result == "MAV_MISSION_NO_SPACE" and err.seq is None and err.origin == "upload_mission()"
+    assert "mission.max_items" in str(err)
+    assert vehicle.acks_sent == [4] and vehicle.statustexts_sent == ["Only 650 items are supported"]
+    assert vehicle.received_uploads == [] and vehicle.stored_items() == []     # refused as a whole
+
+
+@pytest.mark.network
+def test_upload_mission__other_capacity_named_from_the_vehicle_statustext() -> None:
+    port = _free_udp_port()
+    with PymavlinkVehicle(transport="udp_client", port=port, capacity_rows=12):
+        with pytest.raises(UploadError, match=r"it was sent 15 rows \(14 mission items \+ the home row\), it holds "
+                                              r"at most 12 rows") as info:
+            _bounded(lambda: upload_mission(_mission(), f"udpin://127.0.0.1:{port}", timeout_s=5.0))
+    assert "BRD_SD_MISSION" in str(info.value)
+
+
+@pytest.mark.network
+def test_upload_mission__650_rows_fractional_angles_to_mavsdk_server_read_back_clean() -> None:
+    from mavsdk import ComponentType, Configuration, Mavsdk
+    from mavsdk.plugins.mission_raw_server import MissionRawServer
+
+    mission = _rows_mission(650)
+    port = _free_udp_port()
+    received: list[list[Any]] = []
+    got_it = threading.Event()
+
+    def on_mission(result: Any, plan: Any, _ud: Any) -> None:
+        received.append(list(plan.mission_items))
+        got_it.set()
+
+    with Mavsdk(Configuration.create_with_component_type(ComponentType.AUTOPILOT)) as vehicle:
+        assert vehicle.add_any_connection(f"udpout://127.0.0.1:{port}") == 0
+        server = MissionRawServer(vehicle.server_component())
+        server.subscribe_incoming_mission(on_mission)
+        report = _bounded(lambda: upload_mission(mission, f"udpin://127.0.0.1:{port}", timeout_s=5.0))
+        assert got_it.wait(5.0)
+    assert report.verified and report.n_items == 650
+    _rows_equal_exactly(to_raw_items(mission), received[0])          # MAVSDK stores the floats as sent
+
+
+@pytest.mark.network
+def test_upload_mission__hand_edited_plan_with_fractional_angles_reads_back_clean(tmp_path: Path) -> None:
+    import json
+
+    from exporters import MissionConfig, build_mission
+    from exporters.qgc_plan import write_plan
+    from exporters.readers import read_mission_file
+    from test_build import tiny_frame, tiny_plan
+
+    path = write_plan(build_mission(tiny_plan(), tiny_frame(), MissionConfig()), tmp_path / "m.plan")
+    doc = json.loads(path.read_text())
+    gimbals = [it for it in doc["mission"]["items"] if it["command"] == 1000]
+    assert all(float(it["params"][0]).is_integer() for it in gimbals)       # the writer wrote whole degrees
+    for k, it in enumerate(gimbals):                                       # ... a user edits them in QGC
+        it["params"][0] += 0.4 if it["params"][0] < 0 else -0.3
+        it["params"][1] += 0.855 - k * 0.1
+    path.write_text(json.dumps(doc))
+    mission = read_mission_file(path)
+    port = _free_udp_port()
+    with PymavlinkVehicle(transport="udp_client", port=port, normalise_like_ardupilot=True) as vehicle:
+        report = _bounded(lambda: upload_mission(mission, f"udpin://127.0.0.1:{port}", timeout_s=5.0))
+    assert report.verified
+    stored = [s for s in vehicle.stored_items() if s.command == 1000]
+    assert [s.param1 for s in stored] != [it["params"][0] for it in gimbals]   # truncated on the vehicle
