@@ -36,11 +36,17 @@ from exporters.mission import Mission, MissionItem
 from exporters.profiles import FRAME, POSITIONAL_COMMANDS, get_profile
 from geo import LocalFrame
 
-__all__ = ["FencePolygon", "zones_to_fence", "to_plan_dict", "plan_text", "write_plan", "atomic_write_text"]
+__all__ = ["FencePolygon", "zones_to_fence", "to_plan_dict", "plan_text", "write_plan", "atomic_write_text",
+           "ALTITUDE_MODE_OF_FRAME"]
 
 log = logging.getLogger(__name__)
 
-_ALT_MODE = {FRAME.GLOBAL_RELATIVE_ALT: 1, FRAME.GLOBAL: 2, 10: 4}
+#: QGC ``AltitudeMode`` of a positional item's frame (``QGroundControlQmlGlobal::AltMode``):
+#: 1 Relative (frames 3 / 6), 2 Absolute (0 / 5), 4 TerrainFrame (10 / 11).  QGroundControl
+#: reads an item's ``Altitude`` and ``AltitudeMode`` when it loads a file, not ``params[6]``
+#: and ``frame``, so the writer keeps them equal and :mod:`exporters.readers` refuses a file
+#: where they disagree.
+ALTITUDE_MODE_OF_FRAME: dict[int, int] = {FRAME.GLOBAL_RELATIVE_ALT: 1, 6: 1, FRAME.GLOBAL: 2, 5: 2, 10: 4, 11: 4}
 
 
 @dataclass(frozen=True, slots=True)
@@ -138,8 +144,11 @@ def _simple_item(seq: int, item: MissionItem) -> dict[str, Any]:
     if item.command in POSITIONAL_COMMANDS and item.frame != FRAME.MISSION:
         if math.isnan(item.z_alt_m):
             raise ExportError(f"item {seq} ({item.label or item.command}) has a NaN altitude")
-        d["AltitudeMode"] = _ALT_MODE.get(item.frame, 2)
-        d["Altitude"] = _num(item.z_alt_m)
+        if item.frame not in ALTITUDE_MODE_OF_FRAME:
+            raise ExportError(f"item {seq} ({item.label or item.command}) is in frame {item.frame}, which a .plan "
+                              f"cannot express; use frame 3 (relative to home) or 0 (AMSL)")
+        d["AltitudeMode"] = ALTITUDE_MODE_OF_FRAME[item.frame]
+        d["Altitude"] = d["params"][6]       # the same number: QGC flies the Altitude key
         d["AMSLAltAboveTerrain"] = None
     return d
 
@@ -168,7 +177,7 @@ def to_plan_dict(mission: Mission, no_fly_zones_wgs84: Iterable[FencePolygon | A
     """
     profile = get_profile(mission.firmware)
     pos_frames = {it.frame for it in mission.items if it.command in POSITIONAL_COMMANDS and it.frame != FRAME.MISSION}
-    mode = _ALT_MODE.get(pos_frames.pop(), 0) if len(pos_frames) == 1 else (1 if not pos_frames else 0)
+    mode = ALTITUDE_MODE_OF_FRAME.get(pos_frames.pop(), 0) if len(pos_frames) == 1 else (1 if not pos_frames else 0)
     h = mission.home
     return {
         "fileType": "Plan",

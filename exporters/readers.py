@@ -3,6 +3,16 @@
 Only what the writers produce, and what QGroundControl / Mission Planner write
 for simple missions, is understood: ``SimpleItem`` items (ComplexItems such as
 surveys are refused with a message), QGC WPL 110 with a home row.
+
+A ``.plan`` item's altitude is read as QGroundControl reads it: when the item has
+the keys ``AltitudeMode`` / ``Altitude`` / ``AMSLAltAboveTerrain`` (all three or
+none, as QGC requires), QGC loads the altitude from ``Altitude`` and the frame
+from ``AltitudeMode``, not from ``params[6]`` and ``frame``.  An item where the two
+disagree would be checked here with one altitude and flown with the other, so it
+is refused, naming the item as QGC numbers it (1 = the first item after home)
+and both values.  Terrain-calculated altitudes (``AltitudeMode`` 3: QGC computes
+the AMSL altitude from terrain data when it loads the file) cannot be checked
+without that data and are refused too.
 """
 
 from __future__ import annotations
@@ -15,10 +25,15 @@ from typing import Any
 
 from exporters.errors import MissionFileError
 from exporters.mission import HomePosition, Mission, MissionItem
+from exporters.qgc_plan import ALTITUDE_MODE_OF_FRAME
 
 __all__ = ["read_mission_file", "read_plan", "read_waypoints"]
 
 _FIRMWARE = {3: "ardupilot", 12: "px4"}
+_ALT_KEYS = ("AltitudeMode", "Altitude", "AMSLAltAboveTerrain")
+_ALT_MODE_NAMES = {0: "Mixed", 1: "Relative", 2: "Absolute", 3: "CalcAboveTerrain", 4: "TerrainFrame", 5: "None"}
+#: Two altitudes are the same number when they agree to this (m): float noise of a hand edit, not a change.
+_ALT_NOISE_M = 1e-6
 
 
 def _f(value: Any, where: str) -> float:
@@ -29,13 +44,50 @@ def _f(value: Any, where: str) -> float:
     return float(value)
 
 
+def _check_altitude_keys(item: dict[str, Any], k: int, frame: int, param7: float, path: Path) -> None:
+    """Refuse an item whose QGC altitude keys say something else than its ``frame`` / ``params[6]``."""
+    present = [key for key in _ALT_KEYS if key in item]
+    if not present:
+        return                                  # QGC derives both from frame and params[6]
+    name = f"{path}: item {k + 1} (mission.items[{k}], command {item.get('command')})"
+    if len(present) != len(_ALT_KEYS):
+        missing = [key for key in _ALT_KEYS if key not in item]
+        raise MissionFileError(f"{name} has {', '.join(present)} but not {', '.join(missing)}: QGroundControl needs "
+                               "all three altitude keys or none; add the missing ones or delete them all")
+    mode, alt = item["AltitudeMode"], item["Altitude"]
+    if isinstance(mode, bool) or not isinstance(mode, (int, float)) or isinstance(alt, bool) \
+            or not isinstance(alt, (int, float)):
+        raise MissionFileError(f"{name}: AltitudeMode and Altitude must be numbers, got {mode!r} and {alt!r}")
+    mode_name = _ALT_MODE_NAMES.get(int(mode), "unknown") if float(mode).is_integer() else "unknown"
+    if mode == 3:
+        raise MissionFileError(f"{name} has AltitudeMode 3 (CalcAboveTerrain): QGroundControl computes its AMSL "
+                               "altitude from terrain data when it loads the file, which cannot be checked here; "
+                               "set the item's altitude mode to Relative or Absolute in QGroundControl")
+    want = ALTITUDE_MODE_OF_FRAME.get(frame)
+    if want is None or mode != want:
+        expect = f"AltitudeMode {want} ({_ALT_MODE_NAMES[want]})" if want is not None else \
+            f"no altitude keys (frame {frame} is not a global position frame)"
+        raise MissionFileError(f"{name}: AltitudeMode {mode!r} ({mode_name}) disagrees with frame {frame}, which "
+                               f"needs {expect}; QGroundControl takes the frame from AltitudeMode, so make them agree")
+    if not (math.isfinite(float(alt)) and math.isfinite(param7) and abs(float(alt) - param7) <= _ALT_NOISE_M):
+        raise MissionFileError(f"{name}: Altitude {alt!r} disagrees with params[6] {_shown(param7)}; "
+                               "QGroundControl flies the Altitude key, this tool would check params[6]: "
+                               "make them equal (edit the altitude in QGroundControl, or both numbers)")
+
+
+def _shown(value: float) -> str:
+    return "null" if math.isnan(value) else repr(value)
+
+
 def read_plan(path: str | os.PathLike[str]) -> Mission:
     """Read a QGroundControl ``.plan`` file.
 
     Raises
     ------
     MissionFileError
-        Not JSON, wrong fileType / version, or an item QGC itself would refuse.
+        Not JSON, wrong fileType / version, an item QGC itself would refuse, or an
+        item whose ``Altitude`` / ``AltitudeMode`` keys disagree with its
+        ``params[6]`` / ``frame`` (module docstring).
     """
     p = Path(path)
     try:
@@ -73,6 +125,7 @@ def read_plan(path: str | os.PathLike[str]) -> Mission:
         except (KeyError, TypeError, ValueError):
             raise MissionFileError(f"{where} needs numeric command and frame") from None
         v = [_f(x, f"{where}.params[{i}]") for i, x in enumerate(params)]
+        _check_altitude_keys(it, k, frame, v[6], p)
         items.append(MissionItem(command=command, frame=frame, param1=v[0], param2=v[1], param3=v[2], param4=v[3],
                                  x_lat_deg=v[4], y_lon_deg=v[5], z_alt_m=v[6], autocontinue=it["autoContinue"],
                                  label=f"item {k + 1} (from {p.name})"))

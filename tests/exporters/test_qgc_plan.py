@@ -150,18 +150,38 @@ def test_plan__own_reader_round_trip_and_atomic_failure(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.plan"]
 
 
+def _sample_without_terrain_calc(tmp_path):
+    """QGC's ArduCopter sample with its one CalcAboveTerrain item (item 6) made Absolute at 80 m AMSL."""
+    doc = json.loads((SAMPLES / "qgc_test_plans_ArduPilotSITL-ArduCopter.plan").read_text())
+    item = doc["mission"]["items"][5]
+    assert (item["AltitudeMode"], item["Altitude"], item["params"][6]) == (3, 80, None)
+    item["AltitudeMode"], item["params"][6] = 2, 80
+    path = tmp_path / "ArduCopter-absolute.plan"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_readers__sample_terrain_calculated_altitude_refused():
+    from exporters.errors import MissionFileError
+
+    with pytest.raises(MissionFileError, match=r"item 6 \(mission.items\[5\], command 16\) has AltitudeMode 3 "
+                                               r"\(CalcAboveTerrain\): QGroundControl computes its AMSL altitude"):
+        read_mission_file(SAMPLES / "qgc_test_plans_ArduPilotSITL-ArduCopter.plan")
+
+
 @pytest.mark.parametrize("name, n_items, firmware", [
     ("qgc_test_plans_ArduPilotSITL-ArduCopter.plan", 11, "ardupilot"),
     ("qgc_test_SITL_simple_square.plan", 5, "px4"),
     ("qgc_custom_geofence_home_base.plan", None, None),
 ])
-def test_readers__sample_plans(name, n_items, firmware, mavsdk_importer):
-    m = read_mission_file(SAMPLES / name)
-    doc = json.loads((SAMPLES / name).read_text())
+def test_readers__sample_plans(name, n_items, firmware, mavsdk_importer, tmp_path):
+    path = _sample_without_terrain_calc(tmp_path) if "ArduCopter" in name else SAMPLES / name
+    m = read_mission_file(path)
+    doc = json.loads(path.read_text())
     assert len(m) == len(doc["mission"]["items"])
     if n_items is not None:
         assert len(m) == n_items and m.firmware == firmware
-        got = mavsdk_importer.import_qgroundcontrol_mission(str(SAMPLES / name)).mission_items
+        got = mavsdk_importer.import_qgroundcontrol_mission(str(path)).mission_items
         assert [(g.command, g.frame) for g in got] == [(it.command, it.frame) for it in m]
         for g, it in zip(got, m):
             for a, b in zip((g.param1, g.param2, g.param3, g.param4, g.z), it.params[:4] + (it.z_alt_m,)):
@@ -183,3 +203,88 @@ def test_readers__bad_plan_files_refused(tmp_path):
     p.write_text(json.dumps(doc))
     with pytest.raises(MissionFileError, match="fileType must be 'Plan'"):
         read_mission_file(p)
+
+
+# --- the Altitude key QGroundControl flies ---------------------------------------------------
+
+def _edited(tmp_path, edit):
+    """Write the tiny mission's .plan, apply ``edit(items)`` to its JSON items, return the path."""
+    doc = json.loads(plan_text(_mission()))
+    edit(doc["mission"]["items"])
+    path = tmp_path / "edited.plan"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_plan__writer_keeps_altitude_key_equal_to_param7_in_every_frame():
+    for alt_mode in ("relative", "amsl"):
+        items = to_plan_dict(_mission(alt_mode=alt_mode))["mission"]["items"]
+        positional = [it for it in items if it["command"] in (16, 21, 22)]
+        assert positional and all(it["Altitude"] == it["params"][6] for it in positional)
+        assert {it["AltitudeMode"] for it in positional} == {1 if alt_mode == "relative" else 2}
+        assert {it["frame"] for it in positional} == {3 if alt_mode == "relative" else 0}
+    m = _mission()
+    bad = m.with_items([replace(m.items[0], frame=1)] + list(m.items[1:]))
+    with pytest.raises(ExportError, match=r"item 0 .* frame 1, which a .plan cannot express"):
+        to_plan_dict(bad)
+
+
+def test_readers__altitude_key_disagreeing_with_param7_refused(tmp_path):
+    from exporters.errors import MissionFileError
+
+    m = _mission()
+    k = next(i for i, it in enumerate(m) if it.command == 16)      # the third item in the file
+    p7 = m[k].z_alt_m
+
+    def raise_altitude(items):
+        items[k]["Altitude"] = items[k]["Altitude"] + 1.5          # moved in QGC's altitude field only
+    with pytest.raises(MissionFileError, match=rf"item {k + 1} \(mission.items\[{k}\], command 16\): Altitude "
+                                               rf"{p7 + 1.5!r} disagrees with params\[6\] {p7!r}; QGroundControl "
+                                               r"flies the Altitude key"):
+        read_mission_file(_edited(tmp_path, raise_altitude))
+
+    def lower_param7(items):
+        items[k]["params"][6] = 0.25
+    with pytest.raises(MissionFileError, match=rf"item {k + 1} .*Altitude {p7!r} disagrees with params\[6\] 0.25"):
+        read_mission_file(_edited(tmp_path, lower_param7))
+
+    def null_param7(items):
+        items[k]["params"][6] = None
+    with pytest.raises(MissionFileError, match=r"disagrees with params\[6\] null"):
+        read_mission_file(_edited(tmp_path, null_param7))
+
+    def both_moved(items):                                          # a consistent hand edit is fine
+        items[k]["params"][6] = items[k]["Altitude"] = 7.25
+    back = read_mission_file(_edited(tmp_path, both_moved))
+    assert back[k].z_alt_m == 7.25 and back[k].label == f"item {k + 1} (from edited.plan)"
+
+    def float_noise(items):                                         # 1e-9 m is float noise, not an edit
+        items[k]["Altitude"] = items[k]["params"][6] + 1e-9
+    assert read_mission_file(_edited(tmp_path, float_noise))[k].z_alt_m == p7
+
+
+def test_readers__altitude_mode_must_match_the_frame(tmp_path):
+    from exporters.errors import MissionFileError
+
+    def absolute_mode(items):
+        items[0]["AltitudeMode"] = 2                               # frame stays 3 (relative)
+    with pytest.raises(MissionFileError, match=r"item 1 \(mission.items\[0\], command 22\): AltitudeMode 2 "
+                                               r"\(Absolute\) disagrees with frame 3, which needs AltitudeMode 1 "
+                                               r"\(Relative\)"):
+        read_mission_file(_edited(tmp_path, absolute_mode))
+
+    def keys_on_a_do_item(items):
+        items[1].update(AltitudeMode=1, Altitude=0, AMSLAltAboveTerrain=None)
+    with pytest.raises(MissionFileError, match=r"item 2 .*disagrees with frame 2, which needs no altitude keys"):
+        read_mission_file(_edited(tmp_path, keys_on_a_do_item))
+
+    def one_key_missing(items):
+        del items[0]["AMSLAltAboveTerrain"]
+    with pytest.raises(MissionFileError, match=r"item 1 .*has AltitudeMode, Altitude but not AMSLAltAboveTerrain"):
+        read_mission_file(_edited(tmp_path, one_key_missing))
+
+    def keys_removed(items):                                       # QGC then derives them from frame / params[6]
+        for it in items:
+            for key in ("AltitudeMode", "Altitude", "AMSLAltAboveTerrain"):
+                it.pop(key, None)
+    assert len(read_mission_file(_edited(tmp_path, keys_removed))) == len(_mission())
