@@ -77,9 +77,25 @@ class MissionConfig:
         mission items + home, measured in SITL; PX4 500).  Raise it only for a
         board that stores more (ArduPilot: missions on the SD card with
         ``BRD_SD_MISSION``).
-    split : bool
-        Over capacity: split into several missions (each a complete flight) if
-        True, else refuse.
+    battery_time_s : float
+        Flight time of one battery, takeoff to touchdown, s, (0, 36000]
+        (default 1200 = 20 min, a small inspection quadcopter with a camera).
+        The inspection is split into sorties that each fit one battery.
+    battery_reserve : float
+        Share of ``battery_time_s`` kept in reserve (wind, a go-around, the
+        estimate's error), [0, 1); default 0.25.  A sortie's estimated time is at
+        most ``battery_time_s * (1 - battery_reserve)``.
+    battery_swap_s : float
+        Ground time between two sorties (landing checks, battery swap,
+        take-off checks), s, [0, 3600]; default 120.  The sortie split minimises
+        the flown time plus this per extra sortie, so a plan is not cut into more
+        flights to save less flight time than a battery swap costs (0: flown
+        time alone).
+    transit_height_m : float
+        Height above the takeoff point at which transits fly where the structure
+        allows, m, [0, 500]; default 5 (clear of people and vegetation).  The
+        climb at the takeoff point goes up to it; a climb into a no-fly zone is
+        refused.
     min_height_m : float
         Lowest waypoint altitude above the takeoff point, [0, 500] m.
     pitch_min_deg, pitch_max_deg : float
@@ -103,7 +119,10 @@ class MissionConfig:
     yaw_rate_deg_s: float = 60.0
     merge_collinear: bool = True
     max_items: int | None = None
-    split: bool = True
+    battery_time_s: float = 1200.0
+    battery_reserve: float = 0.25
+    battery_swap_s: float = 120.0
+    transit_height_m: float = 5.0
     min_height_m: float = 2.0
     pitch_min_deg: float = -90.0
     pitch_max_deg: float = 90.0
@@ -122,8 +141,13 @@ class MissionConfig:
                                      ("settle_s", 0.0, 30.0, False), ("turn_settle_factor", 0.0, 10.0, False),
                                      ("yaw_rate_deg_s", 0.0, 360.0, True),
                                      ("min_height_m", 0.0, 500.0, False), ("pitch_min_deg", -90.0, 90.0, False),
-                                     ("pitch_max_deg", -90.0, 90.0, False)):
+                                     ("pitch_max_deg", -90.0, 90.0, False), ("battery_time_s", 0.0, 36000.0, True),
+                                     ("transit_height_m", 0.0, 500.0, False), ("battery_swap_s", 0.0, 3600.0, False)):
             self._check_range(key, getattr(self, key), lo, hi, lo_open)
+        r = self.battery_reserve
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(r) or not 0.0 <= r < 1.0:
+            raise _bad("battery_reserve", r, "[0, 1): the share of the battery kept in reserve (0.25 = 25 %); "
+                                             "1 or more would leave no flight time")
         if self.takeoff_alt_m is not None:
             self._check_range("takeoff_alt_m", self.takeoff_alt_m, 0.5, 500.0, False)
         if self.hold_s is not None:
@@ -135,7 +159,7 @@ class MissionConfig:
             raise _bad("max_items", self.max_items, "an integer in [10, 65534] or unset")
         if isinstance(self.camera_id, bool) or not isinstance(self.camera_id, int) or not 0 <= self.camera_id <= 255:
             raise _bad("camera_id", self.camera_id, "an integer in [0, 255]")
-        for key in ("merge_collinear", "split"):
+        for key in ("merge_collinear",):
             if not isinstance(getattr(self, key), bool):
                 raise _bad(key, getattr(self, key), "true | false")
 

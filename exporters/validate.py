@@ -36,6 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from exporters.config import MissionConfig
 from exporters.errors import MissionValidationError
 from exporters.mission import Mission, MissionItem
+from exporters.timing import estimated_flight_time_s
 from exporters.profiles import CMD, FRAME, NAV_COMMANDS, POSITIONAL_COMMANDS, get_profile
 from exporters.raw import ROUNDING_MARGIN_M, stored_position
 from geo import GeoAnchor, LocalFrame
@@ -49,12 +50,6 @@ log = logging.getLogger(__name__)
 WHOLE_MISSION = -1
 _END_TOL_M = 0.5
 
-# ArduPilot Copter defaults used by the time estimate
-_WPNAV_ACCEL_M_S2 = 2.5      # WPNAV_ACCEL 250 cm/s/s
-_SPEED_UP_M_S = 2.5          # WPNAV_SPEED_UP 250 cm/s
-_SPEED_DN_M_S = 1.5          # WPNAV_SPEED_DN 150 cm/s
-_LAND_SPEED_M_S = 0.5        # LAND_SPEED 50 cm/s below LAND_ALT_LOW
-_LAND_ALT_LOW_M = 10.0       # LAND_ALT_LOW 1000 cm
 
 
 @dataclass(frozen=True, slots=True)
@@ -260,79 +255,6 @@ def require_valid(report: ValidationReport) -> None:
         raise MissionValidationError(
             f"the mission failed validation ({len(report.problems)} problem(s)), nothing was written: {shown}{more}",
             report.problems)
-
-
-def _leg_time_s(d_m: float, v_m_s: float, a_m_s2: float = _WPNAV_ACCEL_M_S2) -> float:
-    """Rest-to-rest time over ``d_m`` with a trapezoidal speed profile."""
-    if d_m <= 0.0:
-        return 0.0
-    if d_m < v_m_s * v_m_s / a_m_s2:
-        return 2.0 * math.sqrt(d_m / a_m_s2)
-    return d_m / v_m_s + v_m_s / a_m_s2
-
-
-def estimated_flight_time_s(mission: Mission, cfg: MissionConfig, *, frame: LocalFrame | None = None) -> float:
-    """Estimated flight time: legs, holds, turns and delays, climb and landing.
-
-    Every waypoint is treated as a stop (trapezoidal profile with ArduPilot's
-    default WPNAV_ACCEL 2.5 m/s^2) at the speed set by the latest DO_CHANGE_SPEED
-    (else ``cfg.cruise_speed_m_s``); vertical legs at WPNAV_SPEED_UP 2.5 / _DN
-    1.5 m/s, the last 10 m of the landing at LAND_SPEED 0.5 m/s.  DO / CONDITION
-    items after a NAV item run while the next NAV item flies or holds (research
-    notes section 7), so that NAV item takes max(its own time, the chain's delays
-    and turns at ``cfg.yaw_rate_deg_s``).
-
-    Parameters
-    ----------
-    mission : Mission
-    cfg : MissionConfig
-    frame : geo.LocalFrame, optional
-        Any frame near the mission; default: one anchored at the mission's home.
-
-    Returns
-    -------
-    float
-        Seconds.
-    """
-    if frame is None:
-        h = mission.home
-        frame = LocalFrame.from_anchor(GeoAnchor(lat_deg=h.lat_deg, lon_deg=h.lon_deg, alt_amsl_m=h.alt_amsl_m))
-    home_local = frame.from_wgs84([[mission.home.lat_deg, mission.home.lon_deg, mission.home.alt_amsl_m]])[0]
-    speed = cfg.cruise_speed_m_s
-    cur = home_local
-    heading = None
-    chain_s = 0.0
-    total = 0.0
-    for seq, it in mission.enumerated():
-        if it.command == CMD.DO_CHANGE_SPEED and it.param2 > 0:
-            speed = it.param2
-        elif it.command == CMD.CONDITION_DELAY:
-            chain_s += max(0.0, it.param1)
-        elif it.command == CMD.CONDITION_YAW:
-            if heading is not None:
-                chain_s += abs((it.param1 - heading + 180.0) % 360.0 - 180.0) / cfg.yaw_rate_deg_s
-            heading = it.param1
-        elif it.command in NAV_COMMANDS:
-            amsl = it.z_alt_m + (mission.home.alt_amsl_m if it.frame == FRAME.GLOBAL_RELATIVE_ALT else 0.0)
-            p = frame.from_wgs84([[it.x_lat_deg, it.y_lon_deg, amsl]])[0]
-            if it.command == CMD.NAV_TAKEOFF:
-                t = (p[2] - cur[2]) / _SPEED_UP_M_S
-                p = np.array([cur[0], cur[1], p[2]])
-            elif it.command == CMD.NAV_LAND:
-                horiz = float(np.hypot(*(p[:2] - cur[:2])))
-                drop = max(0.0, cur[2] - home_local[2])
-                fast = max(0.0, drop - _LAND_ALT_LOW_M)
-                t = _leg_time_s(horiz, speed) + fast / _SPEED_DN_M_S + (drop - fast) / _LAND_SPEED_M_S
-                p = np.array([p[0], p[1], home_local[2]])
-            else:
-                d = p - cur
-                horiz = float(np.hypot(d[0], d[1]))
-                vert_v = _SPEED_UP_M_S if d[2] > 0 else _SPEED_DN_M_S
-                t = max(_leg_time_s(horiz, speed), _leg_time_s(abs(float(d[2])), vert_v)) + max(0.0, it.param1)
-            total += max(t, chain_s)
-            chain_s = 0.0
-            cur = p
-    return float(total + chain_s)
 
 
 def min_rtl_alt_m(structure_top_z_m: float, takeoff_local_m: ArrayLike, *, margin_m: float = 2.0) -> float:

@@ -59,7 +59,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-export", action="store_true", help="write plan.json only, no mission files")
     p.add_argument("--no-report", action="store_true", help="skip report.html and the PNG plots")
 
-    p = sub.add_parser("export", help="write mission.plan / mission.waypoints from an existing plan.json")
+    p = sub.add_parser("export", help="write the sorties' mission_sortie*.plan / .waypoints from an existing plan.json")
     p.add_argument("dir", help="output folder holding plan.json")
     p.add_argument("--format", choices=["plan", "waypoints", "all"], default="all")
     p.add_argument("--firmware", choices=["ardupilot", "px4"])
@@ -72,7 +72,8 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--firmware", choices=["ardupilot", "px4"])
     p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the vehicle and each step")
     p.add_argument("--dry-run", action="store_true", help="build and validate the mission without connecting")
-    p.add_argument("--part", type=int, help="which flight to upload when the plan is split into several (1-based)")
+    p.add_argument("--sortie", "--part", dest="sortie", type=int,
+                   help="which sortie to upload when the plan has several (1-based)")
     p.add_argument("--quiet", "-q", action="store_true")
     p.add_argument("--verbose", "-v", action="store_true")
 
@@ -180,6 +181,28 @@ def cmd_check(args: argparse.Namespace) -> int:
     ]
     for reason, area in rep["unreachable_area_m2_by_reason"].items():
         rows.append((f"  unreachable: {reason.replace('_', ' ')}", f"{area:,.2f} m2"))
+    if rep.get("back_side_faces"):
+        rows.append(("seen only from the back", f"{rep['back_side_area_m2']:,.2f} m2 ({rep['back_side_faces']:,} faces; "
+                                                f"normals probably flipped): set model.orient_normals = \"viewpoints\" "
+                                                f"to re-orient them (achievable "
+                                                f"{rep['achievable_if_reoriented'] * 100:.2f} %)"))
+    if rep.get("reoriented_faces"):
+        rows.append(("re-oriented to viewpoints", f"{rep['reoriented_area_m2']:,.2f} m2 ({rep['reoriented_faces']:,} faces, "
+                                                  f"model.orient_normals = \"viewpoints\")"))
+    if rep["target_reachable"]:
+        from .plan_commands import _frame_for, predict_sorties
+
+        import time as _time
+
+        t0 = _time.perf_counter()
+        pred = predict_sorties(prep, _frame_for(site))
+        rep["seconds"]["sortie prediction"] = _time.perf_counter() - t0
+        rep["peak_rss_mb"]["sortie prediction"] = max(rep["peak_rss_mb"].values()) if rep["peak_rss_mb"] else 0.0
+        rep["predicted"] = pred
+        rows.append(("predicted sorties", f"{pred['sorties']} (at most {pred['sortie_time_limit_s'] / 60:.1f} min and "
+                                          f"{pred['sortie_item_limit']} items each; {pred['flight_time_s'] / 60:.1f} min "
+                                          f"of flight, {pred['poses']} poses, {pred['mission_items']} items in all)"))
+        rows.append(("  prediction from", pred["basis"]))
     for stage, sec in rep["seconds"].items():
         rows.append((f"time {stage}", f"{sec:.2f} s (peak memory {rep['peak_rss_mb'][stage]:,.0f} MB)"))
     rows.append(("time total", f"{sum(rep['seconds'].values()):.2f} s"))

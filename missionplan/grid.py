@@ -19,7 +19,8 @@ DESIGN.md, "Grid" and "Graph", decided as follows:
   edge length: distance to a set is 1-Lipschitz, so every point of the
   segment is then at least the safety distance away.
 * Takeoff: the vehicle climbs vertically from the ground point ``takeoff_m``
-  to the lowest grid layer at or above it, then flies straight to the
+  to the lowest grid layer at least the lift-off (safety distance plus margin)
+  above it, then flies straight to the
   nearest free node whose leg is safe. Both legs are checked exactly
   (safety distance, no-fly zones). The first ``safety_distance_m`` of the
   climb is lift-off from the ground it stands on and is exempt from the
@@ -393,7 +394,8 @@ def build_viewpoint_space(
                         "move [takeoff] onto open ground")
     if len(zones) and bool(points_in_zones(zones, takeoff[None, :])[0]):
         raise GridError(f"takeoff point {takeoff.tolist()} is inside a no-fly zone; move [takeoff] out of it")
-    k_top = max(k_first, int(math.ceil((takeoff[2] - lo[2]) / h - 1e-9)))
+    # the climb top: the lowest layer at least the lift-off (safety distance + margin) above the takeoff point
+    k_top = max(k_first, int(math.ceil((takeoff[2] + safety - lo[2]) / h - 1e-9)))
     top = np.array([takeoff[0], takeoff[1], lo[2] + k_top * h])
     lift = takeoff.copy()
     lift[2] = min(takeoff[2] + safety, top[2])

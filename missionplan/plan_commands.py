@@ -23,7 +23,8 @@ from .planfile import FORMAT, FORMAT_VERSION, OptimiserOutcome, clean_for_json, 
 
 log = logging.getLogger(__name__)
 
-__all__ = ["run_plan", "optimise", "build_plan_dict", "missions_for_plan", "mission_file_names"]
+__all__ = ["run_plan", "optimise", "build_plan_dict", "missions_for_plan", "mission_file_names", "predict_sorties",
+           "flown_direction_map"]
 
 
 class _StopFlag:
@@ -100,31 +101,50 @@ def optimise(prep, quiet: bool = True, should_stop: Callable[[], bool] | None = 
                             bool(getattr(res, "interrupted", False)), extras)
 
 
-def _transit(prep, path: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
-    """Outbound (takeoff point -> path[0]) and return (path[-1] -> takeoff point) safe polylines, (k, 3) metres."""
-    from .graph import shortest_path_nodes
+def flown_direction_map(frame, cfg):  # type: ignore[no-untyped-def]
+    """Local view direction -> the direction the firmware will fly (its stored gimbal angles), or None."""
+    from exporters.profiles import get_profile
 
-    pts = prep.problem.points_m
-    climb = np.asarray(prep.space.climb_m, float)
-    t = prep.problem.takeoff_node
-    out_nodes = shortest_path_nodes(prep.problem, t, int(path[0]))
-    ret_nodes = shortest_path_nodes(prep.problem, int(path[-1]), t)
-    outbound = np.concatenate([climb[:-1], pts[out_nodes]], axis=0)
-    ret = np.concatenate([pts[ret_nodes], climb[::-1][1:]], axis=0)
-    return outbound, ret
+    prof = get_profile(cfg.firmware)
+
+    def flown(dirs: np.ndarray) -> np.ndarray:
+        yaw, pitch = frame.direction_to_yaw_pitch(dirs)
+        p2, y2 = prof.flown_pose_angles(pitch, yaw, cfg)
+        return frame.yaw_pitch_to_direction(np.asarray(y2, float), np.asarray(p2, float))
+
+    return flown
 
 
-def build_plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]) -> dict[str, Any]:  # type: ignore[no-untyped-def]
-    """Everything docs/outputs.md lists, local frame and WGS84."""
+def _sortie_entries(sp, frame, problem_path_len: int) -> list[dict[str, Any]]:  # type: ignore[no-untyped-def]
+    out = []
+    n = len(sp.sorties)
+    for k, s in enumerate(sp.sorties):
+        out.append({
+            "index": k + 1, "of": n, "path_start": s.path_start, "path_end": s.path_end,
+            "outbound_local_m": s.outbound_m, "return_local_m": s.return_m,
+            "outbound_wgs84": frame.to_wgs84(s.outbound_m), "return_wgs84": frame.to_wgs84(s.return_m),
+            "outbound_route_points": s.outbound_route_points, "return_route_points": s.return_route_points,
+            "outbound_waypoints": int(len(s.outbound_m) - 2), "return_waypoints": int(len(s.return_m) - 2),
+            "lengths_m": dict(s.lengths_m), "time_s": s.time_s, "battery_share": s.battery_share,
+            "items": s.items, "photos": s.photos,
+        })
+    return out
+
+
+def build_plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float], checker=None) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+    """Everything docs/outputs.md lists, local frame and WGS84, with the sorties."""
     from .coverage import coverage_by_points, coverage_by_poses
     from .poses import greedy_poses
+    from .sorties import plan_sorties
+    from .transit import TransitPlanner, transit_height_note
 
     site, problem, s = prep.site, prep.problem, prep.structure
+    mcfg = site.mission
+    checker = checker if checker is not None else _checker_for(prep)
     path = np.asarray(outcome.path, np.int32)
     t0 = time.perf_counter()
-    poses = greedy_poses(problem, path, site.camera)
+    poses = greedy_poses(problem, path, site.camera, direction_map=flown_direction_map(frame, mcfg))
     timings["poses"] = time.perf_counter() - t0
-    outbound, ret = _transit(prep, path)
     pts = problem.points_m[path]
     cov, view_count = coverage_by_points(problem, path)
     cov_poses, pose_count = coverage_by_poses(problem, poses)
@@ -141,14 +161,27 @@ def build_plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, f
             "yaw_local_deg": float(poses.yaw_local_deg[k]), "yaw_north_deg": float(yaw_north[k]),
             "faces": faces,
         })
+    t0 = time.perf_counter()
+    planner = TransitPlanner(problem, prep.space, checker, prep.takeoff_m, mcfg.transit_height_m,
+                             zones=site.no_fly_zones)
+    core = {"takeoff": {"local_m": prep.takeoff_m}, "path": {"local_m": pts}, "poses": pose_list}
+    sp = plan_sorties(core, path, planner, frame, mcfg, checker=checker)
+    timings["sorties"] = time.perf_counter() - t0
+    for i, sortie in enumerate(sp.sorties):
+        for pose in pose_list:
+            if sortie.path_start <= pose["path_index"] <= sortie.path_end:
+                pose["sortie"] = i + 1
     vis = prep.visibility
     achievable = float(vis.achievable_coverage)
     never = np.flatnonzero(vis.view_count == 0)
-    lengths = {"inspection": polyline_length_m(pts), "outbound": polyline_length_m(outbound),
-               "return": polyline_length_m(ret)}
-    lengths["total"] = lengths["inspection"] + lengths["outbound"] + lengths["return"]
+    lengths = {"inspection": polyline_length_m(pts),
+               "inspected": float(sum(x.lengths_m["inspection"] for x in sp.sorties)),
+               "outbound": float(sum(x.lengths_m["outbound"] for x in sp.sorties)),
+               "return": float(sum(x.lengths_m["return"] for x in sp.sorties))}
+    lengths["total"] = lengths["inspected"] + lengths["outbound"] + lengths["return"]
     takeoff_wgs = frame.to_wgs84(prep.takeoff_m[None, :])[0]
     anchor = frame.anchor
+    notes = [n for n in (transit_height_note(planner),) if n]
     plan = {
         "format": FORMAT, "format_version": FORMAT_VERSION,
         "package_version": __import__("missionplan").__version__,
@@ -164,8 +197,7 @@ def build_plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, f
                     "alt_amsl_m": takeoff_wgs[2]},
         "no_fly_zones": site.to_dict()["no_fly_zones"],
         "path": {"nodes": path, "local_m": pts, "wgs84": wgs_path},
-        "transit": {"outbound_local_m": outbound, "return_local_m": ret,
-                    "outbound_wgs84": frame.to_wgs84(outbound), "return_wgs84": frame.to_wgs84(ret)},
+        "sorties": _sortie_entries(sp, frame, len(path)),
         "poses": pose_list,
         "lengths_m": lengths,
         "coverage": {
@@ -182,9 +214,35 @@ def build_plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, f
         "optimiser": outcome.extras,
         "timings_s": dict(timings),
         "summary": {"n_viewpoints": int(len(np.unique(path))), "n_path_points": int(len(path)),
-                    "n_poses": int(len(pose_list))},
+                    "n_poses": int(len(pose_list)), "n_sorties": len(sp.sorties),
+                    "estimated_flight_time_s": sp.total_time_s,
+                    "mission_items": int(sum(x.items for x in sp.sorties)),
+                    "battery_time_s": float(mcfg.battery_time_s), "battery_reserve": float(mcfg.battery_reserve),
+                    "sortie_time_limit_s": float(sp.time_limit_s), "sortie_item_limit": int(sp.item_limit),
+                    "notes": notes},
     }
     return clean_for_json(plan)
+
+
+def predict_sorties(prep, frame) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+    """What `check` predicts for the sorties: a quick plain-greedy plan's poses, time, items and sortie split.
+
+    The optimiser's path is usually shorter than the plain greedy tour (about
+    0.7 x on the built-in bridge), so the real plan needs as many sorties or fewer.
+    """
+    from .solver.engine import plain_greedy_tour
+
+    site = prep.site
+    rng = np.random.default_rng(np.random.SeedSequence(site.seed).spawn(2)[0])
+    res = plain_greedy_tour(prep.problem, rng)
+    outcome = OptimiserOutcome("plain_greedy", np.asarray(res.path, np.int32), {}, False, {})
+    plan = build_plan_dict(prep, outcome, frame, {}, checker=_checker_for(prep))
+    sm = plan["summary"]
+    return {"sorties": int(sm["n_sorties"]), "flight_time_s": float(sm["estimated_flight_time_s"]),
+            "poses": int(sm["n_poses"]), "mission_items": int(sm["mission_items"]),
+            "flown_length_m": float(plan["lengths_m"]["total"]),
+            "sortie_time_limit_s": float(sm["sortie_time_limit_s"]), "sortie_item_limit": int(sm["sortie_item_limit"]),
+            "basis": "a plain greedy cover + nearest-neighbour tour (the optimiser's plan is usually shorter)"}
 
 
 def _frame_for(site):  # type: ignore[no-untyped-def]
@@ -202,10 +260,10 @@ def _checker_for(prep):  # type: ignore[no-untyped-def]
 
 
 def missions_for_plan(plan: dict[str, Any], site, checker, frame, firmware: str | None = None):  # type: ignore[no-untyped-def]
-    """Build the mission(s) of a plan and validate each; raise on any problem (nothing is written).
+    """Build one mission per sortie of a plan and validate each; raise on any problem (nothing is written).
 
-    Over the firmware's capacity the plan is split into several complete flights
-    (``mission.split``, the default) or refused.
+    A sortie over the (chosen) firmware's capacity is refused: the sorties were
+    split for the settings the plan was made with.
     """
     import dataclasses
 
@@ -223,12 +281,10 @@ def missions_for_plan(plan: dict[str, Any], site, checker, frame, firmware: str 
     return missions, reports, cfg
 
 
-def mission_file_names(n_parts: int, fmt: str) -> list[str]:
-    """``mission.plan`` for one flight, ``mission_part1of3.plan`` ... for several."""
+def mission_file_names(n_sorties: int, fmt: str) -> list[str]:
+    """``mission_sortie1of3.plan`` ... one file per sortie (``mission_sortie1of1.plan`` for one)."""
     ext = {"plan": "plan", "waypoints": "waypoints"}[fmt]
-    if n_parts == 1:
-        return [f"mission.{ext}"]
-    return [f"mission_part{i + 1}of{n_parts}.{ext}" for i in range(n_parts)]
+    return [f"mission_sortie{i + 1}of{n_sorties}.{ext}" for i in range(n_sorties)]
 
 
 def run_plan(args: argparse.Namespace) -> int:
@@ -263,7 +319,7 @@ def run_plan(args: argparse.Namespace) -> int:
         t0 = time.perf_counter()
         outcome = optimise(prep, quiet=args.quiet, should_stop=flag)
         timings["optimise"] = time.perf_counter() - t0
-        plan = build_plan_dict(prep, outcome, frame, timings)
+        plan = build_plan_dict(prep, outcome, frame, timings, checker=_checker_for(prep))
         return _finish_plan(args, site, prep, plan, frame, timings, t_all)
     finally:
         signal.signal(signal.SIGINT, old)
@@ -276,12 +332,9 @@ def _finish_plan(args, site, prep, plan, frame, timings, t_all) -> int:  # type:
     if not args.no_export:
         checker = _checker_for(prep)
         missions, _, mcfg = missions_for_plan(plan, site, checker, frame)
-        from exporters.validate import estimated_flight_time_s, min_rtl_alt_m
+        from exporters.validate import min_rtl_alt_m
 
-        plan["summary"]["estimated_flight_time_s"] = float(sum(estimated_flight_time_s(m, mcfg) for m in missions))
         plan["summary"]["min_rtl_alt_m"] = float(min_rtl_alt_m(prep.structure.top_z_m, prep.takeoff_m))
-        plan["summary"]["mission_items"] = int(sum(len(m) for m in missions))
-        plan["summary"]["mission_parts"] = len(missions)
     timings["total"] = time.perf_counter() - t_all
     plan["timings_s"] = clean_for_json(timings)
     blocked = hasattr(signal, "pthread_sigmask")
@@ -358,13 +411,23 @@ def _print_plan_summary(plan: dict[str, Any], written: list[Path], mcfg) -> None
         ("coverage target", f"{c['target_absolute'] * 100:.2f} % absolute ({c['target_mode']} {c['target'] * 100:.1f} %)"),
         ("coverage achievable", f"{c['achievable'] * 100:.2f} %  (never visible: {c['never_visible_area_m2']:.2f} m2)"),
         ("inspection path", f"{L['inspection']:.1f} m"),
-        ("total mission", f"{L['total']:.1f} m (outbound {L['outbound']:.1f} m, return {L['return']:.1f} m)"),
+        ("total flown", f"{L['total']:.1f} m (inspected {L['inspected']:.1f} m, transits out {L['outbound']:.1f} m "
+                        f"and back {L['return']:.1f} m)"),
         ("viewpoints / poses", f"{sm['n_viewpoints']} / {sm['n_poses']}"),
     ]
-    if "estimated_flight_time_s" in sm:
-        rows.append(("estimated flight", f"{sm['estimated_flight_time_s'] / 60:.1f} min ({sm['mission_items']} mission items"
-                                         f" in {sm['mission_parts']} flight(s))"))
+    rows.append(("estimated flight", f"{sm['estimated_flight_time_s'] / 60:.1f} min in {sm['n_sorties']} sortie(s) "
+                                     f"({sm['mission_items']} mission items)"))
+    rows.append(("battery", f"{sm['battery_time_s'] / 60:g} min, {sm['battery_reserve'] * 100:g} % reserve: at most "
+                            f"{sm['sortie_time_limit_s'] / 60:.1f} min and {sm['sortie_item_limit']} items per sortie"))
+    for so in plan["sorties"]:
+        Ls = so["lengths_m"]
+        rows.append((f"sortie {so['index']} of {so['of']}",
+                     f"{so['time_s'] / 60:.1f} min ({so['battery_share'] * 100:.0f} % of a battery), {Ls['total']:.1f} m "
+                     f"(transits {Ls['outbound']:.1f} + {Ls['return']:.1f} m), {so['items']} items, {so['photos']} photos"))
+    if "min_rtl_alt_m" in sm:
         rows.append(("min RTL altitude", f"{sm['min_rtl_alt_m']:.1f} m above home (the mission itself never uses RTL)"))
+    for note in sm.get("notes", []):
+        rows.append(("note", note))
     for k, v in plan["timings_s"].items():
         rows.append((f"time {k}", f"{v:.2f} s"))
     for p in written:
@@ -410,9 +473,10 @@ def cmd_export(args: argparse.Namespace) -> int:
 
     for p in paths:
         print(f"wrote {p}")
-    t = sum(estimated_flight_time_s(m, mcfg) for m in missions)
-    print(f"{sum(len(m) for m in missions)} items in {len(missions)} flight(s), firmware {mcfg.firmware}, "
-          f"estimated flight time {t / 60:.1f} min")
+    times = [estimated_flight_time_s(m, mcfg) for m in missions]
+    print(f"{sum(len(m) for m in missions)} items in {len(missions)} sortie(s) "
+          f"({', '.join(f'{t / 60:.1f}' for t in times)} min), firmware {mcfg.firmware}, "
+          f"estimated flight time {sum(times) / 60:.1f} min")
     return 0
 
 
@@ -426,18 +490,18 @@ def cmd_upload(args: argparse.Namespace) -> int:
     structure = prepare_structure_only(site)
     checker = SafetyChecker.from_structure(structure, site.no_fly_zones, site.grid.safety_distance_m)
     missions, _, mcfg = missions_for_plan(plan, site, checker, frame, firmware=args.firmware)
-    if args.part is not None and not 1 <= args.part <= len(missions):
+    if args.sortie is not None and not 1 <= args.sortie <= len(missions):
         from exporters.errors import ExportError
 
-        raise ExportError(f"--part {args.part}: the mission has {len(missions)} flight(s); give 1..{len(missions)}")
-    if len(missions) > 1 and args.part is None and not args.dry_run:
+        raise ExportError(f"--sortie {args.sortie}: the plan has {len(missions)} sortie(s); give 1..{len(missions)}")
+    if len(missions) > 1 and args.sortie is None and not args.dry_run:
         from exporters.errors import ExportError
 
-        raise ExportError(f"the plan is split into {len(missions)} flights (over the firmware's item capacity); "
-                          f"upload one at a time with --part 1 .. --part {len(missions)}")
-    mission = missions[(args.part or 1) - 1]
+        raise ExportError(f"the plan has {len(missions)} sorties (one battery each); upload one at a time, before "
+                          f"each flight, with --sortie 1 .. --sortie {len(missions)}")
+    mission = missions[(args.sortie or 1) - 1]
     if args.dry_run:
-        print(f"dry run: {sum(len(m) for m in missions)} items in {len(missions)} flight(s) for {mcfg.firmware} "
+        print(f"dry run: {sum(len(m) for m in missions)} items in {len(missions)} sortie(s) for {mcfg.firmware} "
               f"validated; nothing was sent")
         return 0
     if not args.connect:

@@ -21,7 +21,7 @@ from .errors import PlanFileError
 __all__ = ["FORMAT", "FORMAT_VERSION", "OptimiserOutcome", "polyline_length_m", "read_plan"]
 
 FORMAT = "missionplan.plan"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -95,7 +95,7 @@ def read_plan(path: Path | str) -> dict[str, Any]:
             f"{p} has format_version {data.get('format_version')!r}, this missionplan {__version__} reads "
             f"version {FORMAT_VERSION}; re-run `missionplan plan` with this version"
         )
-    for key in ("path", "poses", "transit", "takeoff", "anchor", "settings"):
+    for key in ("path", "poses", "sorties", "takeoff", "anchor", "settings"):
         if key not in data:
             raise PlanFileError(f"{p} lacks the required part \"{key}\"; it may have been edited by hand")
     return data

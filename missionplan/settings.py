@@ -23,6 +23,13 @@ __all__ = ["from_table", "to_table", "parse_value"]
 T = TypeVar("T")
 
 
+
+#: keys of earlier versions that are gone, with what replaced them (refused with this hint)
+REMOVED_KEYS: dict[str, str] = {
+    "mission.split": "the inspection is always planned as sorties that fit the battery and the item capacity "
+                     "(mission.battery_time_s, mission.battery_reserve, mission.max_items); delete the key",
+}
+
 def _is_dataclass_type(tp: Any) -> bool:
     return isinstance(tp, type) and dataclasses.is_dataclass(tp)
 
@@ -140,6 +147,8 @@ def from_table(cls: type[T], table: dict[str, Any], prefix: str) -> T:
     for key, value in table.items():
         full = f"{prefix}.{key}" if prefix else key
         if key not in fields:
+            if full in REMOVED_KEYS:
+                raise ConfigError(f"'{full}' was removed: {REMOVED_KEYS[full]}")
             close = difflib.get_close_matches(key, list(fields), n=1)
             hint = f" (did you mean '{prefix + '.' if prefix else ''}{close[0]}'?)" if close else ""
             raise ConfigError(

@@ -920,8 +920,10 @@ def strip_timings(obj: Any) -> Any:
 # ----------------------------------------------------------------------------------------------
 # safety checks against an independent truth
 
-#: mission.waypoints quantisation (8 decimals of a degree ~1.1 mm, altitude 1 um): slack for read-back positions
-FILE_SLACK_M = 2e-3
+#: slack for positions read back from a mission file: none. The file's quantisation (8 decimals of a degree
+#: ~1.1 mm, altitude 1 um) is inside the planner's 3 cm rounding margin, so the written positions keep the
+#: full safety distance (issue: a plan point exactly 0.5 m from a face was written 0.49963 m from it).
+FILE_SLACK_M = 0.0
 
 
 @dataclass

@@ -48,10 +48,12 @@ from e2e_util import (
 )
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+#: the tiny site fits one battery: one sortie
+ONE_PLAN, ONE_WPL = "mission_sortie1of1.plan", "mission_sortie1of1.waypoints"
 GRAZING_TOL = 0.005
 
 PLAN_KEYS = {"format", "format_version", "package_version", "site_name", "site_file", "interrupted", "seed", "method",
-             "settings", "anchor", "takeoff", "no_fly_zones", "path", "transit", "poses", "lengths_m", "coverage",
+             "settings", "anchor", "takeoff", "no_fly_zones", "path", "sorties", "poses", "lengths_m", "coverage",
              "faces", "history", "timings_s", "summary"}
 
 
@@ -172,12 +174,12 @@ def test_check__examples(example: str, tmp_path: Path) -> None:
 def test_plan__writes_the_documented_files(runs: dict[str, Run]) -> None:
     out = _ok(runs["cover_tour-1"])
     names = {p.name for p in out.iterdir()}
-    assert {"plan.json", "scene.npz", "mission.plan", "mission.waypoints"} <= names, names
+    assert {"plan.json", "scene.npz", ONE_PLAN, ONE_WPL} <= names, names
     assert not any(n.endswith(".tmp") or n.startswith(".") for n in names), f"temporary files left: {names}"
     assert "report.html" not in names, "--no-report wrote the report"
     plan = load_plan(out)
     assert PLAN_KEYS <= set(plan), PLAN_KEYS - set(plan)
-    assert plan["format"] == "missionplan.plan" and plan["format_version"] == 1
+    assert plan["format"] == "missionplan.plan" and plan["format_version"] == 2
     assert plan["method"] == "cover_tour" and plan["seed"] == 3 and plan["interrupted"] is False
     assert Path(plan["site_file"]).name == "site.toml"
     n = len(plan["path"]["nodes"])
@@ -195,10 +197,11 @@ def test_plan__writes_the_documented_files(runs: dict[str, Run]) -> None:
     L = plan["lengths_m"]
     path = np.asarray(plan["path"]["local_m"])
     np.testing.assert_allclose(L["inspection"], np.linalg.norm(np.diff(path, axis=0), axis=1).sum(), rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(L["total"], L["inspection"] + L["outbound"] + L["return"], rtol=1e-9)
-    mp = json.loads((out / "mission.plan").read_text())
+    np.testing.assert_allclose(L["total"], L["inspected"] + L["outbound"] + L["return"], rtol=1e-9)
+    assert len(plan["sorties"]) == 1 and plan["summary"]["n_sorties"] == 1
+    mp = json.loads((out / ONE_PLAN).read_text())
     assert mp["fileType"] == "Plan" and mp["version"] == 1 and mp["mission"]["firmwareType"] == 3   # ArduPilot
-    assert (out / "mission.waypoints").read_text().startswith("QGC WPL 110\n")
+    assert (out / ONE_WPL).read_text().startswith("QGC WPL 110\n")
     summary = runs["cover_tour-1"].proc.stdout
     assert re.search(r"coverage achieved\s+[\d.]+ %", summary), summary
     assert str(out / "plan.json") in summary
@@ -233,43 +236,46 @@ def test_plan__files_respect_the_umask(runs: dict[str, Run]) -> None:
             assert mode == 0o666 & ~umask, f"{p.name}: mode {oct(mode)}, expected {oct(0o666 & ~umask)}"
 
 
-def test_plan__over_the_item_limit_splits_into_complete_flights(runs: dict[str, Run]) -> None:
+def test_plan__over_the_item_limit_plans_sorties_that_each_fly_their_own_share(runs: dict[str, Run]) -> None:
     from pymavlink import mavwp
+
+    from e2e_util import frame_of_plan, read_flown_mission
 
     out = _ok(runs["split"])
     plan = load_plan(out)
-    parts = sorted(out.glob("mission_part*of*.waypoints"))
+    parts = sorted(out.glob("mission_sortie*of*.waypoints"),
+                   key=lambda p: int(p.name[len("mission_sortie"):].split("of")[0]))
     assert len(parts) >= 2, sorted(p.name for p in out.iterdir())
     n = len(parts)
-    assert [p.name for p in parts] == [f"mission_part{i}of{n}.waypoints" for i in range(1, n + 1)]
+    assert [p.name for p in parts] == [f"mission_sortie{i}of{n}.waypoints" for i in range(1, n + 1)]
     assert all((out / p.name.replace(".waypoints", ".plan")).exists() for p in parts)
-    assert not (out / "mission.waypoints").exists() and not (out / "mission.plan").exists()
+    assert len(plan["sorties"]) == n and plan["summary"]["n_sorties"] == n
     truth = truth_of_boxes("tiny", TINY_BOXES)
-    polylines = []
-    for p in parts:
+    path = np.asarray(plan["path"]["local_m"])
+    pose_pts = sorted({p["path_index"] for p in plan["poses"]})
+    seen: list[int] = []
+    for p, so in zip(parts, plan["sorties"]):
         wp = mavwp.MAVWPLoader()
         rows = wp.load(str(p))
         assert rows <= 40, f"{p.name}: {rows} rows for mission.max_items = 40"
-        bad = check_flown_mission(p, plan, truth)
+        assert rows == so["items"] + 1                                  # + home
+        bad = check_flown_mission(p, plan, truth, path_m=path[so["path_start"]:so["path_end"] + 1])
         assert not bad, f"{p.name}:\n" + "\n".join(bad[:20])
-        from e2e_util import frame_of_plan, read_flown_mission
-
-        polylines.append(read_flown_mission(p, frame_of_plan(plan)).polyline_m)
-    # together the flights visit every inspection point
-    segs = np.concatenate([np.stack([q[:-1], q[1:]], axis=1) for q in polylines])
-    a, b = segs[:, 0], segs[:, 1]
-    ab = b - a
-    L2 = np.einsum("ij,ij->i", ab, ab)
-    for i, pt in enumerate(np.asarray(plan["path"]["local_m"])):
-        t = np.clip(np.einsum("ij,ij->i", pt - a, ab) / np.where(L2 > 0, L2, 1), 0, 1)
-        d = float(np.min(np.linalg.norm(a + t[:, None] * ab - pt, axis=1)))
-        assert d <= 0.01, f"path point {i} is on no flight ({d:.3f} m away)"
+        poly = read_flown_mission(p, frame_of_plan(plan)).polyline_m
+        flown = float(np.linalg.norm(np.diff(poly, axis=0), axis=1).sum())
+        share = path[so["path_start"]:so["path_end"] + 1]
+        own = (float(np.linalg.norm(np.diff(share, axis=0), axis=1).sum()) + so["lengths_m"]["outbound"]
+               + so["lengths_m"]["return"])
+        # each sortie flies its own share and its two transits, nothing more (file rounding aside)
+        assert flown == pytest.approx(own, abs=0.01 * len(poly)), (p.name, flown, own)
+        seen += [i for i in pose_pts if so["path_start"] <= i <= so["path_end"]]
+    assert seen == pose_pts                          # every viewpoint is flown by exactly one sortie
 
 
 def test_plan__mission_of_the_tiny_site_is_safe(runs: dict[str, Run]) -> None:
     out = _ok(runs["cover_tour-1"])
     plan = load_plan(out)
-    bad = check_flown_mission(out / "mission.waypoints", plan, truth_of_boxes("tiny", TINY_BOXES),
+    bad = check_flown_mission(out / ONE_WPL, plan, truth_of_boxes("tiny", TINY_BOXES),
                               path_m=np.asarray(plan["path"]["local_m"]))
     assert not bad, "\n".join(bad[:20])
 
@@ -291,8 +297,8 @@ def test_plan__same_site_and_seed_give_the_same_plan(runs: dict[str, Run], metho
     a.pop("site_file"), b.pop("site_file")
     a["settings"]["output"].pop("dir", None), b["settings"]["output"].pop("dir", None)
     assert a == b, _first_difference(a, b)
-    ma = (runs[f"{method}-1"].cwd / "out" / "mission.waypoints").read_bytes()
-    mb = (runs[f"{method}-2"].cwd / "out" / "mission.waypoints").read_bytes()
+    ma = (runs[f"{method}-1"].cwd / "out" / ONE_WPL).read_bytes()
+    mb = (runs[f"{method}-2"].cwd / "out" / ONE_WPL).read_bytes()
     assert ma == mb
 
 
@@ -397,41 +403,41 @@ def _waypoint_positions(path: Path) -> list[tuple[int, float, float, float]]:
 
 def test_export__all_px4_then_reread(planned_copy: Path) -> None:
     out = planned_copy
-    for f in ("mission.plan", "mission.waypoints"):
+    for f in (ONE_PLAN, ONE_WPL):
         (out / f).unlink()
     before = snapshot(out)
     proc = run_cli(["export", "out", "--format", "all", "--firmware", "px4"], cwd=out.parent)
     assert proc.returncode == 0, describe(proc)
     after = snapshot(out)
-    assert set(after) - set(before) == {"mission.plan", "mission.waypoints"}
+    assert set(after) - set(before) == {ONE_PLAN, ONE_WPL}
     assert all(after[k] == before[k] for k in before), "export modified existing files"
-    mp = json.loads((out / "mission.plan").read_text())
+    mp = json.loads((out / ONE_PLAN).read_text())
     assert mp["fileType"] == "Plan" and mp["mission"]["firmwareType"] == 12        # PX4
     items = [it for it in mp["mission"]["items"] if it.get("type") == "SimpleItem"]
     plan_nav = [(it["command"], it["params"][4], it["params"][5], it["params"][6]) for it in items
                 if it["command"] in (16, 21, 22)]
-    wp_nav = _waypoint_positions(out / "mission.waypoints")
+    wp_nav = _waypoint_positions(out / ONE_WPL)
     assert len(plan_nav) == len(wp_nav) and len(wp_nav) >= 3
     for (c1, la1, lo1, al1), (c2, la2, lo2, al2) in zip(plan_nav, wp_nav):
         assert c1 == c2
         assert abs(la1 - la2) < 1e-7 and abs(lo1 - lo2) < 1e-7 and abs(al1 - al2) < 1e-3
     assert wp_nav[0][0] == 22 and wp_nav[-1][0] == 21
     # the tool itself re-reads and re-validates both files
-    for f in ("mission.plan", "mission.waypoints"):
+    for f in (ONE_PLAN, ONE_WPL):
         v = run_cli(["validate", f"out/{f}", "site.toml", "--firmware", "px4"], cwd=out.parent)
         assert v.returncode == 0, describe(v)
 
 
 def test_export__single_format_leaves_the_other_file_alone(planned_copy: Path) -> None:
-    original = (planned_copy / "mission.waypoints").read_bytes()
+    original = (planned_copy / ONE_WPL).read_bytes()
     before = snapshot(planned_copy)
     proc = run_cli(["export", "out", "--format", "waypoints"], cwd=planned_copy.parent)
     assert proc.returncode == 0, describe(proc)
     after = snapshot(planned_copy)
-    assert after["mission.plan"] == before["mission.plan"]
+    assert after[ONE_PLAN] == before[ONE_PLAN]
     assert after["plan.json"] == before["plan.json"] and after["scene.npz"] == before["scene.npz"]
     # same plan, same firmware: the rewritten file says the same
-    assert (planned_copy / "mission.waypoints").read_bytes() == original
+    assert (planned_copy / ONE_WPL).read_bytes() == original
 
 
 def test_view__regenerates_the_report(planned_copy: Path) -> None:
@@ -504,7 +510,7 @@ def test_plan__ctrl_c_writes_the_best_plan_so_far(tmp_path: Path) -> None:
     assert plan["interrupted"] is True
     assert plan["optimiser"]["generations_run"] < 200000
     assert len(plan["history"]["best_length_m"]) >= 1
-    bad = check_flown_mission(tmp_path / "out" / "mission.waypoints", plan, truth_of_boxes("tiny", TINY_BOXES),
+    bad = check_flown_mission(tmp_path / "out" / ONE_WPL, plan, truth_of_boxes("tiny", TINY_BOXES),
                               path_m=np.asarray(plan["path"]["local_m"]))
     assert not bad, "\n".join(bad[:20])
 

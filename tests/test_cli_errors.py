@@ -339,9 +339,17 @@ def _(d: Path) -> list[Any]:
     return ["plan", "site.toml", "--out", "afile", "-q", "--no-report", *FAST_PLAN_SETS]
 
 
-case("mission-over-item-limit", r"items", r"\b(39|40)\b", r"mission\.split", r"mission\.max_items", needs_site=True)(
-    lambda d: ["plan", "site.toml", "--out", "out", "-q", "--no-report", *FAST_PLAN_SETS, "--set", "mission.max_items=40",
-               "--set", "mission.split=false"])
+case("mission-split-removed", r"mission\.split", r"was removed", r"sorties", r"mission\.battery_time_s", needs_site=True)(
+    lambda d: ["plan", "site.toml", "--out", "out", "-q", "--no-report", *FAST_PLAN_SETS, "--set", "mission.split=false"])
+case("mission-battery-below-one-viewpoint", r"alone needs", r"battery", r"mission\.battery_time_s", needs_site=True)(
+    lambda d: ["plan", "site.toml", "--out", "out", "-q", "--no-report", *FAST_PLAN_SETS,
+               "--set", "mission.battery_time_s=20"])
+case("mission-battery-reserve-100-percent", r"mission\.battery_reserve", r"\[0, 1\)", needs_site=True)(
+    lambda d: ["plan", "site.toml", "--out", "out", "-q", "--no-report", *FAST_PLAN_SETS,
+               "--set", "mission.battery_reserve=1.0"])
+case("mission-transit-height-in-no-fly-zone", r"mission\.transit_height_m", r"no-fly zone", needs_site=True)(
+    lambda d: ["plan", "site.toml", "--out", "out", "-q", "--no-report", *FAST_PLAN_SETS, "--set",
+               'no_fly_zones=[{type = "box", center_m = [-6.0, 0.0, 6.0], size_m = [3.0, 3.0, 4.0]}]'])
 case("mission-max-items-below-one-viewpoint", r"mission\.max_items", needs_site=True)(
     lambda d: ["plan", "site.toml", "--out", "out", "-q", "--no-report", *FAST_PLAN_SETS, "--set", "mission.max_items=10"])
 
@@ -437,7 +445,7 @@ def _edit_waypoints_item_inside(path: Path, frame: Any, where_m: tuple[float, fl
 
 @case("validate-waypoint-inside-structure", code=1, needs_plan=True, one_line=False)
 def _validate_setup(d: Path) -> list[Any]:
-    shutil.copy2(d / "out" / "mission.waypoints", d / "edited.waypoints")
+    shutil.copy2(d / "out" / "mission_sortie1of1.waypoints", d / "edited.waypoints")
     seq = _edit_waypoints_item_inside(d / "edited.waypoints", frame_of_plan(load_plan(d / "out")), (0.0, 0.0, 1.5))
     (d / "edited-seq.txt").write_text(str(seq))
     return ["validate", "edited.waypoints", "site.toml"]
@@ -548,7 +556,8 @@ DEFAULT_CASES = {
     "takeoff-inside-structure-plan", "takeoff-in-no-fly-box",
     "setting-population-0", "setting-population-negative", "setting-ger-1.5", "setting-ger-negative",
     "setting-tournament-above-population", "setting-fov-0", "setting-fov-181", "setting-cover-tour-time-limit-0",
-    "setting-lat-95", "out-is-an-existing-file", "mission-over-item-limit",
+    "setting-lat-95", "out-is-an-existing-file", "mission-split-removed", "mission-battery-below-one-viewpoint",
+    "mission-battery-reserve-100-percent", "mission-transit-height-in-no-fly-zone",
     "mission-max-items-below-one-viewpoint", "export-folder-without-plan-json", "export-format-version-99",
     "export-waypoint-inside-structure-ardupilot", "export-waypoint-inside-structure-ardupilot-writes-nothing",
     "upload-no-vehicle", "upload-malformed-url-notaurl", "validate-waypoint-inside-structure",

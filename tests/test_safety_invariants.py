@@ -21,9 +21,9 @@ engine is used):
 * "inside a closed mesh": exact box containment for generated boxes,
   ray-parity (three random rays, majority) over the watertight parts of a
   mesh file;
-* what is checked: every plan.json path point and transit point; every leg
-  between consecutive path points and transit points; every leg of the
-  mission the vehicle flies, read back from mission.waypoints with pymavlink's
+* what is checked: every sortie's share of the plan.json path and its transit
+  points; every leg between consecutive points; every leg of each sortie's
+  mission as the vehicle flies it, read back from mission_sortieKofN.waypoints with pymavlink's
   MAVWPLoader and converted to the local frame with geo.LocalFrame (home ->
   top of the vertical takeoff climb -> each waypoint -> above the landing
   point -> vertical descent to the ground).
@@ -32,9 +32,11 @@ engine is used):
   not required (the vehicle stands on it). Their clearance to every other
   mesh and the no-fly zones are checked over the whole leg. Both legs must be
   vertical (horizontal offset < 1 cm), or the exemption does not apply.
-* tolerance: positions read back from mission.waypoints carry the file's
-  quantisation (8 decimals of a degree, ~1.1 mm; altitude 1 um), so mission
-  legs get 2 mm of slack; plan.json points are checked with none.
+* tolerance: none. Positions read back from mission.waypoints carry the file's
+  quantisation (8 decimals of a degree, ~1.1 mm; altitude 1 um) and the
+  vehicle stores them coarser still (1e-7 deg, whole centimetres); the planner
+  keeps a 3 cm margin (missionplan.grid.PLANNING_MARGIN_M) so that the flown
+  positions keep the full safety distance.
 """
 
 from __future__ import annotations
@@ -61,7 +63,6 @@ from e2e_util import (
     describe,
     frame_of_plan,
     load_plan,
-    read_flown_mission,
     to_toml,
     truth_of_boxes,
     violations_legs,
@@ -80,45 +81,48 @@ def check_output_folder(out: Path, truth: Truth) -> list[str]:
     plan = load_plan(out)
     bad: list[str] = []
     path = np.asarray(plan["path"]["local_m"], float)
-    outbound = np.asarray(plan["transit"]["outbound_local_m"], float)
-    ret = np.asarray(plan["transit"]["return_local_m"], float)
     takeoff = np.asarray(plan["takeoff"]["local_m"], float)
     assert len(path) >= 1
-    # plan.json: points and legs (the first outbound leg and the last return leg are the vertical ones)
-    bad += violations_points(truth, path, "path point")
-    bad += violations_legs(truth, path[:-1], path[1:], "path leg")
-    bad += violations_points(truth, outbound[1:], "outbound point")
-    bad += violations_points(truth, ret[:-1], "return point")
-    for name, poly, vert in (("outbound leg", outbound, 0), ("return leg", ret, len(ret) - 2)):
-        if len(poly) >= 2:
-            v = poly[vert + 1] - poly[vert]
-            if np.hypot(v[0], v[1]) > 0.01:
-                bad.append(f"{name} {vert} at the takeoff point is not vertical: {poly[vert].tolist()} -> {poly[vert + 1].tolist()}")
-            bad += violations_legs(truth, poly[:-1], poly[1:], name, ground_exempt=[vert])
-    if np.linalg.norm(outbound[0] - takeoff) > 1e-6 or np.linalg.norm(ret[-1] - takeoff) > 1e-6:
-        bad.append(f"transit does not start / end at the takeoff point {takeoff.tolist()}")
-    if np.linalg.norm(outbound[-1] - path[0]) > 1e-6 or np.linalg.norm(ret[0] - path[-1]) > 1e-6:
-        bad.append("transit does not join the inspection path")
+    # plan.json: points and legs of every sortie's share and transits (the first outbound leg and
+    # the last return leg are the vertical ones at the takeoff point)
+    sorties = plan["sorties"]
+    if not sorties:
+        bad.append("plan.json has no sorties")
+    for so in sorties:
+        k, a, b = so["index"], so["path_start"], so["path_end"]
+        share = path[a:b + 1]
+        bad += violations_points(truth, share, f"sortie {k} path point")
+        bad += violations_legs(truth, share[:-1], share[1:], f"sortie {k} path leg")
+        outbound = np.asarray(so["outbound_local_m"], float)
+        ret = np.asarray(so["return_local_m"], float)
+        bad += violations_points(truth, outbound[1:], f"sortie {k} outbound point")
+        bad += violations_points(truth, ret[:-1], f"sortie {k} return point")
+        for name, poly, vert in ((f"sortie {k} outbound leg", outbound, 0), (f"sortie {k} return leg", ret, len(ret) - 2)):
+            if len(poly) >= 2:
+                v = poly[vert + 1] - poly[vert]
+                if np.hypot(v[0], v[1]) > 0.01:
+                    bad.append(f"{name} {vert} at the takeoff point is not vertical: {poly[vert].tolist()} -> "
+                               f"{poly[vert + 1].tolist()}")
+                bad += violations_legs(truth, poly[:-1], poly[1:], name, ground_exempt=[vert])
+        if np.linalg.norm(outbound[0] - takeoff) > 1e-6 or np.linalg.norm(ret[-1] - takeoff) > 1e-6:
+            bad.append(f"sortie {k}: transit does not start / end at the takeoff point {takeoff.tolist()}")
+        if np.linalg.norm(outbound[-1] - path[a]) > 1e-6 or np.linalg.norm(ret[0] - path[b]) > 1e-6:
+            bad.append(f"sortie {k}: transit does not join its share of the inspection path")
 
-    # the mission as flown, from mission.waypoints (or each flight of a split mission)
-    files = [out / "mission.waypoints"] if (out / "mission.waypoints").exists() else \
-        sorted(out.glob("mission_part*of*.waypoints"), key=lambda p: int(p.name[len("mission_part"):].split("of")[0]))
-    if not files:
-        bad.append("no mission.waypoints (nor mission_partKofN.waypoints)")
+    # the missions as flown, one file per sortie
+    files = sorted(out.glob("mission_sortie*of*.waypoints"),
+                   key=lambda p: int(p.name[len("mission_sortie"):].split("of")[0]))
+    if len(files) != len(sorties):
+        bad.append(f"{len(files)} mission_sortieKofN.waypoints files for {len(sorties)} sorties")
         return bad
-    polylines = []
-    for wp in files:
-        bad += [f"{wp.name}: {m}" for m in check_flown_mission(wp, plan, truth)]
-        polylines.append(read_flown_mission(wp, frame_of_plan(plan)).polyline_m)
-    # the flights pass through every inspection path point (merged points lie on the merged legs)
-    a = np.concatenate([q[:-1] for q in polylines])
-    ab = np.concatenate([q[1:] - q[:-1] for q in polylines])
-    L2 = np.einsum("ij,ij->i", ab, ab)
-    for i, p in enumerate(path):
-        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(L2 > 0, L2, 1), 0, 1)
-        dmin = float(np.min(np.linalg.norm(a + t[:, None] * ab - p, axis=1)))
-        if dmin > 0.01:
-            bad.append(f"path point {i} {p.tolist()} is on no flown mission ({dmin:.3f} m away)")
+    pose_pts = sorted({q["path_index"] for q in plan["poses"]})
+    for wp, so in zip(files, sorties):
+        share = path[so["path_start"]:so["path_end"] + 1]
+        # the flight passes through every point of its share (merged points lie on the merged legs)
+        bad += [f"{wp.name}: {m}" for m in check_flown_mission(wp, plan, truth, path_m=share)]
+    flown = [i for i in pose_pts for so in sorties if so["path_start"] <= i <= so["path_end"]]
+    if flown != pose_pts:
+        bad.append("not every viewpoint with a pose is flown by exactly one sortie")
     return bad
 
 

@@ -263,12 +263,12 @@ def test_load_site__mission_takes_the_grid_and_camera_values() -> None:
 
 def test_load_site__set_strings_override_the_file(tmp_path: Path) -> None:
     path = _write(tmp_path, "seed = 4\n[grid]\ninterval_m = 2.0\nsafety_distance_m = 1.0\n")
-    site = load_site(path, ["grid.interval_m=0.5", "optimizer.method=cover_tour", "mission.split=true",
+    site = load_site(path, ["grid.interval_m=0.5", "optimizer.method=cover_tour", "mission.battery_reserve=0.3",
                             "takeoff.position_m=[-10, 0, 0]", 'mission.firmware="px4"', "seed = 9"])
     assert site.grid.interval_m == 0.5 and isinstance(site.grid.interval_m, float)
     assert site.grid.safety_distance_m == 1.0  # untouched keys of the file stay
     assert site.optimizer.method == "cover_tour"  # a bare word is a string
-    assert site.mission.split is True
+    assert site.mission.battery_reserve == 0.3
     assert site.takeoff.position_m == (-10.0, 0.0, 0.0)
     assert site.mission.firmware == "px4"
     assert site.seed == 9

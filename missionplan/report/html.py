@@ -43,6 +43,9 @@ NEVER_SEEN_COLOUR = "#ff00ff"
 FOCUS_COLOUR = "#ff7f0e"
 PATH_COLOUR = "#1f77b4"
 TRANSIT_COLOUR = "#2ca02c"
+#: one colour per sortie (Okabe-Ito, colour-blind safe; repeats after eight)
+SORTIE_COLOURS = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442", "#000000")
+UNFLOWN_COLOUR = "#9e9e9e"
 POSE_COLOUR = "#222222"
 NFZ_COLOUR = "#d62728"
 OBSTACLE_COLOUR = "#9a9a9a"
@@ -371,19 +374,42 @@ def build_figure(folder: OutputFolder, *, max_display_faces: int = 150_000,
     path = folder.path_m
     if len(path):
         dist = path_distance_m(path)
-        fig.add_trace(go.Scatter3d(
-            x=path[:, 0], y=path[:, 1], z=path[:, 2], mode="lines",
-            line={"color": PATH_COLOUR, "width": 5}, name=f"inspection path ({dist[-1]:.1f} m)",
-            legendgroup="path", customdata=np.column_stack([np.arange(len(path)), dist]),
-            hovertemplate="path point %{customdata[0]}<br>%{x:.1f}, %{y:.1f}, %{z:.1f} m"
-                          "<br>%{customdata[1]:.1f} m along the path<extra></extra>"))
-    legs = [leg for leg in (folder.outbound_m, folder.return_m) if len(leg)]
-    if legs:
+        shares = [(so.index, so.path_start, so.path_end) for so in folder.sorties] or [(1, 0, len(path) - 1)]
+        n_sorties = len(shares)
+        flown = np.zeros(len(path), bool)
+        for idx, a, b in shares:
+            colour = SORTIE_COLOURS[(idx - 1) % len(SORTIE_COLOURS)] if n_sorties > 1 else PATH_COLOUR
+            seg = path[a:b + 1]
+            flown[a:b + 1] = True
+            name = (f"inspection path ({dist[-1]:.1f} m)" if n_sorties == 1 else
+                    f"sortie {idx} of {n_sorties}: path points {a}..{b} ({dist[b] - dist[a]:.1f} m)")
+            fig.add_trace(go.Scatter3d(
+                x=seg[:, 0], y=seg[:, 1], z=seg[:, 2], mode="lines", line={"color": colour, "width": 5},
+                name=name, legendgroup=f"sortie{idx}",
+                customdata=np.column_stack([np.arange(a, b + 1), dist[a:b + 1]]),
+                hovertemplate=f"sortie {idx}<br>path point %{{customdata[0]}}<br>%{{x:.1f}}, %{{y:.1f}}, %{{z:.1f}} m"
+                              "<br>%{customdata[1]:.1f} m along the path<extra></extra>"))
+        gaps = [(shares[k][2], shares[k + 1][1]) for k in range(n_sorties - 1) if shares[k + 1][1] > shares[k][2]]
+        if gaps:
+            pts = np.concatenate([np.vstack([path[a:b + 1], np.full((1, 3), np.nan)]) for a, b in gaps])
+            fig.add_trace(go.Scatter3d(
+                x=pts[:, 0], y=pts[:, 1], z=pts[:, 2], mode="lines",
+                line={"color": UNFLOWN_COLOUR, "width": 2, "dash": "dot"},
+                name="path between sorties (not flown)", legendgroup="unflown", hoverinfo="skip"))
+    for so in folder.sorties:
+        legs = [leg for leg in (so.outbound_m, so.return_m) if len(leg)]
+        if not legs:
+            continue
+        colour = (SORTIE_COLOURS[(so.index - 1) % len(SORTIE_COLOURS)] if len(folder.sorties) > 1
+                  else TRANSIT_COLOUR)
         pts = np.concatenate([np.vstack([leg, np.full((1, 3), np.nan)]) for leg in legs])
         fig.add_trace(go.Scatter3d(
             x=pts[:, 0], y=pts[:, 1], z=pts[:, 2], mode="lines",
-            line={"color": TRANSIT_COLOUR, "width": 4, "dash": "dash"}, name="transit legs (out and back)",
-            legendgroup="transit", hovertemplate="transit<br>%{x:.1f}, %{y:.1f}, %{z:.1f} m<extra></extra>"))
+            line={"color": colour, "width": 4, "dash": "dash"},
+            name=(f"sortie {so.index} transits (out and back)" if len(folder.sorties) > 1
+                  else "transit legs (out and back)"),
+            legendgroup=f"sortie{so.index}",
+            hovertemplate=f"sortie {so.index} transit<br>%{{x:.1f}}, %{{y:.1f}}, %{{z:.1f}} m<extra></extra>"))
     t = folder.takeoff_m
     fig.add_trace(go.Scatter3d(
         x=[t[0]], y=[t[1]], z=[t[2]], mode="markers",
@@ -442,6 +468,15 @@ def _metres(v: Any) -> str:
     return f"{v:.1f} m" if isinstance(v, (int, float)) else "n/a"
 
 
+def _sortie_summary(folder: OutputFolder) -> str:
+    parts = []
+    for so in folder.sorties:
+        t = f"{so.time_s / 60:.1f} min" if math.isfinite(so.time_s) else "? min"
+        share = f", {so.battery_share * 100:.0f} % of a battery" if math.isfinite(so.battery_share) else ""
+        parts.append(f"{so.index}: {t}{share}, {_metres(so.length_m)}, {so.items} items, {so.photos} photos")
+    return f"{len(folder.sorties)} — " + "; ".join(parts) if parts else "none"
+
+
 def _summary_rows(folder: OutputFolder) -> list[tuple[str, str]]:
     plan = folder.plan
     cov = plan.get("coverage") or {}
@@ -470,7 +505,8 @@ def _summary_rows(folder: OutputFolder) -> list[tuple[str, str]]:
         ("coverage target", target),
         ("coverage achievable", _pct(cov.get("achievable"))),
         ("inspection path length", _metres(lengths.get("inspection"))),
-        ("total mission length (with transit)", _metres(lengths.get("total"))),
+        ("total flown length (sorties with their transits)", _metres(lengths.get("total"))),
+        ("sorties", _sortie_summary(folder)),
         ("viewpoints / camera poses", f"{n_vp} / {n_poses}"),
         ("estimated flight time" + (f" at {speed:g} m/s" if isinstance(speed, (int, float)) else ""),
          flight),

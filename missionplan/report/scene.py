@@ -24,6 +24,7 @@ from ..problem import readonly
 
 __all__ = [
     "OutputFolder",
+    "SortieLegs",
     "FlightTime",
     "load_output",
     "path_distance_m",
@@ -37,7 +38,7 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 PLAN_FORMAT = "missionplan.plan"
-PLAN_FORMAT_VERSION = 1
+PLAN_FORMAT_VERSION = 2
 
 _SCENE_KEYS = (
     "target_vertices_m",
@@ -46,6 +47,39 @@ _SCENE_KEYS = (
     "obstacle_faces",
     "face_weight",
 )
+
+
+@dataclass(frozen=True, eq=False)
+class SortieLegs:
+    """One sortie of a plan as the report draws it (local frame, metres).
+
+    Attributes
+    ----------
+    index : int
+        1-based sortie number.
+    path_start, path_end : int
+        Inclusive range of ``OutputFolder.path_m`` the sortie inspects.
+    outbound_m, return_m : (k, 3) float64
+        Transits from the takeoff point to ``path_m[path_start]`` and from
+        ``path_m[path_end]`` back.
+    time_s, battery_share : float
+        Estimated flight time and its share of one battery (NaN when absent).
+    items, photos : int
+        Mission items and photos (-1 when absent).
+    length_m : float
+        Flown length, transits included.
+    """
+
+    index: int
+    path_start: int
+    path_end: int
+    outbound_m: NDArray[np.float64]
+    return_m: NDArray[np.float64]
+    time_s: float
+    battery_share: float
+    items: int
+    photos: int
+    length_m: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,10 +108,8 @@ class OutputFolder:
         Faces no free grid point sees.
     path_m : (n, 3) float64
         Inspection path points in order.
-    outbound_m : (a, 3) float64
-        Transit leg from the takeoff ground point to ``path_m[0]`` (may be empty).
-    return_m : (b, 3) float64
-        Transit leg from ``path_m[-1]`` back to the takeoff ground point (may be empty).
+    sorties : tuple of SortieLegs
+        The flights, in order (their shares of the path and their transits).
     takeoff_m : (3,) float64
     pose_path_index : (p,) int64
         Index into ``path_m`` of each pose (poses ordered along the path).
@@ -108,8 +140,7 @@ class OutputFolder:
     pose_count: NDArray[np.int64]
     never_visible: NDArray[np.int64]
     path_m: NDArray[np.float64]
-    outbound_m: NDArray[np.float64]
-    return_m: NDArray[np.float64]
+    sorties: tuple[SortieLegs, ...]
     takeoff_m: NDArray[np.float64]
     pose_path_index: NDArray[np.int64]
     pose_position_m: NDArray[np.float64]
@@ -197,6 +228,34 @@ def _points(values: Any, name: str) -> NDArray[np.float64]:
     if not np.all(np.isfinite(a)):
         raise PlanFileError(f"plan.json {name} has non-finite coordinates")
     return readonly(a)
+
+
+def _num(v: Any, default: float) -> float:
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else default
+
+
+def _sorties(raw: Any, n_path: int) -> tuple[SortieLegs, ...]:
+    if not isinstance(raw, list):
+        raise PlanFileError("plan.json sorties must be a list")
+    out = []
+    for k, so in enumerate(raw):
+        if not isinstance(so, dict):
+            raise PlanFileError(f"plan.json sorties[{k}] is not an object")
+        try:
+            a, b = int(so["path_start"]), int(so["path_end"])
+        except (KeyError, TypeError, ValueError):
+            raise PlanFileError(f"plan.json sorties[{k}] needs integer path_start and path_end") from None
+        if not 0 <= a <= b < max(n_path, 1):
+            raise PlanFileError(f"plan.json sorties[{k}] covers path points {a}..{b} outside path.local_m")
+        length = (so.get("lengths_m") or {}).get("total")
+        out.append(SortieLegs(
+            index=int(so.get("index", k + 1)), path_start=a, path_end=b,
+            outbound_m=_points(so.get("outbound_local_m"), f"sorties[{k}].outbound_local_m"),
+            return_m=_points(so.get("return_local_m"), f"sorties[{k}].return_local_m"),
+            time_s=_num(so.get("time_s"), math.nan), battery_share=_num(so.get("battery_share"), math.nan),
+            items=int(_num(so.get("items"), -1)), photos=int(_num(so.get("photos"), -1)),
+            length_m=_num(length, math.nan)))
+    return tuple(out)
 
 
 def _per_face(faces: dict[str, Any], key: str, f: int, dtype: type, default: Any = None) -> np.ndarray:
@@ -293,12 +352,11 @@ def load_output(out_dir: Path | str) -> OutputFolder:
 
     path = plan.get("path") or {}
     path_m = _points(path.get("local_m"), "path.local_m")
-    transit = plan.get("transit") or {}
-    outbound_m = _points(transit.get("outbound_local_m"), "transit.outbound_local_m")
-    return_m = _points(transit.get("return_local_m"), "transit.return_local_m")
+    sorties = _sorties(plan.get("sorties") or [], len(path_m))
     takeoff = (plan.get("takeoff") or {}).get("local_m")
     if takeoff is None:
-        takeoff_m = outbound_m[0] if len(outbound_m) else (path_m[0] if len(path_m) else np.zeros(3))
+        takeoff_m = sorties[0].outbound_m[0] if sorties and len(sorties[0].outbound_m) else (
+            path_m[0] if len(path_m) else np.zeros(3))
     else:
         takeoff_m = _points([takeoff], "takeoff.local_m")[0]
 
@@ -341,8 +399,7 @@ def load_output(out_dir: Path | str) -> OutputFolder:
         pose_count=readonly(pose_count),
         never_visible=readonly(never),
         path_m=path_m,
-        outbound_m=outbound_m,
-        return_m=return_m,
+        sorties=sorties,
         takeoff_m=readonly(np.asarray(takeoff_m, dtype=np.float64)),
         pose_path_index=readonly(pidx),
         pose_position_m=ppos,
