@@ -41,6 +41,12 @@ __all__ = [
     "segments_first_hit",
     "segments_blocked",
     "visibility_candidates",
+    "visibility_candidate_counts",
+    "guard_rays",
+    "guard_decide",
+    "triangles_within",
+    "triangles_within_csr",
+    "merge_csr_rows",
     "INTERSECT_EPS",
 ]
 
@@ -704,6 +710,301 @@ def visibility_candidates(points, centroids, normals, origin, cell, dims, cell_s
     return indptr, faces
 
 
+@njit(cache=True, parallel=True)
+def visibility_candidate_counts(points, centroids, normals, origin, cell, dims, cell_start, cell_items,
+                                dist, cos_min, double_sided, sin_lo, sin_hi):  # noqa: ANN001, ANN201
+    """(n,) int64: the number of candidate faces of each point (the row lengths of :func:`visibility_candidates`).
+
+    Same rules and hash as :func:`visibility_candidates`; nothing but the counts
+    is allocated (used to estimate the size of the visibility matrix before it is built).
+    """
+    n = points.shape[0]
+    counts = np.zeros(n, np.int64)
+    dummy = np.zeros(1, np.int32)
+    for r in prange(n):
+        counts[r] = _cand_row(points[r, 0], points[r, 1], points[r, 2], centroids, normals, origin, cell,
+                              dims, cell_start, cell_items, dist, cos_min, double_sided, sin_lo, sin_hi,
+                              dummy, False)
+    return counts
+
+
+@njit(cache=True, parallel=True)
+def guard_rays(points, targets, normals, indptr, faces, double_sided, shift, thick_m, tau_m, cos_cap,
+               point_flag, face_flag):  # noqa: ANN001, ANN201
+    """Rays of the guarded embree pass for a CSR of (point, target face) pairs.
+
+    Pair ``q`` of row ``i`` is the sight line ``points[i] -> targets[faces[q]]``
+    (length ``L``, unit direction ``u``, ``cs`` the cosine between the face
+    normal and ``points[i] - targets[j]``, absolute when ``double_sided``).
+    The ray starts at ``points[i] - shift`` and ends at ``tfar = L - thick_m / cs - 2 tau_m``,
+    before it can enter the guard of its own face (a slab of half-thickness
+    ``thick_m`` about the face's plane, entered ``thick_m / cs`` before the centroid).
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+        Row points, metres.
+    targets : (f, 3) float64
+        Face centroids, metres.
+    normals : (f, 3) float64
+        Unit face normals (as the pair's face is seen).
+    indptr : (n + 1,) int64
+        CSR row pointers of the pairs (``indptr[0]`` may be non-zero: pair ``q`` is written at ``q - indptr[0]``).
+    faces : (nnz,) int32
+        Target face of each pair.
+    double_sided : bool
+    shift : (3,) float64
+        Subtracted from the origins (the guard scene is centred on it).
+    thick_m, tau_m : float
+        Guard half-thickness and bound on embree's distance error, metres.
+    cos_cap : float
+        Pairs seen at a cosine below this are not cast (confirmed in float64).
+    point_flag : (n,) bool
+        Rows whose pairs are all confirmed in float64.
+    face_flag : (f,) bool
+        Faces whose pairs are all confirmed in float64.
+
+    Returns
+    -------
+    org : (m, 3) float32
+    dirs : (m, 3) float32
+        Unit directions.
+    tfar : (m,) float32
+        Metres; 0 for a pair that is not cast.
+    confirm : (m,) bool
+        Pairs to decide in float64 whatever embree says.
+    """
+    n = points.shape[0]
+    q0 = indptr[0]
+    m = indptr[n] - q0
+    org = np.empty((m, 3), np.float32)
+    dirs = np.empty((m, 3), np.float32)
+    tfar = np.zeros(m, np.float32)
+    confirm = np.zeros(m, np.bool_)
+    for i in prange(n):
+        px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+        for q in range(indptr[i], indptr[i + 1]):
+            k = q - q0
+            j = faces[q]
+            dx = targets[j, 0] - px
+            dy = targets[j, 1] - py
+            dz = targets[j, 2] - pz
+            L = math.sqrt(dx * dx + dy * dy + dz * dz)
+            org[k, 0] = px - shift[0]
+            org[k, 1] = py - shift[1]
+            org[k, 2] = pz - shift[2]
+            if not L > 0.0:
+                dirs[k, 0] = 0.0
+                dirs[k, 1] = 0.0
+                dirs[k, 2] = 1.0
+                confirm[k] = True
+                continue
+            ux, uy, uz = dx / L, dy / L, dz / L
+            dirs[k, 0] = ux
+            dirs[k, 1] = uy
+            dirs[k, 2] = uz
+            cs = -(normals[j, 0] * ux + normals[j, 1] * uy + normals[j, 2] * uz)
+            if double_sided:
+                cs = abs(cs)
+            if point_flag[i] or face_flag[j] or not cs >= cos_cap:
+                confirm[k] = True
+                continue
+            t = L - thick_m / cs - 2.0 * tau_m
+            if t <= 0.0:
+                confirm[k] = True
+                continue
+            tfar[k] = t
+    return org, dirs, tfar, confirm
+
+
+@njit(cache=True, inline="always")
+def _touches(px, py, pz, qx, qy, qz, tr, eps):  # noqa: ANN001, ANN202
+    hit, _t, _ne = _seg_tri_intersect(px, py, pz, qx, qy, qz, tr[0, 0], tr[0, 1], tr[0, 2], tr[1, 0], tr[1, 1],
+                                      tr[1, 2], tr[2, 0], tr[2, 1], tr[2, 2], eps)
+    return hit
+
+
+@njit(cache=True, parallel=True)
+def guard_decide(points, targets, indptr, faces, tris, prim, piece_src, prims_per_piece, confirm, eps,
+                 tail_ptr, tail_ids, head_ptr, head_ids):  # noqa: ANN001, ANN201
+    """Decide the pairs of a guarded embree pass: blocked, clear, or to confirm in float64.
+
+    ``prim[k]`` is the first guard triangle embree reports on pair ``k``'s ray
+    (-1: none); guard triangle ``h`` belongs to piece ``h // prims_per_piece``,
+    cut from triangle ``piece_src[...]`` of ``tris``. "Touched" below is the
+    float64 rule (:func:`segment_triangle_intersect` with ``eps``) on the whole
+    segment ``points[i] -> targets[j]``, ``j = faces[k]``. A pair already marked
+    in ``confirm`` stays to confirm. Otherwise:
+
+    * a hit on the guard of triangle ``s != j`` that is touched -> blocked;
+      any other hit -> confirm;
+    * no hit: blocked when a triangle ``!= j`` of the tail list of ``j``
+      (``tail_ids[tail_ptr[j]:tail_ptr[j + 1]]``) or of the head list of row
+      ``i`` (``head_ids[head_ptr[i]:head_ptr[i + 1]]``) is touched, else clear.
+
+    Returns
+    -------
+    blocked : (m,) bool
+    confirm_out : (m,) bool
+    """
+    n = points.shape[0]
+    q0 = indptr[0]
+    m = indptr[n] - q0
+    blocked = np.zeros(m, np.bool_)
+    out = np.zeros(m, np.bool_)
+    for i in prange(n):
+        px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+        for q in range(indptr[i], indptr[i + 1]):
+            k = q - q0
+            if confirm[k]:
+                out[k] = True
+                continue
+            h = prim[k]
+            j = faces[q]
+            qx, qy, qz = targets[j, 0], targets[j, 1], targets[j, 2]
+            if h < 0:
+                for e in range(tail_ptr[j], tail_ptr[j + 1]):
+                    t = tail_ids[e]
+                    if t != j and _touches(px, py, pz, qx, qy, qz, tris[t], eps):
+                        blocked[k] = True
+                        break
+                if not blocked[k]:
+                    for e in range(head_ptr[i], head_ptr[i + 1]):
+                        t = head_ids[e]
+                        if t != j and _touches(px, py, pz, qx, qy, qz, tris[t], eps):
+                            blocked[k] = True
+                            break
+                continue
+            s = piece_src[h // prims_per_piece]
+            if s == j:
+                out[k] = True
+                continue
+            if _touches(px, py, pz, qx, qy, qz, tris[s], eps):
+                blocked[k] = True
+            else:
+                out[k] = True
+    return blocked, out
+
+
+@njit(cache=True, parallel=True)
+def triangles_within(points, skip, tris, origin, cell, dims, cell_start, cell_items, radius):  # noqa: ANN001, ANN201
+    """(n,) bool: some triangle other than ``skip[r]`` lies within ``radius`` (exact, closed) of ``points[r]``.
+
+    The hash must list each triangle with ``radius_m >= radius``: every
+    triangle within ``radius`` of a point is then listed in the point's own cell.
+    ``skip[r] = -1`` skips nothing.
+    """
+    n = points.shape[0]
+    out = np.zeros(n, np.bool_)
+    r2 = radius * radius
+    for r in prange(n):
+        px, py, pz = points[r, 0], points[r, 1], points[r, 2]
+        c = (_cell_of(px, origin[0], cell, dims[0]) * dims[1] + _cell_of(py, origin[1], cell, dims[1])) * dims[2] \
+            + _cell_of(pz, origin[2], cell, dims[2])
+        for q in range(cell_start[c], cell_start[c + 1]):
+            t = cell_items[q]
+            if t == skip[r]:
+                continue
+            tr = tris[t]
+            d2 = _pt_tri_d2(px, py, pz, tr[0, 0], tr[0, 1], tr[0, 2], tr[1, 0], tr[1, 1], tr[1, 2],
+                            tr[2, 0], tr[2, 1], tr[2, 2])
+            if d2 <= r2:
+                out[r] = True
+                break
+    return out
+
+
+@njit(cache=True, parallel=True)
+def triangles_within_csr(points, skip, tris, origin, cell, dims, cell_start, cell_items, radius):  # noqa: ANN001, ANN201
+    """For each point, the triangles other than ``skip[r]`` within ``radius`` (exact, closed), as CSR.
+
+    Same hash requirement as :func:`triangles_within`. Returns
+    ``indptr (n + 1,) int64`` and ``ids (m,) int32`` (ascending per row).
+    """
+    n = points.shape[0]
+    counts = np.zeros(n, np.int64)
+    r2 = radius * radius
+    for r in prange(n):
+        px, py, pz = points[r, 0], points[r, 1], points[r, 2]
+        c = (_cell_of(px, origin[0], cell, dims[0]) * dims[1] + _cell_of(py, origin[1], cell, dims[1])) * dims[2] \
+            + _cell_of(pz, origin[2], cell, dims[2])
+        m = 0
+        for q in range(cell_start[c], cell_start[c + 1]):
+            t = cell_items[q]
+            if t == skip[r]:
+                continue
+            tr = tris[t]
+            if _pt_tri_d2(px, py, pz, tr[0, 0], tr[0, 1], tr[0, 2], tr[1, 0], tr[1, 1], tr[1, 2],
+                          tr[2, 0], tr[2, 1], tr[2, 2]) <= r2:
+                m += 1
+        counts[r] = m
+    indptr = np.zeros(n + 1, np.int64)
+    for r in range(n):
+        indptr[r + 1] = indptr[r] + counts[r]
+    ids = np.empty(indptr[n], np.int32)
+    for r in prange(n):
+        px, py, pz = points[r, 0], points[r, 1], points[r, 2]
+        c = (_cell_of(px, origin[0], cell, dims[0]) * dims[1] + _cell_of(py, origin[1], cell, dims[1])) * dims[2] \
+            + _cell_of(pz, origin[2], cell, dims[2])
+        w = indptr[r]
+        for q in range(cell_start[c], cell_start[c + 1]):
+            t = cell_items[q]
+            if t == skip[r]:
+                continue
+            tr = tris[t]
+            if _pt_tri_d2(px, py, pz, tr[0, 0], tr[0, 1], tr[0, 2], tr[1, 0], tr[1, 1], tr[1, 2],
+                          tr[2, 0], tr[2, 1], tr[2, 2]) <= r2:
+                ids[w] = t
+                w += 1
+    return indptr, ids
+
+
+@njit(cache=True)
+def merge_csr_rows(indptr_a, faces_a, indptr_b, faces_b):  # noqa: ANN001, ANN201
+    """Row-wise union of two CSR matrices with sorted rows (same row count).
+
+    Returns ``indptr (n + 1,) int64`` and ``faces (nnz,) int32``, rows sorted, an
+    id present in both rows kept once.
+    """
+    n = indptr_a.shape[0] - 1
+    counts = np.zeros(n, np.int64)
+    for r in range(n):
+        i, ie = indptr_a[r], indptr_a[r + 1]
+        j, je = indptr_b[r], indptr_b[r + 1]
+        c = 0
+        while i < ie or j < je:
+            if j >= je or (i < ie and faces_a[i] < faces_b[j]):
+                i += 1
+            elif i >= ie or faces_b[j] < faces_a[i]:
+                j += 1
+            else:
+                i += 1
+                j += 1
+            c += 1
+        counts[r] = c
+    indptr = np.zeros(n + 1, np.int64)
+    for r in range(n):
+        indptr[r + 1] = indptr[r] + counts[r]
+    out = np.empty(indptr[n], np.int32)
+    for r in range(n):
+        i, ie = indptr_a[r], indptr_a[r + 1]
+        j, je = indptr_b[r], indptr_b[r + 1]
+        w = indptr[r]
+        while i < ie or j < je:
+            if j >= je or (i < ie and faces_a[i] < faces_b[j]):
+                out[w] = faces_a[i]
+                i += 1
+            elif i >= ie or faces_b[j] < faces_a[i]:
+                out[w] = faces_b[j]
+                j += 1
+            else:
+                out[w] = faces_a[i]
+                i += 1
+                j += 1
+            w += 1
+    return indptr, out
+
+
 # --------------------------------------------------------------------------
 # NumPy reference twins (brute force, vectorised, independent formulations)
 # --------------------------------------------------------------------------
@@ -907,6 +1208,106 @@ def _visibility_candidates_ref(points: np.ndarray, centroids: np.ndarray, normal
     indptr[1:] = np.cumsum([len(r) for r in rows])
     faces = np.concatenate(rows) if rows else np.zeros(0, np.int32)
     return indptr, faces.astype(np.int32)
+
+
+def _visibility_candidate_counts_ref(points: np.ndarray, centroids: np.ndarray, normals: np.ndarray, dist: float,
+                                     cos_min: float, double_sided: bool, sin_lo: float, sin_hi: float) -> np.ndarray:
+    """Brute force: (n,) int64 row lengths of :func:`_visibility_candidates_ref`."""
+    indptr, _ = _visibility_candidates_ref(points, centroids, normals, dist, cos_min, double_sided, sin_lo, sin_hi)
+    return np.diff(indptr).astype(np.int64)
+
+
+def _guard_rays_ref(points: np.ndarray, targets: np.ndarray, normals: np.ndarray, indptr: np.ndarray,
+                    faces: np.ndarray, double_sided: bool, shift: np.ndarray, thick_m: float, tau_m: float,
+                    cos_cap: float, point_flag: np.ndarray, face_flag: np.ndarray):
+    """Vectorised twin of :func:`guard_rays` (pair arrays, not rows)."""
+    n = points.shape[0]
+    rows = np.repeat(np.arange(n), np.diff(indptr))
+    j = np.asarray(faces[indptr[0]:indptr[n]], np.int64)
+    d = targets[j] - points[rows]
+    L = np.linalg.norm(d, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = d / L[:, None]
+        cs = -np.einsum("ij,ij->i", normals[j], u)
+    if double_sided:
+        cs = np.abs(cs)
+    bad = ~(L > 0)
+    u[bad] = [0.0, 0.0, 1.0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = L - thick_m / cs - 2.0 * tau_m
+    confirm = bad | point_flag[rows] | face_flag[j] | ~(cs >= cos_cap)
+    confirm |= ~confirm & (t <= 0)
+    tfar = np.where(confirm, 0.0, t).astype(np.float32)
+    return (points[rows] - shift).astype(np.float32), u.astype(np.float32), tfar, confirm
+
+
+def _guard_decide_ref(points: np.ndarray, targets: np.ndarray, indptr: np.ndarray, faces: np.ndarray,
+                      tris: np.ndarray, prim: np.ndarray, piece_src: np.ndarray, prims_per_piece: int,
+                      confirm: np.ndarray, eps: float, tail_ptr: np.ndarray, tail_ids: np.ndarray,
+                      head_ptr: np.ndarray, head_ids: np.ndarray):
+    """Twin of :func:`guard_decide` (signed-volume triangle test of :func:`_segment_triangle_intersect_ref`)."""
+    n = points.shape[0]
+    rows = np.repeat(np.arange(n), np.diff(indptr))
+    j = np.asarray(faces[indptr[0]:indptr[n]], np.int64)
+    prim = np.asarray(prim, np.int64)
+    hit_any = prim >= 0
+    src = np.where(hit_any, np.asarray(piece_src)[np.maximum(prim, 0) // prims_per_piece], -1)
+    own = hit_any & (src == j)
+    test = hit_any & ~own & ~confirm
+    touched = np.zeros(len(j), bool)
+    if test.any():
+        touched[test] = _segment_triangle_intersect_ref(points[rows[test]], targets[j[test]], tris[src[test]], eps)[0]
+    blocked = test & touched
+    out = confirm | own | (test & ~touched)
+    for k in np.flatnonzero(~hit_any & ~confirm):
+        near = np.concatenate([tail_ids[tail_ptr[j[k]]:tail_ptr[j[k] + 1]],
+                               head_ids[head_ptr[rows[k]]:head_ptr[rows[k] + 1]]]).astype(np.int64)
+        near = near[near != j[k]]
+        if near.size:
+            hit = _segment_triangle_intersect_ref(np.repeat(points[rows[k]][None], near.size, 0),
+                                                  np.repeat(targets[j[k]][None], near.size, 0), tris[near], eps)[0]
+            blocked[k] = bool(hit.any())
+    return blocked, out
+
+
+def _triangles_within_ref(points: np.ndarray, skip: np.ndarray, tris: np.ndarray, radius: float) -> np.ndarray:
+    """Brute force over every triangle: (n,) bool."""
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    out = np.zeros(len(points), bool)
+    if len(tris) == 0:
+        return out
+    for s, e in _all_pairs(len(points), len(tris)):
+        d = _point_triangle_distance_ref(points[s:e, None, :], tris[None, :, :, :])
+        sk = np.asarray(skip[s:e], np.int64)
+        has = sk >= 0
+        d[np.flatnonzero(has), sk[has]] = np.inf
+        out[s:e] = (d <= radius).any(axis=1)
+    return out
+
+
+def _triangles_within_csr_ref(points: np.ndarray, skip: np.ndarray, tris: np.ndarray, radius: float):
+    """Brute force: (indptr (n + 1,) int64, ids (m,) int32)."""
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    rows = []
+    for r in range(len(points)):
+        d = _point_triangle_distance_ref(np.repeat(points[r][None], len(tris), 0), tris)
+        ok = d <= radius
+        if skip[r] >= 0:
+            ok[skip[r]] = False
+        rows.append(np.flatnonzero(ok))
+    indptr = np.zeros(len(rows) + 1, np.int64)
+    indptr[1:] = np.cumsum([len(x) for x in rows])
+    ids = np.concatenate(rows).astype(np.int32) if rows else np.zeros(0, np.int32)
+    return indptr, ids
+
+
+def _merge_csr_rows_ref(indptr_a: np.ndarray, faces_a: np.ndarray, indptr_b: np.ndarray, faces_b: np.ndarray):
+    rows = [np.union1d(faces_a[indptr_a[r]:indptr_a[r + 1]], faces_b[indptr_b[r]:indptr_b[r + 1]])
+            for r in range(len(indptr_a) - 1)]
+    indptr = np.zeros(len(rows) + 1, np.int64)
+    indptr[1:] = np.cumsum([len(r) for r in rows])
+    faces = np.concatenate(rows).astype(np.int32) if rows else np.zeros(0, np.int32)
+    return indptr, faces
 
 
 _ = numba  # numba is imported for its decorators; keep the module reference explicit

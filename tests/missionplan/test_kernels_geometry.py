@@ -223,3 +223,160 @@ def test_kernels__empty_input_gives_empty_typed_output() -> None:
     hn = build_triangle_hash(none, cell_m=1.0)
     d = geo.points_mesh_distance(np.zeros((2, 3)), none, geo.triangle_spheres(none), *hn.kernel_args(), 0.0, np.inf)
     assert np.all(np.isinf(d))
+
+
+# --------------------------------------------------------------------------
+# kernels of the guarded visibility pass
+
+
+def _random_pairs(rng: np.random.Generator, n: int, f: int, per_row: int) -> tuple[np.ndarray, np.ndarray]:
+    rows = [np.sort(rng.choice(f, size=rng.integers(0, per_row + 1), replace=False)) for _ in range(n)]
+    indptr = np.zeros(n + 1, np.int64)
+    indptr[1:] = np.cumsum([len(r) for r in rows])
+    return indptr, (np.concatenate(rows) if rows else np.zeros(0)).astype(np.int32)
+
+
+def test_visibility_candidate_counts__matches_reference(rng: np.random.Generator) -> None:
+    cen = rng.uniform(-5, 5, size=(400, 3))
+    nrm = rng.normal(size=(400, 3))
+    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    pts = rng.uniform(-6, 6, size=(150, 3))
+    h = build_point_hash(cen, cell_m=1.5)
+    for ds in (False, True):
+        got = geo.visibility_candidate_counts(pts, cen, nrm, *h.kernel_args(), 3.0, 0.5, ds, -0.8, 0.9)
+        want = geo._visibility_candidate_counts_ref(pts, cen, nrm, 3.0, 0.5, ds, -0.8, 0.9)
+        np.testing.assert_array_equal(got, want)
+        ip, _ = geo.visibility_candidates(pts, cen, nrm, *h.kernel_args(), 3.0, 0.5, ds, -0.8, 0.9)
+        np.testing.assert_array_equal(got, np.diff(ip))
+    assert geo.visibility_candidate_counts(np.zeros((0, 3)), cen, nrm, *h.kernel_args(), 3.0, 0.5, False,
+                                           -2.0, 2.0).shape == (0,)
+
+
+def test_guard_rays__matches_reference_with_flags_and_degenerate_pairs(rng: np.random.Generator) -> None:
+    n, f = 60, 80
+    pts = rng.uniform(-4, 4, size=(n, 3))
+    cen = rng.uniform(-4, 4, size=(f, 3))
+    nrm = rng.normal(size=(f, 3))
+    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    ip, fc = _random_pairs(rng, n, f, 12)
+    r = int(np.flatnonzero(np.diff(ip))[0])
+    cen[fc[ip[r]]] = pts[r]  # a zero-length sight line
+    pflag = rng.random(n) < 0.1
+    fflag = rng.random(f) < 0.1
+    shift = np.array([0.3, -1.2, 2.0])
+    for ds in (False, True):
+        got = geo.guard_rays(pts, cen, nrm, ip, fc, ds, shift, 0.01, 0.002, 0.3, pflag, fflag)
+        want = geo._guard_rays_ref(pts, cen, nrm, ip, fc, ds, shift, 0.01, 0.002, 0.3, pflag, fflag)
+        np.testing.assert_array_equal(got[3], want[3])  # confirm
+        np.testing.assert_allclose(got[0], want[0], atol=1e-6)
+        np.testing.assert_allclose(got[1], want[1], atol=1e-6)
+        np.testing.assert_allclose(got[2], want[2], atol=1e-5)
+        assert got[3].any() and (~got[3]).any()
+    # a CSR slice (indptr not starting at 0) writes pair q at q - indptr[0]
+    sub = geo.guard_rays(pts[5:9], cen, nrm, ip[5:10], fc, False, shift, 0.01, 0.002, 0.3, pflag[5:9], fflag)
+    full = geo.guard_rays(pts, cen, nrm, ip, fc, False, shift, 0.01, 0.002, 0.3, pflag, fflag)
+    np.testing.assert_array_equal(sub[2], full[2][ip[5]:ip[9]])
+
+
+def test_guard_decide__matches_reference(rng: np.random.Generator) -> None:
+    n, f = 50, 40
+    tris = _rand_tris(rng, f, 2.0)
+    cen = tris.mean(axis=1)
+    pts = rng.uniform(-3, 3, size=(n, 3))
+    ip, fc = _random_pairs(rng, n, f, 10)
+    m = fc.size
+    per = 8
+    piece_src = rng.integers(0, f, size=3 * f).astype(np.int32)
+    prim = rng.integers(-1, 3 * f * per, size=m).astype(np.int32)
+    prim[rng.random(m) < 0.3] = -1
+    # a few hits on the pair's own face
+    own = np.flatnonzero(rng.random(m) < 0.1)
+    for q in own:
+        k = np.flatnonzero(piece_src == fc[q])
+        if k.size:
+            prim[q] = k[0] * per + 3
+    confirm = rng.random(m) < 0.1
+    tail_ptr, tail_ids = _random_pairs(rng, f, f, 4)
+    head_ptr, head_ids = _random_pairs(rng, n, f, 3)
+    args = (pts, cen, ip, fc, tris, prim, piece_src, per, confirm, geo.INTERSECT_EPS)
+    got = geo.guard_decide(*args, tail_ptr, tail_ids, head_ptr, head_ids)
+    want = geo._guard_decide_ref(*args, tail_ptr, tail_ids, head_ptr, head_ids)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])
+    assert got[0].any() and got[1].any()
+    assert not np.any(got[0] & got[1])
+    assert np.any(got[0][prim < 0]) and np.all(got[1][confirm])
+    # without neighbour lists a pair with no guard hit is clear
+    e_f, e_n = np.zeros(f + 1, np.int64), np.zeros(n + 1, np.int64)
+    none = geo.guard_decide(*args, e_f, np.zeros(0, np.int32), e_n, np.zeros(0, np.int32))
+    assert not np.any(none[0][prim < 0])
+
+
+def test_guard_decide__hand_case() -> None:
+    tris = np.array([[[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[5, 5, 5], [6, 5, 5], [5, 6, 5]]], float)
+    cen = tris.mean(axis=1)
+    pts = np.array([[0.25, 0.25, -1.0]])
+    ip = np.array([0, 2], np.int64)
+    fc = np.array([0, 1], np.int32)
+    piece_src = np.array([0, 1], np.int32)
+    # both pairs report a guard triangle of piece 0 (face 0): for pair 0 that is its own face; pair 1's
+    # sight line (0.25, 0.25, -1) -> (5.33, 5.33, 5) crosses z = 0 at x = y = 1.10, outside face 0
+    prim = np.array([3, 2], np.int32)
+    e_f, e_n, e_i = np.zeros(3, np.int64), np.zeros(2, np.int64), np.zeros(0, np.int32)
+    blocked, confirm = geo.guard_decide(pts, cen, ip, fc, tris, prim, piece_src, 8, np.zeros(2, bool),
+                                        geo.INTERSECT_EPS, e_f, e_i, e_n, e_i)
+    assert blocked.tolist() == [False, False] and confirm.tolist() == [True, True]
+    pts2 = np.array([[0.2, 0.2, -1.0]])
+    tris2 = tris.copy()
+    tris2[1] = [[0.2, 0.2, 3.0], [1.2, 0.2, 3.0], [0.2, 1.2, 3.0]]
+    cen2 = tris2.mean(axis=1)  # face 1 right above: the line crosses face 0 at (0.24, 0.24, 0)
+    blocked, confirm = geo.guard_decide(pts2, cen2, np.array([0, 1]), np.array([1], np.int32), tris2,
+                                        np.array([0], np.int32), piece_src, 8, np.zeros(1, bool), geo.INTERSECT_EPS,
+                                        e_f, e_i, e_n, e_i)
+    assert blocked.tolist() == [True] and confirm.tolist() == [False]
+    # no guard hit, but face 0 is in face 1's tail list: blocked by the float64 rule
+    blocked, confirm = geo.guard_decide(pts2, cen2, np.array([0, 1]), np.array([1], np.int32), tris2,
+                                        np.array([-1], np.int32), piece_src, 8, np.zeros(1, bool), geo.INTERSECT_EPS,
+                                        np.array([0, 0, 1]), np.array([0], np.int32), e_n, e_i)
+    assert blocked.tolist() == [True] and confirm.tolist() == [False]
+
+
+def test_triangles_within__matches_brute_force(rng: np.random.Generator) -> None:
+    tris = _rand_tris(rng, 120, 1.0) + rng.uniform(-5, 5, size=(120, 1, 3))
+    pts = rng.uniform(-6, 6, size=(500, 3))
+    pts[:40] = tris[:40].mean(axis=1)  # on their own triangle
+    skip = np.full(500, -1, np.int64)
+    skip[:40] = np.arange(40)
+    skip[40:80] = rng.integers(0, 120, size=40)
+    for radius in (0.05, 0.7):
+        h = build_triangle_hash(tris, cell_m=max(4 * radius, 0.25), radius_m=radius)
+        got = geo.triangles_within(pts, skip, tris, *h.kernel_args(), radius)
+        want = geo._triangles_within_ref(pts, skip, tris, radius)
+        np.testing.assert_array_equal(got, want)
+        assert got.any() and (~got).any()
+
+
+def test_merge_csr_rows__matches_reference(rng: np.random.Generator) -> None:
+    ia, fa = _random_pairs(rng, 30, 50, 8)
+    ib, fb = _random_pairs(rng, 30, 50, 8)
+    got = geo.merge_csr_rows(ia, fa, ib, fb)
+    want = geo._merge_csr_rows_ref(ia, fa, ib, fb)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])
+    e = np.zeros(31, np.int64)
+    got = geo.merge_csr_rows(ia, fa, e, np.zeros(0, np.int32))
+    np.testing.assert_array_equal(got[1], fa)
+
+
+def test_triangles_within_csr__matches_brute_force_and_flags(rng: np.random.Generator) -> None:
+    tris = _rand_tris(rng, 80, 1.0) + rng.uniform(-4, 4, size=(80, 1, 3))
+    pts = rng.uniform(-5, 5, size=(200, 3))
+    pts[:30] = tris[:30].mean(axis=1)
+    skip = np.full(200, -1, np.int64)
+    skip[:30] = np.arange(30)
+    h = build_triangle_hash(tris, cell_m=1.0, radius_m=0.4)
+    ip, ids = geo.triangles_within_csr(pts, skip, tris, *h.kernel_args(), 0.4)
+    wp, wi = geo._triangles_within_csr_ref(pts, skip, tris, 0.4)
+    np.testing.assert_array_equal(ip, wp)
+    np.testing.assert_array_equal(ids, wi)
+    np.testing.assert_array_equal(np.diff(ip) > 0, geo.triangles_within(pts, skip, tris, *h.kernel_args(), 0.4))
