@@ -97,6 +97,26 @@ class Structure:
         """Number of target faces."""
         return int(len(self.target.faces))
 
+    def with_flipped_faces(self, faces: object) -> "Structure":
+        """A copy whose listed target faces have their winding reversed (normals flipped).
+
+        Face order, centroids, areas, weights and obstacles are unchanged.
+
+        Parameters
+        ----------
+        faces : (k,) int
+            Target face ids, each in ``[0, n_faces)``.
+        """
+        ids = np.unique(np.asarray(faces, dtype=np.int64).reshape(-1))
+        if ids.size and (ids[0] < 0 or ids[-1] >= self.n_faces):
+            raise ValueError(f"face ids must be in [0, {self.n_faces}), got {ids[0]}..{ids[-1]}")
+        f = np.array(self.target.faces, dtype=np.int64)
+        f[ids] = f[ids][:, ::-1]
+        target = trimesh.Trimesh(vertices=np.array(self.target.vertices, dtype=np.float64), faces=f, process=False)
+        return Structure(target=target, obstacles=self.obstacles, face_weight=self.face_weight,
+                         double_sided=self.double_sided, ground_z_m=self.ground_z_m,
+                         segment_edges_m=self.segment_edges_m, name=self.name)
+
     @property
     def top_z_m(self) -> float:
         """Highest z of the target."""

@@ -196,3 +196,40 @@ def test_visibility_config__embree_requested_but_missing_names_embreex(monkeypat
     with pytest.raises(ConfigError, match="embreex"):
         v.VisibilityConfig(backend="embree")
     assert v.VisibilityConfig(backend="AUTO").backend == "auto"
+
+
+def test_compute_visibility__refuses_a_matrix_over_the_memory_budget_before_casting(box_bridge: Structure,
+                                                                                     monkeypatch) -> None:
+    import missionplan.visibility as v
+
+    b = box_bridge.target.bounds
+    vs = build_viewpoint_space(box_bridge, GridConfig(), [], np.array([b[0, 0] - 4.0, b[0, 1] - 4.0, 0.0]), 5.0)
+    cast = []
+    monkeypatch.setattr(v, "_pairs_pass", lambda *a, **k: cast.append(1) or (_ for _ in ()).throw(AssertionError))
+    with pytest.raises(ConfigError, match=r"would need about [\d,]+ MiB \(an estimated [\d,]+ visible sight lines"
+                                          r".*visibility\.memory_budget_mb allows 20 MiB.*grid\.interval_m"):
+        compute_visibility(box_bridge, vs, VisibilityConfig(memory_budget_mb=20.0))
+    assert cast == []  # refused before the first block
+
+
+def test_compute_visibility__blocks_of_rows_give_the_same_matrix(box_bridge: Structure) -> None:
+    b = box_bridge.target.bounds
+    vs = build_viewpoint_space(box_bridge, GridConfig(), [], np.array([b[0, 0] - 4.0, b[0, 1] - 4.0, 0.0]), 10.0)
+    one = compute_visibility(box_bridge, vs, VisibilityConfig(visible_distance_m=10.0))
+    small = compute_visibility(box_bridge, vs, VisibilityConfig(visible_distance_m=10.0, memory_budget_mb=200.0))
+    assert small.stats["chunk_pairs"] < one.stats["candidate_pairs"] / 3  # several blocks
+    np.testing.assert_array_equal(one.indptr, small.indptr)
+    np.testing.assert_array_equal(one.faces, small.faces)
+    assert one.faces.dtype == np.int32 and one.indptr.dtype == np.int64
+
+
+def test_visibility_config__memory_budget_range_and_default() -> None:
+    from missionplan.visibility import memory_budget_bytes
+
+    with pytest.raises(ConfigError, match=r"visibility\.memory_budget_mb = -1\.0 is out of range"):
+        VisibilityConfig(memory_budget_mb=-1.0)
+    assert memory_budget_bytes(VisibilityConfig(memory_budget_mb=300.0)) == 300 * 2 ** 20
+    import os
+
+    phys = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    assert memory_budget_bytes(VisibilityConfig()) == int(0.5 * phys)
