@@ -123,7 +123,7 @@ def test_compute_visibility__matches_brute_force_reference(rng: np.random.Genera
     t = trimesh.util.concatenate(boxes)
     v, f = trimesh.remesh.subdivide_to_size(t.vertices, t.faces, max_edge=0.8)
     s = geomtools.make_structure(trimesh.Trimesh(vertices=v, faces=f, process=False))
-    vs = build_viewpoint_space(s, GridConfig(interval_m=1.0, safety_distance_m=0.4), [], np.array([-8.0, -8.0, 0]), 2.0)
+    vs = build_viewpoint_space(s, GridConfig(interval_m=1.0, safety_distance_m=0.5), [], np.array([-8.0, -8.0, 0]), 2.0)
     cfg = VisibilityConfig(visible_distance_m=3.0, backend="exact")
     vis = compute_visibility(s, vs, cfg)
     ip, cf = geo._visibility_candidates_ref(vs.points_m, s.face_centroid_m, s.face_normal, 3.0,
