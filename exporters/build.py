@@ -281,7 +281,6 @@ class _Emitter:
                  checker: Any | None = None) -> None:
         self.plan, self.frame, self.cfg, self.profile = plan, frame, cfg, profile
         self.checker = checker
-        self._turn_kw = _accepts_turn(profile)
         home = frame.to_wgs84(plan.takeoff[None])[0]
         self.home = HomePosition(lat_deg=float(home[0]), lon_deg=float(home[1]), alt_amsl_m=float(home[2]))
         self.pos_frame = FRAME.GLOBAL_RELATIVE_ALT if cfg.alt_mode == "relative" else FRAME.GLOBAL
@@ -315,8 +314,7 @@ class _Emitter:
                 turn = 180.0 if heading is None else yaw - heading
                 items += prof.pose_items(**geo, pitch_deg=float(pose["pitch_deg"]), yaw_north_deg=yaw,
                                          hold_s=cfg.hold_for_turn_s(turn), cfg=cfg,
-                                         label=f"viewpoint {q.path_index} pose {pose_k}",
-                                         **({"heading_change_deg": float(turn)} if self._turn_kw else {}))
+                                         label=f"viewpoint {q.path_index} pose {pose_k}", heading_change_deg=float(turn))
                 heading = yaw
             if k == first_vp and speed_changes:
                 items.append(prof.change_speed(cfg.hover_speed_m_s,
@@ -362,13 +360,6 @@ class _Emitter:
     def mission(self, items: list[MissionItem]) -> Mission:
         return Mission(home=self.home, items=tuple(items), firmware=self.profile.name,
                        cruise_speed_m_s=self.cfg.cruise_speed_m_s, hover_speed_m_s=self.cfg.hover_speed_m_s)
-
-
-def _accepts_turn(profile: FirmwareProfile) -> bool:
-    """Whether the profile's pose items size the settle from the heading change."""
-    import inspect
-
-    return "heading_change_deg" in inspect.signature(profile.pose_items).parameters
 
 
 def _transit(points: NDArray[np.float64], label: str) -> list[_Pt]:

@@ -276,11 +276,12 @@ def _simulate(start_m: NDArray[np.float64], navs: Sequence[_Nav], m: FlightTimeM
             t = takeoff_time_s(max(0.0, float(legs[k][2])), m)
         elif q.kind == CMD.NAV_LAND:
             horiz = math.hypot(float(legs[k][0]), float(legs[k][1]))
-            t = (leg_time_s(horiz, q.speed_m_s, m.accel_m_s2, v_in, 0.0, m.jerk_m_s3)
-                 + (m.stop_overhead_s if horiz > 0.1 else 0.0) + landing_time_s(max(0.0, -float(legs[k][2])), m))
+            t = ((leg_time_s(horiz, q.speed_m_s, m.accel_m_s2, v_in, 0.0, m.jerk_m_s3) + m.stop_overhead_s
+                  if horiz >= _SAME_POSITION_M else 0.0) + landing_time_s(max(0.0, -float(legs[k][2])), m))
         else:
-            t = leg_time_s(lengths[k], vmax[k], m.accel_m_s2, v_in, v_end[k], m.jerk_m_s3)
-            if lengths[k] >= _SAME_POSITION_M:
+            t = 0.0
+            if lengths[k] >= _SAME_POSITION_M:         # shorter: the same position (coordinate rounding)
+                t = leg_time_s(lengths[k], vmax[k], m.accel_m_s2, v_in, v_end[k], m.jerk_m_s3)
                 t += m.stop_overhead_s if stop[k] else m.pass_overhead_s
             t += max(0.0, q.hold_s)
         times[k] = max(t, q.chain_s)

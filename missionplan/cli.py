@@ -63,6 +63,8 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("dir", help="output folder holding plan.json")
     p.add_argument("--format", choices=["plan", "waypoints", "all"], default="all")
     p.add_argument("--firmware", choices=["ardupilot", "px4"])
+    p.add_argument("--allow-incomplete", action="store_true",
+                   help="export a plan below its coverage target (its files stay marked _INCOMPLETE)")
     p.add_argument("--quiet", "-q", action="store_true")
     p.add_argument("--verbose", "-v", action="store_true")
 
@@ -72,6 +74,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--firmware", choices=["ardupilot", "px4"])
     p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the vehicle and each step")
     p.add_argument("--dry-run", action="store_true", help="build and validate the mission without connecting")
+    p.add_argument("--allow-incomplete", action="store_true", help="upload a plan below its coverage target")
     p.add_argument("--sortie", "--part", dest="sortie", type=int,
                    help="which sortie to upload when the plan has several (1-based)")
     p.add_argument("--quiet", "-q", action="store_true")

@@ -51,7 +51,7 @@ from .structure import Structure
 from .zones import Zone, points_in_zones, segments_hit_zones
 
 __all__ = ["GridConfig", "GridStats", "ViewpointSpace", "build_viewpoint_space", "NEIGHBOUR_OFFSETS",
-           "PLANNING_MARGIN_M"]
+           "PLANNING_MARGIN_M", "SAFETY_FLOOR_M"]
 
 logger = logging.getLogger(__name__)
 
@@ -70,6 +70,13 @@ Progress = Callable[[str, float], None]
 #: (exporters.validate); a test keeps this at least ``exporters.ROUNDING_MARGIN_M``.
 PLANNING_MARGIN_M = 0.03
 
+#: Smallest ``grid.safety_distance_m`` accepted, metres. The distance is measured from the vehicle's
+#: centre: a small 250-350 mm inspection quadcopter already reaches 0.2-0.25 m to its propeller tips,
+#: ArduCopter was up to 0.17 m from its waypoint at photo time in SITL without wind or GNSS noise (more
+#: in the field, and more between waypoints), and the paper plans with 0.5 m. Below 0.5 m a plan leaves
+#: no room for either, so it is refused rather than flown.
+SAFETY_FLOOR_M = 0.5
+
 
 @dataclass(frozen=True, kw_only=True, slots=True)
 class GridConfig:
@@ -80,7 +87,8 @@ class GridConfig:
     interval_m : float
         Grid spacing, metres (0, 100].
     safety_distance_m : float
-        Minimum distance of every viewpoint and edge to any mesh, metres [0, 100].
+        Minimum distance of every viewpoint and edge to any mesh, metres
+        [:data:`SAFETY_FLOOR_M` = 0.5, 100].
     min_height_m : float
         Minimum flight height above ``structure.ground_z_m``, metres [0, 1000].
     margin_m : float or None
@@ -107,6 +115,12 @@ class GridConfig:
 
         chk("interval_m", self.interval_m, 0.0, 100.0, True)
         chk("safety_distance_m", self.safety_distance_m, 0.0, 100.0, False)
+        if float(self.safety_distance_m) < SAFETY_FLOOR_M:
+            raise ConfigError(
+                f"grid.safety_distance_m = {self.safety_distance_m!r} is below the floor of {SAFETY_FLOOR_M} m: the "
+                f"distance is measured from the vehicle's centre, and propellers (0.2-0.25 m on a small quadcopter) "
+                f"plus the position error of the autopilot need at least that (the paper uses 0.5 m); set it to "
+                f"{SAFETY_FLOOR_M} or more")
         chk("min_height_m", self.min_height_m, 0.0, 1000.0, False)
         if self.margin_m is not None:
             chk("margin_m", self.margin_m, 0.0, 1000.0, False)
@@ -344,8 +358,11 @@ def build_viewpoint_space(
     free_idx = np.flatnonzero(free)
     n_free0 = int(free_idx.size)
     if n_free0 == 0:
-        raise GridError("no free viewpoint: every grid point is too close to the meshes, inside them or in a "
-                        "no-fly zone; lower grid.safety_distance_m or grid.interval_m, or raise grid.margin_m")
+        raise GridError(
+            f"no free viewpoint: of the {n_alloc:,} grid points above the minimum height, {int(too_close.sum()):,} are "
+            f"closer than the safety distance to a mesh, {int(inside.sum()):,} inside one and "
+            f"{int((cand & in_zone).sum()):,} in a no-fly zone; lower grid.safety_distance_m or grid.interval_m, "
+            f"raise grid.margin_m, or shrink the no-fly zones")
     lattice = np.full(n_alloc, -1, np.int32)
     lattice[free_idx] = np.arange(n_free0, dtype=np.int32)
     fpts = pts_all[free_idx]
@@ -443,8 +460,11 @@ def build_viewpoint_space(
         if s >= 64 * batch:
             break
     if node < 0:
-        raise GridError(f"no free viewpoint can be reached by a straight safe leg from the top of the climb "
-                        f"{top.tolist()}; move [takeoff] or lower grid.safety_distance_m")
+        raise GridError(
+            f"no free viewpoint can be reached by a straight safe leg from the top of the climb at the takeoff point "
+            f"{top.tolist()}: every leg towards the nearest ones comes closer than the safety distance to a mesh"
+            f"{' or crosses a no-fly zone' if len(zones) else ''}; move the takeoff point ([takeoff] position_m) "
+            f"into the open{', away from the no-fly zones' if len(zones) else ''}, or lower grid.safety_distance_m")
     climb = [takeoff, top, fpts[node]]
     climb_pts = [climb[0]]
     for p in climb[1:]:

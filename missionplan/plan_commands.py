@@ -18,7 +18,7 @@ import numpy as np
 
 from .cli import COMMANDS, _fmt_table, _load_site, _stage_progress
 from .errors import PlanFileError, PlannerError
-from .io import write_json_atomic, write_npz_atomic
+from .io import is_project_file, staged_folder, unkeepable_entries, write_json_atomic, write_npz_atomic
 from .planfile import FORMAT, FORMAT_VERSION, OptimiserOutcome, clean_for_json, polyline_length_m, read_plan
 
 log = logging.getLogger(__name__)
@@ -182,12 +182,21 @@ def build_plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, f
     takeoff_wgs = frame.to_wgs84(prep.takeoff_m[None, :])[0]
     anchor = frame.anchor
     notes = [n for n in (transit_height_note(planner),) if n]
+    target = float(problem.coverage_target)
+    short = []
+    if cov < target - 1e-12:
+        short.append(f"coverage {cov * 100:.2f} % by path points is below the target {target * 100:.2f} %")
+    elif cov_poses < target - 1e-12:
+        short.append(f"coverage {cov_poses * 100:.2f} % by the camera poses is below the target {target * 100:.2f} %")
     plan = {
         "format": FORMAT, "format_version": FORMAT_VERSION,
         "package_version": __import__("missionplan").__version__,
         "site_name": site.name,
         "site_file": str(site.source_path) if site.source_path else None,
         "interrupted": bool(outcome.interrupted),
+        "complete": not short,
+        "incomplete_reason": ("; ".join(short) + (" (the optimiser was interrupted)" if outcome.interrupted else "")
+                              if short else None),
         "seed": int(site.seed),
         "method": outcome.method,
         "settings": site.to_dict(),
@@ -281,10 +290,12 @@ def missions_for_plan(plan: dict[str, Any], site, checker, frame, firmware: str 
     return missions, reports, cfg
 
 
-def mission_file_names(n_sorties: int, fmt: str) -> list[str]:
-    """``mission_sortie1of3.plan`` ... one file per sortie (``mission_sortie1of1.plan`` for one)."""
+def mission_file_names(n_sorties: int, fmt: str, *, complete: bool = True) -> list[str]:
+    """``mission_sortie1of3.plan`` ... one file per sortie (``mission_sortie1of1.plan`` for one);
+    ``mission_sortie1of3_INCOMPLETE.plan`` ... for a plan below its coverage target."""
     ext = {"plan": "plan", "waypoints": "waypoints"}[fmt]
-    return [f"mission_sortie{i + 1}of{n_sorties}.{ext}" for i in range(n_sorties)]
+    tag = "" if complete else "_INCOMPLETE"
+    return [f"mission_sortie{i + 1}of{n_sorties}{tag}.{ext}" for i in range(n_sorties)]
 
 
 def run_plan(args: argparse.Namespace) -> int:
@@ -305,19 +316,26 @@ def run_plan(args: argparse.Namespace) -> int:
     timings = dict(prep.clock.seconds)
     flag = _StopFlag()
 
+    optimising = [True]
+
     def on_sigint(signum, frame_):  # type: ignore[no-untyped-def]
         if flag.stop:
             raise KeyboardInterrupt
         flag.stop = True
-        sys.stderr.write("\nCtrl-C: stopping the optimiser, writing the best plan so far (Ctrl-C again to abort)\n")
+        if optimising[0]:
+            sys.stderr.write("\nCtrl-C: stopping the optimiser, writing the best plan so far (Ctrl-C again to abort)\n")
+        else:
+            sys.stderr.write("\nCtrl-C: finishing the plan (Ctrl-C again to abort; the output folder then keeps "
+                             "its earlier result)\n")
 
     # Ctrl-C once: the optimiser stops and the best plan so far is written. Ctrl-C again, any time
-    # before the files are written, aborts with nothing written. The handler stays installed until
-    # then; during the writes SIGINT is held back so the output folder is never left half-written.
+    # before the new folder is swapped in, aborts: the output folder is built beside the old one and
+    # swapped in whole (missionplan.io.staged_folder), so it keeps its earlier result.
     old = signal.signal(signal.SIGINT, on_sigint)
     try:
         t0 = time.perf_counter()
         outcome = optimise(prep, quiet=args.quiet, should_stop=flag)
+        optimising[0] = False
         timings["optimise"] = time.perf_counter() - t0
         plan = build_plan_dict(prep, outcome, frame, timings, checker=_checker_for(prep))
         return _finish_plan(args, site, prep, plan, frame, timings, t_all)
@@ -325,8 +343,12 @@ def run_plan(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGINT, old)
 
 
+#: exit code of a plan that was written but is below its coverage target (interrupted, or the optimiser fell short)
+EXIT_INCOMPLETE = 3
+
+
 def _finish_plan(args, site, prep, plan, frame, timings, t_all) -> int:  # type: ignore[no-untyped-def]
-    """Build and validate the missions, then write every output (SIGINT held back while writing)."""
+    """Build and validate the missions, then write every output into a staged folder swapped in whole."""
     out_dir = site.output_dir()
     missions = mcfg = None
     if not args.no_export:
@@ -337,29 +359,31 @@ def _finish_plan(args, site, prep, plan, frame, timings, t_all) -> int:  # type:
         plan["summary"]["min_rtl_alt_m"] = float(min_rtl_alt_m(prep.structure.top_z_m, prep.takeoff_m))
     timings["total"] = time.perf_counter() - t_all
     plan["timings_s"] = clean_for_json(timings)
-    blocked = hasattr(signal, "pthread_sigmask")
-    if blocked:
-        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        written = _write_outputs(args, site, prep, plan, missions, out_dir)
-    finally:
-        if blocked:
-            # a Ctrl-C pressed while writing came too late to abort: the outputs are complete
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    # A Ctrl-C (the second one: the first only stops the optimiser) or any error while writing deletes the
+    # staging folder: the output folder keeps its earlier complete result, or does not appear at all.
+    with staged_folder(out_dir) as stage:
+        _write_outputs(args, site, prep, plan, missions, stage)
+        written = sorted(out_dir / p.name for p in stage.iterdir())
     _print_plan_summary(plan, written, mcfg)
+    if not plan["complete"]:
+        print(f"error: the plan is INCOMPLETE: {plan['incomplete_reason']}. Its mission files are marked "
+              f"_INCOMPLETE; `missionplan export` and `upload` refuse it unless given --allow-incomplete",
+              file=sys.stderr)
+        return EXIT_INCOMPLETE
     return 0
 
 
 def _write_outputs(args, site, prep, plan, missions, out_dir: Path) -> list[Path]:  # type: ignore[no-untyped-def]
-    """Write plan.json, scene.npz, the mission files and the report."""
-    written = [write_json_atomic(out_dir / "plan.json", plan)]
+    """Write plan.json, scene.npz, the mission files and the report into ``out_dir``."""
     s = prep.structure
     obst_v = np.asarray(s.obstacles.vertices, float) if s.obstacles is not None else np.zeros((0, 3))
     obst_f = np.asarray(s.obstacles.faces, np.int32) if s.obstacles is not None else np.zeros((0, 3), np.int32)
-    written.append(write_npz_atomic(out_dir / "scene.npz", target_vertices_m=np.asarray(s.target.vertices, float),
-                                    target_faces=np.asarray(s.target.faces, np.int32), obstacle_vertices_m=obst_v,
-                                    obstacle_faces=obst_f, face_weight=np.asarray(s.face_weight, np.int32)))
+    scene = {"target_vertices_m": np.asarray(s.target.vertices, float),
+             "target_faces": np.asarray(s.target.faces, np.int32), "obstacle_vertices_m": obst_v,
+             "obstacle_faces": obst_f, "face_weight": np.asarray(s.face_weight, np.int32)}
+    plan["scene_sha256"] = scene_digest(scene)
+    written = [write_json_atomic(out_dir / "plan.json", plan)]
+    written.append(write_npz_atomic(out_dir / "scene.npz", **scene))
     if missions is not None:
         written += _write_mission_files(missions, out_dir, site.output.formats, plan)
     if site.output.report and not args.no_report:
@@ -373,7 +397,8 @@ def _pitch_range(plan: dict[str, Any]) -> tuple[float | None, float | None]:
 
 
 def _check_output_dir(out_dir: Path) -> None:
-    """Refuse, before any work, an output path that is an existing file (or lies under one)."""
+    """Refuse, before any work, an output path that is an existing file (or lies under one), or a folder
+    holding entries a staged rewrite could not carry over untouched (sub-folders, links)."""
     from .errors import ConfigError
 
     for p in (out_dir, *out_dir.parents):
@@ -382,6 +407,11 @@ def _check_output_dir(out_dir: Path) -> None:
                 raise ConfigError(f"output folder {out_dir}: {p} is an existing file, not a folder; "
                                   f"choose another --out")
             break
+    odd = unkeepable_entries(out_dir)
+    if odd:
+        raise ConfigError(f"output folder {out_dir} holds {', '.join(odd[:5])}{' ...' if len(odd) > 5 else ''} "
+                          "(a sub-folder or link the planner did not write): the folder is rewritten as a whole, so "
+                          "choose another --out or move them out")
 
 
 def _write_mission_files(missions, out_dir: Path, formats, plan) -> list[Path]:  # type: ignore[no-untyped-def]
@@ -389,7 +419,7 @@ def _write_mission_files(missions, out_dir: Path, formats, plan) -> list[Path]: 
 
     paths = []
     for fmt in formats:
-        for m, name in zip(missions, mission_file_names(len(missions), fmt)):
+        for m, name in zip(missions, mission_file_names(len(missions), fmt, complete=bool(plan.get("complete", True)))):
             paths.append(Path(export(m, out_dir / name, file_type=fmt)))
     return paths
 
@@ -455,20 +485,75 @@ def _site_from_plan(plan: dict[str, Any]):  # type: ignore[no-untyped-def]
         raise PlanFileError(f"the settings stored in plan.json are not valid for this version: {exc}") from None
 
 
-def cmd_export(args: argparse.Namespace) -> int:
-    from .pipeline import prepare_structure_only
+_SCENE_KEYS = ("target_vertices_m", "target_faces", "obstacle_vertices_m", "obstacle_faces", "face_weight")
 
+
+def scene_digest(arrays: dict[str, np.ndarray]) -> str:
+    """SHA-256 of the scene arrays (names, dtypes, shapes, bytes), as plan.json records it."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for k in _SCENE_KEYS:
+        a = np.ascontiguousarray(arrays[k])
+        h.update(f"{k}:{a.dtype.str}:{a.shape};".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _folder_checker(out_dir: Path, plan: dict[str, Any], site):  # type: ignore[no-untyped-def]
+    """A safety checker over the geometry the plan was checked against (scene.npz), with the safety floor.
+
+    The model file may have changed since, and plan.json may have been edited: the
+    structure comes from scene.npz (which must be the one plan.json was written
+    with) and the safety distance is never below :data:`grid.SAFETY_FLOOR_M`.
+    """
+    import trimesh
+
+    from .grid import SAFETY_FLOOR_M
+    from .safety import SafetyChecker
+    from .structure import Structure
+
+    path = out_dir / "scene.npz"
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: np.array(z[k]) for k in _SCENE_KEYS}
+    except (OSError, KeyError, ValueError) as exc:
+        raise PlanFileError(f"{path} is missing or unreadable ({exc}); re-run `missionplan plan`") from None
+    if plan.get("scene_sha256") != scene_digest(arrays):
+        raise PlanFileError(f"{path} is not the scene plan.json was planned and checked against (its digest "
+                            "differs): the folder mixes two plans; re-run `missionplan plan`")
+    target = trimesh.Trimesh(vertices=arrays["target_vertices_m"], faces=arrays["target_faces"], process=False)
+    obstacles = (trimesh.Trimesh(vertices=arrays["obstacle_vertices_m"], faces=arrays["obstacle_faces"], process=False)
+                 if len(arrays["obstacle_faces"]) else None)
+    structure = Structure(target=target, obstacles=obstacles, face_weight=arrays["face_weight"])
+    safety = max(float(site.grid.safety_distance_m), SAFETY_FLOOR_M)
+    return SafetyChecker.from_structure(structure, site.no_fly_zones, safety)
+
+
+def _refuse_incomplete(plan: dict[str, Any], allow: bool, what: str) -> None:
+    if plan.get("complete", True) or allow:
+        return
+    from exporters.errors import ExportError
+
+    raise ExportError(f"the plan is incomplete ({plan.get('incomplete_reason') or 'below its coverage target'}): "
+                      f"refusing to {what} it; re-plan, or pass --allow-incomplete to {what} it anyway")
+
+
+def cmd_export(args: argparse.Namespace) -> int:
     out_dir = Path(args.dir)
     plan = read_plan(out_dir)
+    _refuse_incomplete(plan, args.allow_incomplete, "export")
     site = _site_from_plan(plan)
     frame = _frame_for(site)
-    structure = prepare_structure_only(site)
-    from .safety import SafetyChecker
-
-    checker = SafetyChecker.from_structure(structure, site.no_fly_zones, site.grid.safety_distance_m)
+    checker = _folder_checker(out_dir, plan, site)
     missions, _, mcfg = missions_for_plan(plan, site, checker, frame, firmware=args.firmware)
     formats = ("plan", "waypoints") if args.format == "all" else (args.format,)
-    paths = _write_mission_files(missions, out_dir, formats, plan)
+    exts = tuple(f".{f}" for f in formats)
+    # the folder is rebuilt whole: everything but the mission files of the formats written carries over
+    with staged_folder(out_dir, keep=lambda name: not (name.startswith("mission") and name.endswith(exts))) as stage:
+        _write_mission_files(missions, stage, formats, plan)
+        paths = sorted(out_dir / p.name for p in stage.iterdir()
+                       if p.name.startswith("mission") and p.name.endswith(exts))
     from exporters.validate import estimated_flight_time_s
 
     for p in paths:
@@ -481,14 +566,11 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_upload(args: argparse.Namespace) -> int:
-    from .pipeline import prepare_structure_only
-    from .safety import SafetyChecker
-
     plan = read_plan(Path(args.dir))
+    _refuse_incomplete(plan, args.allow_incomplete, "upload")
     site = _site_from_plan(plan)
     frame = _frame_for(site)
-    structure = prepare_structure_only(site)
-    checker = SafetyChecker.from_structure(structure, site.no_fly_zones, site.grid.safety_distance_m)
+    checker = _folder_checker(Path(args.dir), plan, site)
     missions, _, mcfg = missions_for_plan(plan, site, checker, frame, firmware=args.firmware)
     if args.sortie is not None and not 1 <= args.sortie <= len(missions):
         from exporters.errors import ExportError
@@ -548,9 +630,14 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_view(args: argparse.Namespace) -> int:
+    from .report.plots import PLOT_FILES
+
     out_dir = Path(args.dir)
     read_plan(out_dir)
-    for p in _write_report(out_dir):
+    redrawn = {"report.html", *PLOT_FILES}
+    with staged_folder(out_dir, keep=lambda name: name not in redrawn) as stage:
+        paths = [out_dir / p.name for p in _write_report(stage)]
+    for p in paths:
         print(f"wrote {p}")
     return 0
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import logging
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -81,6 +82,14 @@ class GeoConfig:
             raise ConfigError(f"geo.lon_deg: {self.lon_deg} is off the globe; longitude must be in [-180, 180]")
         if not -500.0 <= self.alt_amsl_m <= 9000.0:
             raise ConfigError(f"geo.alt_amsl_m: {self.alt_amsl_m} m is not a ground altitude (allowed -500..9000 m AMSL)")
+        if not (isinstance(self.heading_deg, (int, float)) and math.isfinite(self.heading_deg)):
+            raise ConfigError(f"geo.heading_deg: {self.heading_deg!r} must be a finite number of degrees")
+        wrapped = float(self.heading_deg) % 360.0 + 0.0
+        if wrapped != self.heading_deg:
+            logging.getLogger("missionplan.site").warning(
+                "geo.heading_deg = %g is read as %g deg (compass headings wrap at 360); plan.json stores %g",
+                self.heading_deg, wrapped, wrapped)
+            object.__setattr__(self, "heading_deg", wrapped)
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)

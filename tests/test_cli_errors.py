@@ -339,6 +339,11 @@ def _(d: Path) -> list[Any]:
     return ["plan", "site.toml", "--out", "afile", "-q", "--no-report", *FAST_PLAN_SETS]
 
 
+case("setting-safety-distance-below-floor", r"grid\.safety_distance_m = 0", r"floor of 0\.5 m", needs_site=True)(
+    lambda d: ["plan", "site.toml", "--out", "out", "-q", "--no-report", *FAST_PLAN_SETS,
+               "--set", "grid.safety_distance_m=0"])
+case("validate-safety-distance-0.01", r"grid\.safety_distance_m = 0\.01", r"floor", needs_plan=True)(
+    lambda d: ["validate", "out/mission_sortie1of1.waypoints", "site.toml", "--set", "grid.safety_distance_m=0.01"])
 case("mission-split-removed", r"mission\.split", r"was removed", r"sorties", r"mission\.battery_time_s", needs_site=True)(
     lambda d: ["plan", "site.toml", "--out", "out", "-q", "--no-report", *FAST_PLAN_SETS, "--set", "mission.split=false"])
 case("mission-battery-below-one-viewpoint", r"alone needs", r"battery", r"mission\.battery_time_s", needs_site=True)(
@@ -372,6 +377,37 @@ def _edit_plan(change: dict[str, Any]) -> Callable[[Path], list[Any]]:
 
 
 case("export-format-version-99", r"format_version", r"\b99\b", needs_plan=True)(_edit_plan({"format_version": 99}))
+
+
+@case("export-plan-json-safety-distance-0", r"grid\.safety_distance_m", r"floor", needs_plan=True)
+def _(d: Path) -> list[Any]:
+    plan = load_plan(d / "out")
+    plan["settings"]["grid"]["safety_distance_m"] = 0.0      # an edited plan.json cannot lower the floor
+    (d / "out" / "plan.json").write_text(json.dumps(plan))
+    return ["export", "out", "--format", "all"]
+
+
+@case("export-scene-npz-of-another-plan", r"scene\.npz", r"plan\.json", needs_plan=True)
+def _(d: Path) -> list[Any]:
+    with np.load(d / "out" / "scene.npz") as z:
+        arrays = {k: np.array(z[k]) for k in z.files}
+    arrays["target_vertices_m"][:, 2] += 0.5            # the structure moved: the missions were checked against another
+    np.savez_compressed(d / "out" / "scene.npz", **arrays)
+    return ["export", "out", "--format", "all"]
+
+
+@case("export-incomplete-plan-refused", r"incomplete", r"--allow-incomplete", needs_plan=True)
+def _(d: Path) -> list[Any]:
+    plan = load_plan(d / "out")
+    plan["complete"], plan["interrupted"] = False, True
+    plan["incomplete_reason"] = "the optimiser was interrupted (Ctrl-C)"
+    (d / "out" / "plan.json").write_text(json.dumps(plan))
+    return ["export", "out", "--format", "all"]
+
+
+case("upload-incomplete-plan-refused", r"incomplete", r"--allow-incomplete", needs_plan=True)(
+    lambda d: (_edit_plan({"complete": False, "incomplete_reason": "coverage 56.00 % below 95.00 %"})(d)
+               and ["upload", "out", "--dry-run"]))
 case("export-format-version-0", r"format_version", needs_plan=True)(_edit_plan({"format_version": 0}))
 case("export-other-format", r"format", needs_plan=True)(_edit_plan({"format": "something.else"}))
 
@@ -558,6 +594,8 @@ DEFAULT_CASES = {
     "setting-tournament-above-population", "setting-fov-0", "setting-fov-181", "setting-cover-tour-time-limit-0",
     "setting-lat-95", "out-is-an-existing-file", "mission-split-removed", "mission-battery-below-one-viewpoint",
     "mission-battery-reserve-100-percent", "mission-transit-height-in-no-fly-zone",
+    "setting-safety-distance-below-floor", "validate-safety-distance-0.01", "export-plan-json-safety-distance-0",
+    "export-scene-npz-of-another-plan", "export-incomplete-plan-refused", "upload-incomplete-plan-refused",
     "mission-max-items-below-one-viewpoint", "export-folder-without-plan-json", "export-format-version-99",
     "export-waypoint-inside-structure-ardupilot", "export-waypoint-inside-structure-ardupilot-writes-nothing",
     "upload-no-vehicle", "upload-malformed-url-notaurl", "validate-waypoint-inside-structure",

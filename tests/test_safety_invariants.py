@@ -70,6 +70,8 @@ from e2e_util import (
 )
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+#: the smallest grid.safety_distance_m the planner accepts (missionplan.grid.SAFETY_FLOOR_M, a user-facing rule)
+SAFETY_FLOOR_M = 0.5
 
 
 # ----------------------------------------------------------------------------------------------
@@ -145,7 +147,8 @@ class RandomScene:
     def generate(cls, seed: int, method: str = "cover_tour") -> "RandomScene":
         """3-6 boxes of random sizes on the ground (some overlap, half of them yawed), a floating deck slab
         (tilted up to 8 deg), sometimes a tilted beam and a pole obstacle, random no-fly boxes (yawed) and
-        prisms, a random safety distance in [0.4, 1.0] m; takeoff on the ground outside."""
+        prisms, a random safety distance in [0.5, 1.0] m (the floor, 0.5 m, in every third scene); takeoff on the
+        ground outside."""
         rng = np.random.default_rng(seed)
         boxes: list[tuple[Any, ...]] = []
         for _ in range(int(rng.integers(3, 7))):
@@ -183,7 +186,9 @@ class RandomScene:
             poly = [[x0 + 1.8 + float(ri * np.cos(a)), y0 + float(ri * np.sin(a))] for a, ri in zip(ang, r)]
             zones.append({"type": "prism", "polygon_m": poly, "z_min_m": 0.0, "z_max_m": float(rng.uniform(3.0, 8.0))})
         takeoff = (float(lo[0] - rng.uniform(3.5, 5.0)), float(rng.uniform(-2, 2)), 0.0)
-        return cls(seed, boxes, obstacles, zones, takeoff, method, float(rng.uniform(0.4, 1.0)))
+        # every third scene at the smallest safety distance the planner accepts (the floor)
+        safety = float(rng.uniform(SAFETY_FLOOR_M, 1.0))
+        return cls(seed, boxes, obstacles, zones, takeoff, method, SAFETY_FLOOR_M if seed % 3 == 0 else safety)
 
     def write(self, folder: Path) -> Path:
         from e2e_util import write_boxes_mesh

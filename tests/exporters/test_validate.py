@@ -121,12 +121,16 @@ def test_flight_time__hand_checked_simple_mission():
     holds = sum(it.param1 for it in m if it.command == 16)
     assert t > holds + 3.0 / 2.5 + 6.0 / 1.5
     assert estimated_flight_time_s(m, MissionConfig()) == pytest.approx(t, rel=1e-4)   # default frame at home
-    # takeoff 3 m, one 10 m leg at 2 m/s, land 3 m: 1.2 + (10/2 + 2/2.5) + 3/0.5
+    # takeoff 3 m, one 10 m leg at 2 m/s, land 3 m, with the calibrated model's defaults (exporters.timing):
+    # takeoff: 5 s spool-up + 2 sqrt(3 / 1) (1 m/s^2 never reaches 2.5 m/s within 3 m);
+    # 10 m at 2 m/s, jerk 1: each ramp 2 sqrt(2) s over 2 sqrt(2) m, cruise (10 - 4 sqrt(2)) / 2, + 0.7 s stop;
+    # land: the same 10 m back level, then 3 m at 0.5 m/s + 0.5 s touchdown
     lat, lon, amsl = frame.to_wgs84([[5.0, -5.0, 3.0]])[0]
     simple = m.with_items([m[0], MissionItem(command=178, frame=2, param1=1, param2=2.0, param3=-1),
                            MissionItem(command=16, frame=3, x_lat_deg=lat, y_lon_deg=lon,
                                        z_alt_m=amsl - m.home.alt_amsl_m), m[-1]])
-    expected = 3.0 / 2.5 + (10.0 / 2.0 + 2.0 / 2.5) + (10.0 / 2.0 + 2.0 / 2.5) + 3.0 / 0.5
+    leg = 4 * math.sqrt(2.0) + (10.0 - 4 * math.sqrt(2.0)) / 2.0 + 0.7
+    expected = (5.0 + 2 * math.sqrt(3.0)) + leg + leg + 3.0 / 0.5 + 0.5
     assert estimated_flight_time_s(simple, MissionConfig(), frame=frame) == pytest.approx(expected, abs=0.01)
 
 

@@ -147,7 +147,7 @@ def test_build_viewpoint_space__random_boxes_keep_safety(rng: np.random.Generato
         boxes = [box(tuple(rng.uniform(0.5, 2.5, 3)), (rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(1.5, 4)))
                  for _ in range(4)]
         s = make_structure(trimesh.util.concatenate(boxes))
-        vs = build_viewpoint_space(s, GridConfig(interval_m=0.8, safety_distance_m=0.4), [], np.array([-9.0, -9.0, 0]), 2.0)
+        vs = build_viewpoint_space(s, GridConfig(interval_m=0.8, safety_distance_m=0.5), [], np.array([-9.0, -9.0, 0]), 2.0)
         d = brute_point_distance(vs.points_m, s.all_triangles_m)
         assert d.min() >= 0.4
         e = vs.edges()
