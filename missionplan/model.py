@@ -16,8 +16,13 @@ Order of operations for a mesh file
    ``translate_m``;
 4. check the largest extent against 0.5 m and ``max_extent_m``;
 5. merge coincident vertices; drop degenerate and duplicate faces;
-6. drop hidden closed shells (cavities and enclosed shells); flip closed
-   shells that are inside out and enclosed by nothing;
+6. with ``orient_normals`` other than ``"none"``: make the winding of every
+   closed shell consistent (:func:`orient_closed_shells`); drop hidden closed
+   shells (cavities and enclosed shells); flip closed shells that are inside
+   out and enclosed by nothing (outward). Open parts keep the file's winding:
+   only the viewpoints can tell their outside (the visibility stage reports
+   faces seen only from their back, or re-orients them with
+   ``orient_normals = "viewpoints"``);
 7. with ``remesh_max_edge_m > 0``: ``remesh = "uniform"`` re-triangulates
    each planar facet with near-uniform triangles of that edge
    (:func:`missionplan.remesh.remesh_uniform`; conforming, same area);
@@ -55,6 +60,7 @@ __all__ = [
     "load_structure",
     "load_mesh",
     "refine_to_edge_length",
+    "orient_closed_shells",
     "face_weights",
     "UNIT_TO_M",
 ]
@@ -65,6 +71,8 @@ Units = Literal["m", "cm", "mm", "in", "ft"]
 UpAxis = Literal["z", "y"]
 Remesh = Literal["uniform", "split"]
 _REMESH = ("uniform", "split")
+OrientNormals = Literal["outward", "viewpoints", "none"]
+_ORIENT = ("outward", "viewpoints", "none")
 
 #: metres per file unit
 UNIT_TO_M: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048}
@@ -218,6 +226,21 @@ class ModelConfig:
         inside out and enclosed by nothing are flipped instead.
     double_sided : bool
         Faces are visible from both sides (meshes with inconsistent winding).
+    orient_normals : {'outward', 'viewpoints', 'none'}
+        How face normals (winding) are decided:
+
+        - ``"outward"`` (default): closed shells get a consistent winding
+          pointing outward (reliable: a closed shell has an inside); open
+          parts keep the file's winding, and faces that the free viewpoints
+          see only from their back are *reported* by ``check`` and ``plan``
+          with their area. The default does not re-orient open faces because
+          the back of an open sheet may be another physical surface (the far
+          side of a plate) than the one the model means; the report names the
+          setting that does.
+        - ``"viewpoints"``: as ``"outward"``, and faces seen only from their
+          back are re-oriented toward the viewpoints (for open meshes exported
+          with flipped normals).
+        - ``"none"``: keep the file's winding everywhere (still reported).
     ground : bool
         Add a ground-plane obstacle at ``ground_z_m``.
     ground_z_m : float
@@ -243,6 +266,7 @@ class ModelConfig:
     drop_duplicates: bool = True
     drop_hidden_shells: bool = True
     double_sided: bool = False
+    orient_normals: OrientNormals = "outward"
     ground: bool = True
     ground_z_m: float = 0.0
     segments: int = 3
@@ -255,6 +279,11 @@ class ModelConfig:
         if not isinstance(r, str) or r.strip().lower() not in _REMESH:
             raise ConfigError(f"model.remesh = {r!r} is not allowed; use one of {', '.join(repr(x) for x in _REMESH)}")
         object.__setattr__(self, "remesh", r.strip().lower())
+        o = self.orient_normals
+        if not isinstance(o, str) or o.strip().lower() not in _ORIENT:
+            raise ConfigError(f"model.orient_normals = {o!r} is not allowed; use one of "
+                              f"{', '.join(repr(x) for x in _ORIENT)}")
+        object.__setattr__(self, "orient_normals", o.strip().lower())
         for key in ("drop_degenerate", "drop_duplicates", "drop_hidden_shells", "double_sided", "ground"):
             if not isinstance(getattr(self, key), (bool, np.bool_)):
                 raise ConfigError(f"model.{key} must be true or false, got {getattr(self, key)!r}")
@@ -335,6 +364,8 @@ class LoadReport:
         Face area statistics of the target.
     obstacle_faces : int
         Faces of all obstacles (with the ground).
+    winding_fixed_faces : int
+        Faces of closed shells re-wound to agree with their shell (``orient_normals``).
     """
 
     source: str
@@ -354,6 +385,7 @@ class LoadReport:
     face_area_median_m2: float = 0.0
     face_area_max_m2: float = 0.0
     obstacle_faces: int = 0
+    winding_fixed_faces: int = 0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -519,7 +551,92 @@ def _winding_number(points: NDArray[np.float64], triangles: NDArray[np.float64],
     return out
 
 
-def _hidden_shells(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, list[ShellDrop]]:
+def orient_closed_shells(faces: NDArray[np.int64], vertices: NDArray[np.float64], outward: bool
+                         ) -> tuple[NDArray[np.int64], int]:
+    """Give every closed, orientable shell a consistent winding (and, with ``outward``, a positive volume).
+
+    A shell is a set of faces connected through shared edges; it is closed
+    when each of its edges is shared by exactly two of its faces. Such a
+    shell is re-wound by a breadth-first walk from its first face: a
+    neighbour whose shared edge runs the same way is flipped. A shell that
+    cannot be wound consistently (non-orientable) and open parts are left
+    as they are.
+
+    Parameters
+    ----------
+    faces : (f, 3) int64
+    vertices : (v, 3) float64
+        Metres.
+    outward : bool
+        Also flip a closed shell whose signed volume is negative.
+
+    Returns
+    -------
+    faces : (f, 3) int64
+        Same faces and order, some reversed.
+    n_changed : int
+        Faces reversed.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import breadth_first_order, connected_components
+
+    faces = np.asarray(faces, dtype=np.int64)
+    nf = faces.shape[0]
+    if nf == 0:
+        return faces, 0
+    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    undirected = np.sort(directed, axis=1)
+    nv = int(faces.max()) + 1
+    key = undirected[:, 0] * nv + undirected[:, 1]
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    uniq, start, count = np.unique(ks, return_index=True, return_counts=True)
+    # pairs of faces sharing an edge used exactly twice
+    two = start[count == 2]
+    e1, e2 = order[two], order[two + 1]
+    f1, f2 = e1 // 3, e2 // 3
+    same_dir = directed[e1, 0] == directed[e2, 0]  # both faces run the edge the same way: inconsistent
+    # faces with an edge used once or more than twice belong to no closed shell
+    open_face = np.zeros(nf, bool)
+    bad = start[count != 2]
+    for s_, c_ in zip(bad.tolist(), count[count != 2].tolist()):
+        open_face[order[s_:s_ + c_] // 3] = True
+    graph = coo_matrix((np.ones(f1.size), (f1, f2)), shape=(nf, nf)).tocsr()
+    ncomp, label = connected_components(graph, directed=False)
+    comp_open = np.bincount(label, weights=open_face, minlength=ncomp) > 0
+    comp_mixed = np.bincount(label[f1], weights=same_dir, minlength=ncomp) > 0
+    flip = np.zeros(nf, bool)
+    first = np.full(ncomp, nf, np.int64)
+    np.minimum.at(first, label, np.arange(nf))
+    for k in np.flatnonzero(~comp_open & comp_mixed).tolist():
+        sel = np.flatnonzero(label[f1] == k)
+        parity = {}
+        for a, b, sd in zip(f1[sel].tolist(), f2[sel].tolist(), same_dir[sel].tolist()):
+            parity[(a, b)] = sd
+            parity[(b, a)] = sd
+        order_k, pred = breadth_first_order(graph, int(first[k]), directed=False, return_predecessors=True)
+        fk = np.zeros(nf, bool)
+        for node in order_k[1:].tolist():
+            prev = int(pred[node])
+            fk[node] = fk[prev] ^ parity[(prev, node)]
+        if np.any((fk[f1[sel]] ^ fk[f2[sel]]) != same_dir[sel]):
+            continue  # non-orientable: leave it
+        flip |= fk
+    if outward:
+        tri = vertices[faces]
+        vol_face = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
+        vol = np.bincount(label, weights=np.where(flip, -vol_face, vol_face), minlength=ncomp)
+        inside_out = ~comp_open & (vol < 0)
+        # a mixed shell left alone (non-orientable) has no meaningful volume sign
+        inside_out &= ~comp_mixed | np.bincount(label, weights=flip, minlength=ncomp).astype(bool)
+        flip ^= inside_out[label]
+    changed = int(flip.sum())
+    out = faces.copy()
+    out[flip] = out[flip][:, ::-1]
+    return out, changed
+
+
+def _hidden_shells(mesh: trimesh.Trimesh, flip_inside_out: bool = True) -> tuple[trimesh.Trimesh, list[ShellDrop]]:
     """Drop closed shells enclosed by another closed shell; flip inside-out closed shells enclosed by nothing."""
     faces = mesh.faces
     nf = len(faces)
@@ -569,7 +686,7 @@ def _hidden_shells(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, list[ShellDr
         if enclosed:
             keep[fk] = False
             action = "dropped: cavity" if volume[k] < 0 else "dropped: enclosed"
-        elif volume[k] < 0:
+        elif volume[k] < 0 and flip_inside_out:
             flip[fk] = True
             action = "flipped: inside out"
         else:
@@ -717,6 +834,7 @@ def load_structure(model: ModelConfig, obstacles: Sequence[ObstacleConfig] = (),
     base_dir = Path(base_dir)
     shells: list[ShellDrop] = []
     n_deg = n_dup = 0
+    n_wound = 0
     if model.is_builtin:
         bridge = build_reference_bridge(model.bridge)
         target = bridge.target.copy()
@@ -740,8 +858,14 @@ def load_structure(model: ModelConfig, obstacles: Sequence[ObstacleConfig] = (),
         target, n_deg, n_dup = _clean(raw, model.drop_degenerate, model.drop_duplicates)
         if len(target.faces) == 0:
             raise MeshError(f"model file {path}: no faces left after dropping degenerate and duplicate faces")
+        if model.orient_normals != "none":
+            wound, n_wound = orient_closed_shells(target.faces, target.vertices, outward=not model.drop_hidden_shells)
+            if n_wound:
+                log.info("re-wound %d faces of closed shells to a consistent%s winding", n_wound,
+                         "" if model.drop_hidden_shells else " outward")
+                target = trimesh.Trimesh(vertices=target.vertices, faces=wound, process=False)
         if model.drop_hidden_shells:
-            target, shells = _hidden_shells(target)
+            target, shells = _hidden_shells(target, flip_inside_out=model.orient_normals != "none")
         if model.remesh_max_edge_m > 0 and model.remesh == "uniform":
             rm = remesh_uniform(target.vertices, target.faces, model.remesh_max_edge_m)
             target = trimesh.Trimesh(vertices=np.array(rm.vertices), faces=np.array(rm.faces), process=False)
@@ -807,6 +931,7 @@ def load_structure(model: ModelConfig, obstacles: Sequence[ObstacleConfig] = (),
         area_m2=float(area.sum()), face_area_min_m2=float(area.min()), face_area_median_m2=float(np.median(area)),
         face_area_max_m2=float(area.max()),
         obstacle_faces=int(len(obstacles_mesh.faces)) if obstacles_mesh is not None else 0,
+        winding_fixed_faces=int(n_wound),
     )
     log.info("loaded %s: %d -> %d faces, %.1f m2, extents %s m", source, faces_in, report.faces_out,
              report.area_m2, np.round(b[1] - b[0], 3).tolist())

@@ -133,7 +133,11 @@ def prepare(site: SiteConfig, progress: Progress | None = None, *, refuse_unreac
         vis = compute_visibility(
             structure, space, _visibility_config(site), site.no_fly_zones, progress=progress,
             fov_half_vertical_deg=half_vertical_fov_deg(site.camera),
+            reorient_back_faces=site.model.orient_normals == "viewpoints",
         )
+    if vis.reoriented_faces.size:
+        # the matrix already holds these faces' back views: flip them so that normals agree with it
+        structure = structure.with_flipped_faces(vis.reoriented_faces)
     achievable = float(vis.achievable_coverage)
     target = absolute_target(site, achievable)
     if refuse_unreachable and target > achievable + 1e-12:
@@ -203,6 +207,12 @@ def check_report(prep: Prepared) -> dict[str, Any]:
         "grid_stats": _plain(sp.stats.to_dict()),
         "visibility_stats": _plain(dict(v.stats)),
         "visibility_backend": v.backend,
+        "back_side_faces": int(v.back_side_faces.size),
+        "back_side_area_m2": float(v.back_side_area_m2),
+        "achievable_if_reoriented": float(v.achievable_if_reoriented),
+        "reoriented_faces": int(v.reoriented_faces.size),
+        "reoriented_area_m2": float(v.reoriented_area_m2),
+        "orient_normals": prep.site.model.orient_normals,
         "load": dataclasses.asdict(prep.load_report) if dataclasses.is_dataclass(prep.load_report) else dict(prep.load_report),
         "takeoff_m": [float(x) for x in prep.takeoff_m],
         "seconds": dict(prep.clock.seconds),

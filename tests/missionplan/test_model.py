@@ -261,3 +261,106 @@ def test_real_models__load_with_settings(name):
         assert r.area_m2 + r.ground_contact_area_m2 == pytest.approx(8786 + 200, abs=5)
     if name == "radio_tower.obj":
         assert s.double_sided
+
+
+# --------------------------------------------------------------------------
+# orientation of normals (model.orient_normals)
+
+
+def _mixed_box(tmp_path: Path, flip: list[int], all_reversed: bool = False) -> Path:
+    b = trimesh.creation.box(extents=(2.0, 3.0, 1.0))
+    b.apply_translation([0.0, 0.0, 2.0])
+    f = np.array(b.faces)
+    if all_reversed:
+        f = f[:, ::-1]
+    f[flip] = f[flip][:, ::-1]
+    path = tmp_path / "mixed.obj"
+    trimesh.Trimesh(vertices=b.vertices, faces=f, process=False).export(path)
+    return path
+
+
+def test_load__closed_shell_with_mixed_winding_is_rewound_outward(tmp_path):
+    path = _mixed_box(tmp_path, [1, 4, 7])
+    s, r = load_structure(ModelConfig(source=str(path), ground=False))
+    assert s.target.is_winding_consistent and s.target.volume == pytest.approx(6.0)
+    assert r.winding_fixed_faces == 3
+    # every normal points away from the box centre
+    assert np.all(np.einsum("ij,ij->i", s.face_normal, s.face_centroid_m - [0.0, 0.0, 2.0]) > 0)
+    keep, r2 = load_structure(ModelConfig(source=str(path), ground=False, orient_normals="none"))
+    assert not keep.target.is_winding_consistent and r2.winding_fixed_faces == 0
+
+
+def test_load__mixed_and_inside_out_shell_without_the_hidden_shell_pass(tmp_path):
+    path = _mixed_box(tmp_path, [0, 5], all_reversed=True)
+    s, r = load_structure(ModelConfig(source=str(path), ground=False, drop_hidden_shells=False))
+    assert s.target.is_winding_consistent and s.target.volume == pytest.approx(6.0)
+    assert r.winding_fixed_faces == 10  # the 10 reversed faces; the 2 already outward stay
+
+
+def test_orient_closed_shells__leaves_open_and_non_manifold_parts(rng):
+    from missionplan.model import orient_closed_shells
+
+    b = trimesh.creation.box()
+    open_faces = np.array(b.faces[:-2])
+    open_faces[0] = open_faces[0][::-1]
+    out, n = orient_closed_shells(open_faces, b.vertices, outward=True)
+    assert n == 0 and np.array_equal(out, open_faces)
+    # a closed box sharing an edge with a third face (the edge is used three times): left alone
+    extra = np.vstack([b.faces, [[b.faces[0][0], b.faces[0][1], 7]]])
+    extra[2] = extra[2][::-1]
+    out, n = orient_closed_shells(extra, np.vstack([b.vertices, [5.0, 5.0, 5.0]]), outward=True)
+    assert n == 0
+
+
+def test_model_config__orient_normals_checked():
+    with pytest.raises(ConfigError, match=r"model\.orient_normals = 'outwards' is not allowed; use one of "
+                                          r"'outward', 'viewpoints', 'none'"):
+        ModelConfig(orient_normals="outwards")
+    assert ModelConfig(orient_normals="ViewPoints").orient_normals == "viewpoints"
+
+
+TRUSS = Path(__file__).resolve().parents[2] / "examples" / "truss.toml"
+
+
+@pytest.fixture(scope="module")
+def flipped_truss_site(tmp_path_factory) -> Path:
+    """The truss example with every face of its model reversed (trimesh ``invert``)."""
+    d = tmp_path_factory.mktemp("flipped_truss")
+    m = trimesh.load(TRUSS.parent / "models" / "truss_bridge.obj", process=False, force="mesh")
+    m.invert()
+    m.export(d / "truss_flipped.obj")
+    text = TRUSS.read_text().replace('source = "models/truss_bridge.obj"', 'source = "truss_flipped.obj"')
+    assert "truss_flipped.obj" in text
+    (d / "truss.toml").write_text(text)
+    return d / "truss.toml"
+
+
+@pytest.mark.slow
+def test_flipped_truss__reported_by_check_and_recovered_with_viewpoints(flipped_truss_site, caplog, capsys,
+                                                                        tmp_path):
+    from missionplan.cli import main
+    from missionplan.pipeline import prepare
+    from missionplan.site import load_site
+
+    with caplog.at_level(logging.WARNING, logger="missionplan.visibility"):
+        flipped = prepare(load_site(flipped_truss_site, {}))
+    v = flipped.visibility
+    share = v.back_side_area_m2 / flipped.structure.total_area_m2
+    assert share > 0.10  # most open faces are now seen from their back only
+    assert v.achievable_if_reoriented > v.achievable_coverage + 0.10
+    assert any("model.orient_normals" in r.message and f"{v.back_side_area_m2:.2f} m2" in r.message
+               for r in caplog.records)
+    fixed = prepare(load_site(flipped_truss_site, {"model.orient_normals": "viewpoints"}))
+    orig = prepare(load_site(TRUSS, {"model.orient_normals": "viewpoints"}))
+    assert fixed.visibility.achievable_coverage == pytest.approx(orig.visibility.achievable_coverage, abs=1e-9)
+    assert fixed.visibility.achievable_coverage == pytest.approx(v.achievable_if_reoriented, abs=1e-9)
+    assert fixed.visibility.reoriented_area_m2 == pytest.approx(v.back_side_area_m2)
+    # the structure handed on has those faces flipped, so its normals agree with the matrix
+    re = fixed.visibility.reoriented_faces
+    np.testing.assert_allclose(fixed.structure.face_normal[re], -flipped.structure.face_normal[re])
+    # `missionplan check` prints the area and the setting
+    code = main(["check", str(flipped_truss_site), "--out", str(tmp_path / "out"), "-q"])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "seen only from the back" in out and 'model.orient_normals = "viewpoints"' in out
+    assert f"{v.back_side_area_m2:,.2f} m2" in out
