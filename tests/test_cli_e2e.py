@@ -504,13 +504,15 @@ def test_plan__ctrl_c_writes_the_best_plan_so_far(tmp_path: Path) -> None:
     out, err = proc.communicate(timeout=300)
     info = f"\nexit {proc.returncode}\n--- stdout ---\n{out[-3000:]}\n--- stderr ---\n{(seen + err)[-3000:]}"
     assert "Traceback" not in err, info
-    assert proc.returncode in (0, 130), info
     assert "INTERRUPTED" in out, info
     plan = load_plan(tmp_path / "out")
     assert plan["interrupted"] is True
+    # below its target the plan exits 3 and its files say so (issue 9 item 5); at its target, 0
+    assert proc.returncode == (0 if plan["complete"] else 3), info
+    wpl = ONE_WPL if plan["complete"] else ONE_WPL.replace(".waypoints", "_INCOMPLETE.waypoints")
     assert plan["optimiser"]["generations_run"] < 200000
     assert len(plan["history"]["best_length_m"]) >= 1
-    bad = check_flown_mission(tmp_path / "out" / ONE_WPL, plan, truth_of_boxes("tiny", TINY_BOXES),
+    bad = check_flown_mission(tmp_path / "out" / wpl, plan, truth_of_boxes("tiny", TINY_BOXES),
                               path_m=np.asarray(plan["path"]["local_m"]))
     assert not bad, "\n".join(bad[:20])
 
