@@ -13,28 +13,45 @@ Coverage rules
   face count once: they photograph it from the same viewpoint). Face ``j`` is
   covered when ``pose_count[j] >= face_weight[j]``, the same rule as by points.
 * Coverage = covered area / total target area (0.0 when the total area is 0).
+
+Exact recount
+-------------
+:func:`exact_coverage` recounts a plan from its geometry alone: for each
+distinct path point it decides the DESIGN.md visibility rules again in
+float64 (rules 1, 2 and the pitch filter in NumPy with the kernels' own
+operation order; rule 3 by the float64 segment-triangle test of
+:mod:`missionplan._kernels.geometry`), never reading the visibility matrix
+and never using embree. It is what plan.json, the summary and the report
+should state, and what the coverage target must be met by.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
+from missionplan._kernels import geometry as _geo
 from missionplan.errors import PlannerError
 from missionplan.problem import CoverageProblem
 
 if TYPE_CHECKING:
     from missionplan.camera import CameraConfig
     from missionplan.poses import Poses
+    from missionplan.structure import Structure
+    from missionplan.visibility import VisibilityConfig
 
 __all__ = [
+    "ExactCoverage",
     "check_continuity",
     "coverage_by_points",
     "coverage_by_poses",
+    "exact_coverage",
+    "exact_visible_faces",
     "path_length_m",
     "pose_view_faces",
 ]
@@ -124,6 +141,13 @@ def pose_view_faces(
     list of int
         Ascending face ids.
     """
+    return _in_view(problem.points_m[node].tolist(), problem.face_centroid_m, problem.visible_faces(node).tolist(),
+                    direction, camera)
+
+
+def _in_view(p: list[float], centroids: NDArray[np.float64], visible: list[int], direction: object,
+             camera: CameraConfig) -> list[int]:
+    """The ids of ``visible`` whose centroid is in the field of view of a camera at ``p`` along ``direction``."""
     f = _unit(tuple(float(x) for x in np.asarray(direction, dtype=float).reshape(3)))
     horiz = math.hypot(f[0], f[1])
     yaw = math.atan2(f[1], f[0]) if horiz > 1e-12 else 0.0
@@ -133,10 +157,9 @@ def pose_view_faces(
         right[2] * f[0] - right[0] * f[2],
         right[0] * f[1] - right[1] * f[0],
     )
-    p = problem.points_m[node].tolist()
     seen = []
-    for j in problem.visible_faces(node).tolist():
-        c = problem.face_centroid_m[j].tolist()
+    for j in visible:
+        c = centroids[j].tolist()
         v = (c[0] - p[0], c[1] - p[1], c[2] - p[2])
         fwd, rc, uc = _dot(v, f), _dot(v, right), _dot(v, up)
         if camera.model == "cone":
@@ -250,3 +273,195 @@ def check_continuity(problem: CoverageProblem, path: object) -> list[int]:
         if a != b and b not in set(problem.neighbours(a).tolist()):
             bad.append(t)
     return bad
+
+
+# ---------------------------------------------------------------------------------------------
+# exact recount from the geometry
+
+
+def exact_visible_faces(
+    structure: Structure,
+    points_m: object,
+    cfg: VisibilityConfig,
+    *,
+    fov_half_vertical_deg: float = 0.0,
+) -> tuple[NDArray[np.int64], NDArray[np.int32]]:
+    """Faces visible from each point by the DESIGN.md rules, decided in float64 without embree.
+
+    Rules 1, 2 and the pitch filter are evaluated in NumPy with the same
+    operations, in the same order, as the candidate kernel (so a face exactly
+    at the distance or angle limit is decided alike); rule 3 is the float64
+    segment-triangle test (:func:`missionplan._kernels.geometry.segments_blocked`),
+    against every target and obstacle triangle but the face itself.
+
+    Parameters
+    ----------
+    structure : Structure
+        Target and obstacles, local frame (metres).
+    points_m : (k, 3) float64
+        Viewpoints, metres.
+    cfg : VisibilityConfig
+        The visibility settings the plan was made with (the camera's pitch
+        limits folded in, as the pipeline does).
+    fov_half_vertical_deg : float
+        Half the camera's vertical field of view, degrees [0, 90].
+
+    Returns
+    -------
+    indptr : (k + 1,) int64
+    faces : (nnz,) int32
+        Visible face ids of point ``i``: ``faces[indptr[i]:indptr[i + 1]]``, ascending.
+    """
+    from missionplan.spatial import build_triangle_hash
+    from missionplan.visibility import RuleParams
+
+    rules = RuleParams.from_config(cfg, fov_half_vertical_deg, bool(structure.double_sided))
+    pts = np.asarray(points_m, dtype=np.float64)
+    if pts.size == 0:
+        return np.zeros(1 if pts.ndim < 2 else pts.shape[0] + 1, np.int64), np.zeros(0, np.int32)
+    if pts.ndim != 2 or pts.shape[1] != 3 or not np.all(np.isfinite(pts)):
+        raise PlannerError(f"points_m must be a finite (k, 3) array of metres, got shape {pts.shape}")
+    cen = np.ascontiguousarray(structure.face_centroid_m, np.float64)
+    nrm = np.ascontiguousarray(structure.face_normal, np.float64)
+    tris = np.ascontiguousarray(structure.all_triangles_m, np.float64)
+    cx, cy, cz = cen[:, 0], cen[:, 1], cen[:, 2]
+    nx, ny, nz = nrm[:, 0], nrm[:, 1], nrm[:, 2]
+    d2max = rules.distance_m * rules.distance_m
+    rows: list[NDArray[np.int64]] = []
+    for p in pts.tolist():
+        vx, vy, vz = p[0] - cx, p[1] - cy, p[2] - cz
+        d2 = vx * vx + vy * vy + vz * vz
+        ok = ~(d2 > d2max) & (d2 > 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            L = np.sqrt(d2)
+            cs = (nx * vx + ny * vy + nz * vz) / L
+            if rules.double_sided:
+                cs = np.abs(cs)
+            s = -vz / L
+        ok &= ~(cs < rules.cos_min) & ~(s < rules.sin_lo) & ~(s > rules.sin_hi)
+        rows.append(np.flatnonzero(ok))
+    lens = np.array([r.size for r in rows], np.int64)
+    cand = np.concatenate(rows) if rows else np.zeros(0, np.int64)
+    owner = np.repeat(np.arange(pts.shape[0]), lens)
+    blocked = np.zeros(cand.size, bool)
+    if cand.size and tris.size:
+        allp = np.concatenate([pts, cen[cand]])
+        lo, hi = allp.min(axis=0), allp.max(axis=0)
+        pad = 0.01 * max(float(np.max(hi - lo)), 1.0)
+        hsh = build_triangle_hash(tris, cell_m=max(rules.distance_m / 8.0, 0.25),
+                                  radius_m=1e-7 * max(float(np.max(hi - lo)), 1.0),
+                                  bounds_m=np.stack([lo - pad, hi + pad]))
+        blocked = _geo.segments_blocked(np.ascontiguousarray(pts[owner]), np.ascontiguousarray(cen[cand]),
+                                        cand.astype(np.int64), tris, *hsh.kernel_args(), _geo.INTERSECT_EPS)
+    keep = ~blocked
+    indptr = np.zeros(pts.shape[0] + 1, np.int64)
+    np.cumsum(np.bincount(owner[keep], minlength=pts.shape[0]), out=indptr[1:])
+    return indptr, cand[keep].astype(np.int32)
+
+
+@dataclass(frozen=True)
+class ExactCoverage:
+    """A plan's coverage recounted from the geometry (:func:`exact_coverage`).
+
+    Attributes
+    ----------
+    coverage_by_points : float
+        Covered area / total target area, by the distinct path points (Eq. 2).
+    view_count : (f,) int32
+        Distinct path points that see each face.
+    coverage_by_poses : float or None
+        The same by the poses (module notes); None without poses.
+    pose_count : (f,) int32 or None
+        Distinct pose positions with a pose that sees each face.
+    n_points : int
+        Distinct path points.
+    n_poses : int
+        Poses recounted.
+    """
+
+    coverage_by_points: float
+    view_count: NDArray[np.int32]
+    coverage_by_poses: float | None
+    pose_count: NDArray[np.int32] | None
+    n_points: int
+    n_poses: int
+
+
+def _share(structure: Structure, counts: NDArray[np.int32]) -> float:
+    area = np.asarray(structure.face_area_m2, np.float64)
+    total = math.fsum(area.tolist())
+    if total <= 0.0:
+        return 0.0
+    ok = counts >= np.asarray(structure.face_weight)
+    return math.fsum(area[ok].tolist()) / total
+
+
+def exact_coverage(
+    structure: Structure,
+    cfg: VisibilityConfig,
+    path_points_m: object,
+    *,
+    fov_half_vertical_deg: float = 0.0,
+    pose_points_m: object | None = None,
+    pose_directions: object | None = None,
+    camera: CameraConfig | None = None,
+) -> ExactCoverage:
+    """Recount a plan's coverage from its positions and the geometry, in float64, without embree.
+
+    Parameters
+    ----------
+    structure : Structure
+        As planned (after any re-orientation of faces).
+    cfg : VisibilityConfig
+        The visibility settings of the plan (pipeline: the camera's pitch limits folded in).
+    path_points_m : (k, 3) float64
+        The path's points, metres (repeats allowed: each distinct point counts once).
+    fov_half_vertical_deg : float
+        Half the camera's vertical field of view, degrees (widens the pitch filter, as in planning).
+    pose_points_m : (m, 3) float64, optional
+        Camera positions of the poses, metres.
+    pose_directions : (m, 3) float64, optional
+        Camera axes of the poses (any non-zero length).
+    camera : CameraConfig, optional
+        Field of view of the poses; required with poses.
+
+    Returns
+    -------
+    ExactCoverage
+
+    Raises
+    ------
+    PlannerError
+        Malformed arrays, or poses without a camera.
+    """
+    pts = np.asarray(path_points_m, dtype=np.float64).reshape(-1, 3)
+    have_poses = pose_points_m is not None
+    pp = np.asarray(pose_points_m if have_poses else np.zeros((0, 3)), dtype=np.float64).reshape(-1, 3)
+    pd = np.asarray(pose_directions if pose_directions is not None else np.zeros((0, 3)), dtype=np.float64)
+    pd = pd.reshape(-1, 3)
+    if have_poses and (camera is None or pd.shape[0] != pp.shape[0]):
+        raise PlannerError("exact_coverage: poses need camera= and one direction per pose position "
+                           f"(got {pp.shape[0]} positions, {pd.shape[0]} directions, camera {camera!r})")
+    uniq, inverse = np.unique(np.concatenate([pts, pp]), axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    indptr, faces = exact_visible_faces(structure, uniq, cfg, fov_half_vertical_deg=fov_half_vertical_deg)
+    f = structure.n_faces
+    path_ids = np.unique(inverse[: pts.shape[0]])
+    view_count = np.zeros(f, np.int32)
+    for i in path_ids.tolist():
+        view_count[faces[indptr[i]:indptr[i + 1]]] += 1
+    by_poses = None
+    pose_count = None
+    if have_poses:
+        seen_at: list[set[int]] = [set() for _ in range(f)]
+        cen = np.asarray(structure.face_centroid_m, np.float64)
+        for k in range(pp.shape[0]):
+            i = int(inverse[pts.shape[0] + k])
+            for j in _in_view(uniq[i].tolist(), cen, faces[indptr[i]:indptr[i + 1]].tolist(), pd[k],
+                              camera):  # type: ignore[arg-type]
+                seen_at[j].add(i)
+        pose_count = np.array([len(x) for x in seen_at], np.int32)
+        by_poses = _share(structure, pose_count)
+    return ExactCoverage(coverage_by_points=_share(structure, view_count), view_count=view_count,
+                         coverage_by_poses=by_poses, pose_count=pose_count, n_points=int(path_ids.size),
+                         n_poses=int(pp.shape[0]))

@@ -194,3 +194,97 @@ def test_check_continuity__finds_bad_junctions() -> None:
     assert check_continuity(problem, np.array([0, 1, 1, 2, 0, 2])) == [3, 4]
     assert check_continuity(problem, np.array([0])) == []
     assert check_continuity(problem, np.zeros(0, np.int32)) == []
+
+
+# ---------------------------------------------------------------- exact recount from the geometry
+
+
+def _site_problem(box_bridge, distance_m: float = 6.0, backend: str = "auto"):
+    from missionplan.grid import GridConfig, build_viewpoint_space
+    from missionplan.visibility import VisibilityConfig, compute_visibility
+
+    s = box_bridge
+    b = s.target.bounds
+    vs = build_viewpoint_space(s, GridConfig(), [], np.array([b[0, 0] - 4.0, b[0, 1] - 4.0, 0.0]), distance_m)
+    cfg = VisibilityConfig(visible_distance_m=distance_m, pitch_min_deg=-90.0, pitch_max_deg=30.0, backend=backend)
+    vis = compute_visibility(s, vs, cfg, fov_half_vertical_deg=20.0)
+    problem = CoverageProblem(
+        points_m=vs.points_m, nbr_indptr=vs.indptr, nbr_indices=vs.indices, vis_indptr=vis.indptr,
+        vis_faces=vis.faces, face_area_m2=s.face_area_m2, face_weight=s.face_weight,
+        face_centroid_m=s.face_centroid_m, face_normal=s.face_normal, takeoff_node=int(vs.takeoff_node),
+        coverage_target=0.9, segment_edges_m=s.segment_edges_m, top_z_m=s.top_z_m)
+    return s, cfg, problem
+
+
+def test_exact_visible_faces__equal_the_default_matrix_rows(box_bridge, rng) -> None:
+    from missionplan.coverage import exact_visible_faces
+
+    s, cfg, problem = _site_problem(box_bridge)
+    nodes = rng.choice(problem.n_nodes, size=120, replace=False)
+    ip, fc = exact_visible_faces(s, problem.points_m[nodes], cfg, fov_half_vertical_deg=20.0)
+    for r, i in enumerate(nodes.tolist()):
+        np.testing.assert_array_equal(fc[ip[r]:ip[r + 1]], problem.visible_faces(i))
+    assert fc.size > 1000
+
+
+def test_exact_coverage__recount_equals_the_claim_by_points_and_by_poses(box_bridge, rng) -> None:
+    from missionplan.coverage import exact_coverage
+
+    s, cfg, problem = _site_problem(box_bridge)
+    # a path: a random walk on the safe graph from the takeoff node, with repeats
+    path = [problem.takeoff_node]
+    for _ in range(150):
+        nb = problem.neighbours(path[-1])
+        path.append(int(nb[rng.integers(nb.size)]) if nb.size else path[-1])
+    path = np.array(path, np.int32)
+    camera = CameraConfig()
+    claimed, counts = coverage_by_points(problem, path)
+    poses = greedy_poses(problem, path, camera)
+    claimed_poses, pose_counts = coverage_by_poses(problem, poses)
+    got = exact_coverage(s, cfg, problem.points_m[path], fov_half_vertical_deg=20.0,
+                         pose_points_m=poses.position_m, pose_directions=poses.direction, camera=camera)
+    assert 0.05 < claimed < 1.0
+    assert got.coverage_by_points == claimed
+    np.testing.assert_array_equal(got.view_count, counts)
+    assert got.n_points == np.unique(path).size
+    assert got.coverage_by_poses == claimed_poses
+    np.testing.assert_array_equal(got.pose_count, pose_counts)
+    assert got.n_poses == len(poses.node)
+
+
+def test_exact_coverage__catches_a_matrix_that_overstates(box_bridge) -> None:
+    """The recount reads the geometry, not the matrix: sight lines through the structure do not count."""
+    import dataclasses
+
+    from missionplan._kernels import geometry as geo
+    from missionplan.coverage import exact_coverage
+
+    s, cfg, problem = _site_problem(box_bridge)
+    # every candidate pair visible (occlusion ignored), as a broken ray engine would claim
+    ip, cf = geo._visibility_candidates_ref(problem.points_m, s.face_centroid_m, s.face_normal, 6.0,
+                                            np.cos(np.radians(45.0)), False, -2.0, np.sin(np.radians(50.0)))
+    loose = dataclasses.replace(problem, vis_indptr=ip, vis_faces=cf)
+    path = np.arange(0, problem.n_nodes, 7, dtype=np.int32)
+    claimed, _ = coverage_by_points(loose, path)
+    truth = exact_coverage(s, cfg, problem.points_m[path], fov_half_vertical_deg=20.0)
+    honest, _ = coverage_by_points(problem, path)
+    assert truth.coverage_by_points == honest
+    assert claimed > truth.coverage_by_points + 0.01
+
+
+def test_exact_coverage__bad_input() -> None:
+    import trimesh
+
+    from missionplan.coverage import exact_coverage
+    from missionplan.structure import Structure
+    from missionplan.visibility import VisibilityConfig
+
+    box = trimesh.creation.box()
+    s = Structure(target=box, obstacles=None, face_weight=np.ones(12, np.int32))
+    with pytest.raises(PlannerError, match="points_m must be a finite"):
+        exact_coverage(s, VisibilityConfig(), np.array([[0.0, 0.0, np.nan]]))
+    with pytest.raises(PlannerError, match="poses need camera="):
+        exact_coverage(s, VisibilityConfig(), np.zeros((1, 3)) + 3.0, pose_points_m=np.zeros((1, 3)) + 3.0,
+                       pose_directions=np.ones((1, 3)))
+    empty = exact_coverage(s, VisibilityConfig(), np.zeros((0, 3)))
+    assert empty.coverage_by_points == 0.0 and empty.n_points == 0 and empty.view_count.tolist() == [0] * 12
