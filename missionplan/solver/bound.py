@@ -76,6 +76,7 @@ def lower_bound(
     lp_max_iterations: int,
     lp_time_limit_s: float | None = None,
     clock: Callable[[], float] = time.monotonic,
+    should_stop: Callable[[], bool] | None = None,
 ) -> tuple[LowerBound, LpBoundResult | None]:
     """The best available lower bound k* (see the module docstring).
 
@@ -93,6 +94,8 @@ def lower_bound(
         Its opt-in wall-clock limit, seconds; None for none.
     clock : callable() -> float
         Passed to the row generation (seconds).
+    should_stop : callable() -> bool, optional
+        The user's interruption, passed to the row generation.
 
     Returns
     -------
@@ -113,7 +116,7 @@ def lower_bound(
     c = counting_bound(problem, candidates)
     found = [LowerBound(k=_ceil(c), kind="counting", value=c)]
     lp = lp_bound_rowgen(problem, candidates, max_rounds=lp_max_rounds, max_iterations=lp_max_iterations,
-                         time_limit_s=lp_time_limit_s, clock=clock)
+                         time_limit_s=lp_time_limit_s, clock=clock, should_stop=should_stop)
     if np.isfinite(lp.value):
         found.append(LowerBound(k=_ceil(lp.value), kind="lp_bound" if lp.optimal else "lp_partial", value=lp.value))
     # the largest valid bound; on equal values the LP's kind (listed last) says more

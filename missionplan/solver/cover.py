@@ -490,6 +490,23 @@ def _new_highs(time_limit_s: float | None, seed: int) -> "object":
     return h
 
 
+def _interruptible(h: "object", should_stop: Callable[[], bool] | None) -> None:
+    """Let ``should_stop`` (the user's Ctrl-C) interrupt HiGHS's simplex and branch-and-bound.
+
+    HiGHS polls the handler between iterations; it reads no clock, so it
+    changes nothing unless the user asks to stop (status ``kInterrupt``).
+    """
+    if should_stop is None:
+        return
+
+    def handler(event: "object") -> None:
+        if should_stop():
+            event.interrupt()  # type: ignore[attr-defined]
+
+    h.cbSimplexInterrupt += handler  # type: ignore[attr-defined]
+    h.cbMipInterrupt += handler  # type: ignore[attr-defined]
+
+
 def ilp_cover(
     problem: CoverageProblem,
     candidates: NDArray[np.bool_],
@@ -499,6 +516,7 @@ def ilp_cover(
     time_limit_s: float | None = None,
     seed: int = 0,
     clock: Callable[[], float] = time.monotonic,
+    should_stop: Callable[[], bool] | None = None,
 ) -> IlpCoverResult:
     """Solve the cover integer program with HiGHS (see the module docstring).
 
@@ -516,6 +534,8 @@ def ilp_cover(
         HiGHS random seed.
     clock : callable() -> float
         Measures ``time_s`` (seconds); never decides anything.
+    should_stop : callable() -> bool, optional
+        The user's interruption, polled by HiGHS (status "Interrupted").
 
     Returns
     -------
@@ -533,6 +553,7 @@ def ilp_cover(
     # the objective is integral: a gap below 1 proves optimality
     h.setOptionValue("mip_abs_gap", 1.0 - 1e-6)
     h.setOptionValue("mip_rel_gap", 0.0)
+    _interruptible(h, should_stop)
     h.passModel(lp)
     if warm_start is not None and len(warm_start):
         col = np.zeros(p + q)
@@ -632,10 +653,11 @@ class LpBoundResult:
         Viewpoint columns after removing dominated ones.
     iterations : int
         Dual simplex iterations, summed over the rounds.
-    stopped_by : {"optimal", "rounds", "iterations", "time", "status"}
+    stopped_by : {"optimal", "rounds", "iterations", "time", "interrupt", "status"}
         What ended the row generation: the full LP optimum was reached, the
         round limit, the iteration limit (both work limits, deterministic),
-        the opt-in wall-clock limit, or an unexpected HiGHS status (logged).
+        the opt-in wall-clock limit, the user's interruption, or an
+        unexpected HiGHS status (logged).
     hit_time_limit : bool
         ``stopped_by == "time"``.
     time_s : float
@@ -649,7 +671,7 @@ class LpBoundResult:
     n_faces_lp: int
     n_columns: int
     iterations: int
-    stopped_by: Literal["optimal", "rounds", "iterations", "time", "status"]
+    stopped_by: Literal["optimal", "rounds", "iterations", "time", "interrupt", "status"]
     hit_time_limit: bool
     time_s: float
 
@@ -750,6 +772,7 @@ def lp_bound_rowgen(
     max_iterations: int,
     time_limit_s: float | None = None,
     clock: Callable[[], float] = time.monotonic,
+    should_stop: Callable[[], bool] | None = None,
     first_rows: int | None = None,
     batch_rows: int | None = None,
 ) -> LpBoundResult:
@@ -789,6 +812,8 @@ def lp_bound_rowgen(
         None (no clock is consulted).
     clock : callable() -> float
         Seconds; measures ``time_s`` and, only with ``time_limit_s``, the budget.
+    should_stop : callable() -> bool, optional
+        The user's interruption, polled between solves and by HiGHS inside them.
     first_rows, batch_rows : int, optional
         Initial and per-round number of face rows (>= 1); default
         ``max(1000, q // 4)`` and ``max(500, q // 8)`` for ``q`` achievable faces.
@@ -873,7 +898,8 @@ def lp_bound_rowgen(
         )
 
     value, optimal, rounds, iterations = -math.inf, False, 0, 0
-    stopped_by: Literal["optimal", "rounds", "iterations", "time", "status"] = "status"
+    stopped_by: Literal["optimal", "rounds", "iterations", "time", "interrupt", "status"] = "status"
+    _interruptible(h, should_stop)
     viewers = np.diff(a_fx.indptr)
     add(np.argsort(viewers, kind="stable")[: max(1, min(first_rows, q))])
     while True:
@@ -882,6 +908,9 @@ def lp_bound_rowgen(
             break
         if iterations >= max_iterations:
             stopped_by = "iterations"
+            break
+        if should_stop is not None and should_stop():
+            stopped_by = "interrupt"
             break
         if time_limit_s is not None:
             left = time_limit_s - (clock() - t0)
@@ -901,6 +930,8 @@ def lp_bound_rowgen(
                 stopped_by = "iterations"
             elif status == highspy.HighsModelStatus.kTimeLimit:
                 stopped_by = "time"
+            elif status == highspy.HighsModelStatus.kInterrupt:
+                stopped_by = "interrupt"
             else:
                 logger.warning("LP bound: HiGHS stopped with status %r", h.modelStatusToString(status))
             break

@@ -381,7 +381,7 @@ def solve_cover_tour(
         else:
             ilp_res = ilp_cover(
                 problem, cand, covers[0][1], max_nodes=cfg.ilp_max_nodes, time_limit_s=limit, seed=ilp_seed,
-                clock=clock,
+                clock=clock, should_stop=should_stop,
             )
             if ilp_res.hit_time_limit:
                 clock_hit.append(limit_key)
@@ -407,7 +407,7 @@ def solve_cover_tour(
         lp_limit, lp_limit_key = budget.step_limit_s("lp_time_limit_s", cfg.lp_time_limit_s, 0.5)
         bound, lp = lower_bound(
             problem, cand, ilp_res, lp_max_rounds=cfg.lp_max_rounds, lp_max_iterations=cfg.lp_max_iterations,
-            lp_time_limit_s=None if lp_limit is None else max(lp_limit, 0.05), clock=clock,
+            lp_time_limit_s=None if lp_limit is None else max(lp_limit, 0.05), clock=clock, should_stop=should_stop,
         )
         if lp is not None:
             if lp.hit_time_limit:

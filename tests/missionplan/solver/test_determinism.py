@@ -26,7 +26,7 @@ from missionplan.errors import ConfigError
 from missionplan.problem import CoverageProblem
 from missionplan.solver import CoverTourConfig, CoverTourResult, solve_cover_tour
 from missionplan.solver import local_search as ls_mod
-from missionplan.solver.cover import _new_highs, lagrangian_bound
+from missionplan.solver.cover import _new_highs, lagrangian_bound, lp_bound_rowgen, reachable_mask
 from missionplan.solver.local_search import SearchLimits
 from missionplan.solver.tour import DistanceOracle, solve_tsp
 
@@ -149,6 +149,18 @@ def test_solve__ctrl_c_still_stops_a_solve_without_clock_limits(medium_problem):
     assert pressed["now"] and res.interrupted
     assert res.deterministic  # an interruption is reported as such, not as a clock limit
     assert_valid(medium_problem, res)
+
+
+def test_lp_rowgen__ctrl_c_interrupts_between_and_inside_solves(medium_problem):
+    p = medium_problem
+    cand = reachable_mask(p)
+    full = lp_bound_rowgen(p, cand, max_rounds=1000, max_iterations=10**6, first_rows=20, batch_rows=1)
+    polls = itertools.count(1)
+    cut = lp_bound_rowgen(p, cand, max_rounds=1000, max_iterations=10**6, first_rows=20, batch_rows=1,
+                          should_stop=lambda: next(polls) > 3)
+    assert full.optimal and full.rounds > 3
+    assert cut.stopped_by == "interrupt" and not cut.optimal and cut.rounds < full.rounds
+    assert cut.value <= full.value + 1e-9
 
 
 def test_solve__move_evaluation_budget_is_a_deterministic_stop(medium_problem, reference):
