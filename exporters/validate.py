@@ -3,6 +3,7 @@
 ``checker`` is duck-typed (missionplan.safety.SafetyChecker has these names)::
 
     checker.segment_clearance_m(a_m (n, 3), b_m (n, 3)) -> (n,) float   # min distance to any mesh
+    checker.segments_touch_structure(a_m, b_m) -> (n,) bool             # touches / crosses / inside a mesh
     checker.segments_hit_zones(a_m, b_m) -> (n,) bool                   # leg enters a no-fly zone
     checker.points_in_zones(p_m (n, 3)) -> (n,) bool
     checker.safety_distance_m : float
@@ -11,7 +12,11 @@ Flown geometry assumed: NAV_TAKEOFF climbs vertically at the takeoff point;
 waypoints are joined by straight legs; NAV_LAND flies level to its position and
 descends vertically.  The lowest ``safety_distance_m`` of the takeoff climb
 and of the final descent are not checked for clearance (the ground is there by
-definition); they are still checked for no-fly zones.
+definition); they are still checked for no-fly zones.  Whatever the safety
+distance, no leg may touch, cross or lie inside a mesh
+(``segments_touch_structure``, a second test by another algorithm; only the
+lowest centimetre of the lift-off and touchdown legs, where the vehicle stands
+on the ground, is left out).
 
 What is checked is what the vehicle will store: positions are re-read from the
 items' lat/lon/alt (so a hand-edited file is checked as it is) and quantised as
@@ -49,6 +54,8 @@ log = logging.getLogger(__name__)
 #: item index used for problems of the mission as a whole (home position).
 WHOLE_MISSION = -1
 _END_TOL_M = 0.5
+#: the ground end of the lift-off and touchdown legs left out of the touch test, metres
+_GROUND_TRIM_M = 0.01
 
 
 
@@ -217,9 +224,26 @@ def validate_mission(mission: Mission, frame: LocalFrame, checker: Any, cfg: Mis
     A, B = np.array(a_list), np.array(b_list)
     clear = np.asarray(checker.segment_clearance_m(A, B), dtype=np.float64)
     hit = np.asarray(checker.segments_hit_zones(A, B), dtype=bool)
+    # Whatever the safety distance says: no leg may touch or enter a mesh (a second, independent test). The
+    # lift-off and touchdown legs stand on the ground at one end: their lowest centimetre is not tested.
+    At, Bt = A.copy(), B.copy()
+    for j in np.flatnonzero(~np.asarray(clear_check, bool)):
+        d = B[j] - A[j]
+        L = float(np.linalg.norm(d))
+        if L > 0:
+            f = min(1.0, _GROUND_TRIM_M / L)
+            if abs(A[j, 2] - takeoff[2]) <= abs(B[j, 2] - takeoff[2]):
+                At[j] = A[j] + f * d
+            else:
+                Bt[j] = B[j] - f * d
+    touch = np.asarray(checker.segments_touch_structure(At, Bt), dtype=bool)
     reported: set[tuple[int, str]] = set()
     for j in range(len(A)):
         seq = who[j]
+        if touch[j] and (seq, "touch") not in reported:
+            reported.add((seq, "touch"))
+            problems.append((seq, f"the leg to {items[seq][1].label or f'mission item {seq}'} touches or passes "
+                                  "through the structure (or lies inside it)"))
         if clear_check[j] and clear[j] < safety and (seq, "clear") not in reported:
             reported.add((seq, "clear"))
             problems.append((seq, f"the leg to {items[seq][1].label or f'mission item {seq}'} comes "

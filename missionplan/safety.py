@@ -5,7 +5,8 @@ segment-triangle distances over every target and obstacle triangle, exact
 zone predicates), the questions the exporters must ask before they write a
 mission: does any leg come closer than the safety distance to a mesh, enter
 a no-fly zone, pass inside the structure or dip below the minimum height?
-Exporters use it by duck typing (``check_polyline``).
+Exporters use it by duck typing (``segment_clearance_m``, ``segments_touch_structure``,
+``segments_hit_zones``, ``points_in_zones``, ``safety_distance_m``).
 """
 
 from __future__ import annotations
@@ -127,6 +128,30 @@ class SafetyChecker:
         dist = _geo.segments_mesh_distance(np.ascontiguousarray(pa), np.ascontiguousarray(pb), self._tris,
                                            self._spheres, *self._hash.kernel_args(), self._hash.radius_m, float(cap_m))
         return np.minimum.reduceat(dist, first)
+
+    def segments_touch_structure(self, a_m: NDArray[np.float64], b_m: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """(n,) bool: segment a->b touches or crosses a triangle, or lies inside a closed part.
+
+        Independent of the safety distance (a second line of defence beside
+        :meth:`segment_clearance_m`, with another algorithm): an exact float64
+        segment-triangle test (Moller-Trumbore on a voxel walk, a touch of an
+        edge or a vertex counts) over every target and obstacle triangle, and,
+        for a segment that meets none, containment of its midpoint in a closed
+        shell (a segment that crosses no triangle is wholly inside or outside).
+        """
+        a = _pts(a_m, "a_m")
+        b = _pts(b_m, "b_m")
+        if a.shape != b.shape:
+            raise PlannerError(f"a_m and b_m must have the same shape, got {a.shape} and {b.shape}")
+        if a.shape[0] == 0:
+            return np.zeros(0, bool)
+        skip = np.full(a.shape[0], -1, np.int64)
+        hit = np.asarray(_geo.segments_blocked(a, b, skip, self._tris, *self._hash.kernel_args(), _geo.INTERSECT_EPS),
+                         bool)
+        rest = np.flatnonzero(~hit)
+        if rest.size:
+            hit[rest] = self._solids.contains(0.5 * (a[rest] + b[rest]))
+        return hit
 
     def points_in_zones(self, points_m: NDArray[np.float64]) -> NDArray[np.bool_]:
         """(n,) bool: inside (or on) any no-fly zone."""

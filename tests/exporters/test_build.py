@@ -81,6 +81,14 @@ class BoxChecker:
             out |= self._hits(a, b, lo, hi)
         return out
 
+    def segments_touch_structure(self, a, b):
+        """The segment meets a (closed, solid) structure box: the exact slab test."""
+        a, b = np.asarray(a, float).reshape(-1, 3), np.asarray(b, float).reshape(-1, 3)
+        out = np.zeros(len(a), dtype=bool)
+        for lo, hi in zip(self.bmin, self.bmax):
+            out |= self._hits(a, b, lo, hi)
+        return out
+
     def points_in_zones(self, p):
         p = np.asarray(p, float).reshape(-1, 3)
         out = np.zeros(len(p), dtype=bool)

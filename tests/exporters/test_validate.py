@@ -248,3 +248,13 @@ def test_summary_notes__name_the_capacity_and_brd_sd_mission():
     big = [n for n in summary_notes(MissionConfig(max_items=5000)) if n.startswith("mission storage")][0]
     assert "mission.max_items = 5000 rows" in big and "BRD_SD_MISSION" in big and "stores 5000 rows" in big
     assert any("whole degrees" in n for n in notes)
+
+
+def test_validate__a_leg_through_the_structure_is_refused_whatever_the_safety_distance():
+    m = _mission()
+    seq = next(k for k, it in enumerate(m) if it.command == 16 and "path point" in it.label)
+    moved = _moved(m, seq, (5.0, 2.0, 2.5))            # inside the 10 x 4 x 5 m box
+    for safety in (0.5, 0.0):
+        rep = validate_mission(moved, tiny_frame(), BoxChecker(safety_distance_m=safety), MissionConfig(), TAKEOFF)
+        assert any(i == seq and "touches or passes through the structure" in r for i, r in rep.problems), rep
+    assert validate_mission(m, tiny_frame(), BoxChecker(safety_distance_m=0.0), MissionConfig(), TAKEOFF).ok

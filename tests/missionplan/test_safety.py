@@ -76,3 +76,35 @@ def test_check_polyline__bad_input_raises(checker_and_structure) -> None:
     with pytest.raises(PlannerError, match=r"\(n, 3\)"):
         chk.check_polyline(np.zeros((3, 2)), 0.0)
     assert chk.check_polyline(np.zeros((0, 3)), 0.0) == []
+
+
+def test_segments_touch_structure__against_brute_force_whatever_the_safety_distance(checker_and_structure, rng,
+                                                                                    geomtools) -> None:
+    chk, s = checker_and_structure
+    zero = SafetyChecker.from_structure(s, [], 0.0)       # a checker at safety 0 still sees every touch
+    a = np.concatenate([rng.uniform(-5, 12, size=(300, 3)), rng.uniform(-60, 60, size=(40, 3))])
+    b = a + rng.normal(size=(340, 3)) * np.r_[np.full(150, 1.0), np.full(190, 12.0)][:, None]
+    want = geomtools.brute_segment_distance(a, b, s.all_triangles_m) <= 1e-12
+    inside = ~want & chk.points_inside_structure(0.5 * (a + b))
+    for c in (chk, zero):
+        got = c.segments_touch_structure(a, b)
+        np.testing.assert_array_equal(got, want | inside)
+    # built to touch: a leg grazing a box edge, one ending on a face, one wholly inside a box
+    grazing = np.array([[-3.0, -1.0, 4.0], [3.0, -1.0, 4.0]])        # along the top edge y = -1, z = 4
+    ending = np.array([[0.0, -3.0, 3.0], [0.0, -1.0, 3.0]])
+    inner = np.array([[-1.0, 0.0, 3.0], [1.0, 0.0, 3.0]])
+    clear = np.array([[-3.0, -1.01, 4.0], [3.0, -1.01, 4.0]])
+    legs = np.stack([grazing, ending, inner, clear])
+    assert zero.segments_touch_structure(legs[:, 0], legs[:, 1]).tolist() == [True, True, True, False]
+
+
+def test_segments_touch_structure__the_leg_through_a_pier_of_the_builtin_bridge() -> None:
+    """Issue 9: with safety 0 a plan flew (7.795, -0.5, 1.0) -> (7.795, 0.5, 1.0), straight through a pier column."""
+    from missionplan.site import load_site
+    from missionplan.pipeline import prepare_structure_only
+
+    s = prepare_structure_only(load_site(None))
+    zero = SafetyChecker.from_structure(s, [], 0.0)
+    a, b = np.array([[7.795, -0.5, 1.0]]), np.array([[7.795, 0.5, 1.0]])
+    assert zero.segment_clearance_m(a, b)[0] == 0.0
+    assert zero.segments_touch_structure(a, b)[0]
