@@ -96,7 +96,9 @@ def optimise(prep, quiet: bool = True, should_stop: Callable[[], bool] | None = 
     lb_dict = _dc.asdict(lb) if _dc.is_dataclass(lb) else lb
     extras = {"n_viewpoints_chosen": int(res.n_viewpoints), "lower_bound": clean_for_json(lb_dict),
               "length_lower_bound_m": float(res.length_lower_bound_m),
-              "deterministic": bool(res.deterministic), "timings_s": clean_for_json(dict(res.timings_s))}
+              "deterministic": bool(res.deterministic), "timings_s": clean_for_json(dict(res.timings_s)),
+              "limits_hit": [str(x) for x in getattr(res, "limits_hit", ())],
+              "move_evaluations": int(getattr(res, "move_evaluations", 0))}
     return OptimiserOutcome("cover_tour", np.asarray(res.path, np.int32), history,
                             bool(getattr(res, "interrupted", False)), extras)
 
@@ -458,6 +460,11 @@ def _print_plan_summary(plan: dict[str, Any], written: list[Path], mcfg) -> None
         rows.append(("min RTL altitude", f"{sm['min_rtl_alt_m']:.1f} m above home (the mission itself never uses RTL)"))
     for note in sm.get("notes", []):
         rows.append(("note", note))
+    opt = plan.get("optimiser") or {}
+    if opt.get("deterministic") is False:
+        rows.append(("note", "an opt-in wall-clock limit (optimizer.cover_tour.*time_limit_s) cut the optimiser: "
+                             "this plan may differ on a faster or busier machine; unset it for a plan that depends "
+                             "only on the input and the seed"))
     for k, v in plan["timings_s"].items():
         rows.append((f"time {k}", f"{v:.2f} s"))
     for p in written:

@@ -319,12 +319,9 @@ TINY_BOXES: tuple[tuple[tuple[float, float, float], tuple[float, float, float]],
     ((3.5, 0.5, 1.0), (2.0, 2.0, 2.0)),
 )
 
-#: settings that keep a plan of the tiny scene at a few seconds.
-FAST_PLAN_SETS = (
-    "--method", "cover_tour", "--set", "optimizer.cover_tour.time_limit_s=5",
-    "--set", "optimizer.cover_tour.ilp_time_limit_s=2", "--set", "optimizer.cover_tour.tour_time_limit_s=2",
-    "--set", "optimizer.cover_tour.lp_time_limit_s=2",
-)
+#: the cover-and-tour solver on the tiny scene: under a second on its work limits alone (no wall clock,
+#: so the plan is the same on a busy machine)
+FAST_PLAN_SETS = ("--method", "cover_tour")
 
 TINY_GA_SETS = (
     "--method", "ga", "--set", "optimizer.ga.population=20", "--set", "optimizer.ga.generations=10",
@@ -346,7 +343,7 @@ def tiny_site(folder: Path, *, mesh_name: str = "tiny.obj", extra: Mapping[str, 
         "takeoff": {"position_m": [-6.0, 0.0, 0.0]},
         "grid": {"interval_m": 1.0},
         "coverage": {"target": 0.5},
-        "optimizer": {"method": "cover_tour", "cover_tour": {"time_limit_s": 5.0}},
+        "optimizer": {"method": "cover_tour"},
     }
     if extra:
         deep_update(data, extra)
