@@ -126,3 +126,62 @@ def test_incomplete_plan__exit_3_marked_files_and_export_upload_refuse(tmp_path:
     assert json.loads((out / "mission_sortie1of1_INCOMPLETE.plan").read_text())["fileType"] == "Plan"
     q = run_cli(["upload", "out", "--dry-run", "--allow-incomplete"], cwd=tmp_path)
     assert q.returncode == 0 and "validated" in q.stdout, describe(q)
+
+
+def _start_plan_and_wait_for_the_writes(d: Path) -> "object":
+    """Start a plan of the tiny site with its report; return the process once it writes (its stage exists)."""
+    import subprocess
+    import time
+
+    from e2e_util import cli_command
+
+    proc = subprocess.Popen([*cli_command(), "plan", "site.toml", "--out", "out", "-q", *FAST_PLAN_SETS,
+                             "--set", "coverage.target=0.55"], cwd=str(d), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    t0 = time.monotonic()
+    while not any(p.name.startswith(".out.missionplan-stage-") for p in d.iterdir()):
+        assert proc.poll() is None, "the plan ended before it started writing"
+        assert time.monotonic() - t0 < 300, "the plan never started writing"
+        time.sleep(0.005)
+    return proc
+
+
+def _planned(d: Path) -> dict[str, tuple[int, int, str]]:
+    tiny_site(d)
+    p = _plan(d)
+    assert p.returncode == 0, describe(p)
+    return snapshot(d / "out")
+
+
+def test_two_ctrl_c_during_the_writes_keep_the_earlier_result_whole(tmp_path: Path) -> None:
+    """Issue 9 item 4: two Ctrl-Cs sent to the process (as a terminal does) while the new plan is written."""
+    import signal
+    import time
+
+    before = _planned(tmp_path)
+    proc = _start_plan_and_wait_for_the_writes(tmp_path)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.05)                  # two separate signals (a pending one is not queued twice)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=300)
+    if proc.returncode == 0:          # the swap had already happened: then the folder is the new result, whole
+        names = sorted(p.name for p in (tmp_path / "out").iterdir())
+        assert "report.html" in names and "plan.json" in names, names
+    else:
+        assert proc.returncode == 130 and "Traceback" not in err, (proc.returncode, err)
+        assert snapshot(tmp_path / "out") == before, "an interrupted re-plan changed the folder"
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")], "a staging folder was left"
+
+
+def test_kill_9_during_the_writes_leaves_the_folder_whole_and_the_next_run_cleans_up(tmp_path: Path) -> None:
+    import signal
+
+    before = _planned(tmp_path)
+    proc = _start_plan_and_wait_for_the_writes(tmp_path)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+    assert snapshot(tmp_path / "out") == before                       # the old result, untouched
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".out.missionplan-stage-")]
+    p = _plan(tmp_path)                                                 # the next run removes the dead stage
+    assert p.returncode == 0, describe(p)
+    assert not [q.name for q in tmp_path.iterdir() if q.name.startswith(".")]

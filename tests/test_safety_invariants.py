@@ -142,11 +142,13 @@ class RandomScene:
     method: str = "cover_tour"
 
     safety_m: float = 0.5
+    open_parts: list[np.ndarray] = field(default_factory=list)   # (k, 3, 3) triangle soups: thin plates, open boxes
 
     @classmethod
     def generate(cls, seed: int, method: str = "cover_tour") -> "RandomScene":
         """3-6 boxes of random sizes on the ground (some overlap, half of them yawed), a floating deck slab
-        (tilted up to 8 deg), sometimes a tilted beam and a pole obstacle, random no-fly boxes (yawed) and
+        (tilted up to 8 deg), sometimes a tilted beam and a pole obstacle, in half the scenes a thin plate
+        and in half an open-topped box (open meshes), random no-fly boxes (yawed) and
         prisms, a random safety distance in [0.5, 1.0] m (the floor, 0.5 m, in every third scene); takeoff on the
         ground outside."""
         rng = np.random.default_rng(seed)
@@ -188,13 +190,21 @@ class RandomScene:
         takeoff = (float(lo[0] - rng.uniform(3.5, 5.0)), float(rng.uniform(-2, 2)), 0.0)
         # every third scene at the smallest safety distance the planner accepts (the floor)
         safety = float(rng.uniform(SAFETY_FLOOR_M, 1.0))
-        return cls(seed, boxes, obstacles, zones, takeoff, method, SAFETY_FLOOR_M if seed % 3 == 0 else safety)
+        return cls(seed, boxes, obstacles, zones, takeoff, method, SAFETY_FLOOR_M if seed % 3 == 0 else safety,
+                   _open_parts(np.random.default_rng([seed, 7]), lo, hi))
 
     def write(self, folder: Path) -> Path:
         from e2e_util import write_boxes_mesh
 
+        import trimesh
+
         folder.mkdir(parents=True, exist_ok=True)
         write_boxes_mesh(folder / "target.obj", self.target_boxes)
+        if self.open_parts:          # thin plates and open boxes: one mesh file with the boxes
+            parts = [trimesh.load(str(folder / "target.obj"), process=False, force="mesh")]
+            parts += [trimesh.Trimesh(vertices=t.reshape(-1, 3), faces=np.arange(t.size // 3).reshape(-1, 3),
+                                      process=False) for t in self.open_parts]
+            trimesh.util.concatenate(parts).export(str(folder / "target.obj"))
         data: dict[str, Any] = {
             "name": f"random scene {self.seed}",
             "seed": self.seed,
@@ -212,8 +222,41 @@ class RandomScene:
         return folder / "site.toml"
 
     def truth(self) -> Truth:
-        return truth_of_boxes(f"random-{self.seed}", self.target_boxes + self.obstacle_boxes, self.zones,
-                              safety_m=self.safety_m)
+        t = truth_of_boxes(f"random-{self.seed}", self.target_boxes + self.obstacle_boxes, self.zones,
+                           safety_m=self.safety_m)
+        if self.open_parts:          # open parts are surfaces, not solids: clearance only
+            t.meshes = t.meshes.concat(Triangles.of(np.concatenate(self.open_parts)))
+        return t
+
+
+def _rect(center: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Two triangles of the rectangle centre +- u +- v (u, v: half-edge vectors)."""
+    c = np.asarray(center, float)
+    p = [c - u - v, c + u - v, c + u + v, c - u + v]
+    return np.array([[p[0], p[1], p[2]], [p[0], p[2], p[3]]])
+
+
+def _open_parts(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray) -> list[np.ndarray]:
+    """Half the scenes get a thin plate (a zero-thickness sign or fin, tilted), half an open-topped box beside
+    the structure: open meshes, whose inside no ray test can decide, only their surfaces."""
+    parts: list[np.ndarray] = []
+    side = 1.0 if rng.random() < 0.5 else -1.0
+    if rng.random() < 0.5:
+        a = math.radians(float(rng.uniform(0, 180)))
+        tilt = math.radians(float(rng.uniform(-30, 30)))
+        u = np.array([math.cos(a), math.sin(a), 0.0]) * float(rng.uniform(1.0, 2.0))
+        v = np.array([-math.sin(a) * math.sin(tilt), math.cos(a) * math.sin(tilt), math.cos(tilt)]) * float(rng.uniform(0.8, 1.5))
+        c = np.array([float(rng.uniform(lo[0], hi[0])), float(side * (hi[1] + rng.uniform(2.0, 3.5))),
+                      float(abs(v[2]) + rng.uniform(0.3, 1.5))])
+        parts.append(_rect(c, u, v))
+    if rng.random() < 0.5:
+        c = np.array([float(rng.uniform(lo[0], hi[0])), float(-side * (hi[1] + rng.uniform(2.5, 4.0))), 1.0])
+        h = np.array([float(rng.uniform(0.8, 1.5)), float(rng.uniform(0.8, 1.5)), 1.0])
+        walls = [_rect(c + [0, 0, -h[2]], [h[0], 0, 0], [0, h[1], 0])]           # floor (at z = 0)
+        walls += [_rect(c + [s * h[0], 0, 0], [0, h[1], 0], [0, 0, h[2]]) for s in (-1, 1)]
+        walls += [_rect(c + [0, s * h[1], 0], [h[0], 0, 0], [0, 0, h[2]]) for s in (-1, 1)]
+        parts.append(np.concatenate(walls))                                       # no lid: open at the top
+    return parts
 
 
 GA_SETS = ("--method", "ga", "--set", "optimizer.ga.population=20", "--set", "optimizer.ga.generations=10",
