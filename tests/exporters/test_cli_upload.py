@@ -123,3 +123,23 @@ def test_cli_upload__failure_is_one_error_line_mavsdk_lines_only_with_verbose(pl
         assert any("MAVSDK warn: " in ln for ln in mavsdk), describe(verbose)
     errors = [ln for ln in _lines(verbose.stderr) if ln.startswith("error:")]
     assert len(errors) == 1 and needle in errors[0], describe(verbose)
+
+
+@pytest.mark.slow
+def test_cli_upload__every_sortie_of_the_builtin_bridge_fits_a_stock_ardupilot(tmp_path: Path) -> None:
+    """Issue 10 acceptance: the built-in bridge with default settings, every sortie <= 650 rows, each uploads
+    to the ArduPilot-like vehicle (whole-degree gimbal storage, 650-row limit) and reads back identical."""
+    proc = run_cli(["plan", "--out", "out", "-q", "--no-report"], cwd=tmp_path, timeout_s=900)
+    assert proc.returncode == 0, describe(proc)
+    plan = json.loads((tmp_path / "out" / "plan.json").read_text())
+    n = len(plan["sorties"])
+    assert n >= 2
+    for k in range(1, n + 1):
+        wpl = (tmp_path / "out" / f"mission_sortie{k}of{n}.waypoints").read_text().splitlines()
+        assert len(wpl) - 1 <= 650                   # rows after the header, home included
+        port = _free_udp_port()
+        with PymavlinkVehicle(transport="udp_client", port=port, normalise_like_ardupilot=True) as vehicle:
+            up = run_cli(["upload", "out", "--sortie", str(k), "--connect", f"udpin://127.0.0.1:{port}",
+                          "--timeout", "5"], cwd=tmp_path, timeout_s=300)
+        assert up.returncode == 0 and "identical" in up.stdout, describe(up)
+        assert len(vehicle.received_uploads[0]) == len(wpl) - 1
