@@ -385,7 +385,7 @@ def build_figure(folder: OutputFolder, *, max_display_faces: int = 150_000,
                     f"sortie {idx} of {n_sorties}: path points {a}..{b} ({dist[b] - dist[a]:.1f} m)")
             fig.add_trace(go.Scatter3d(
                 x=seg[:, 0], y=seg[:, 1], z=seg[:, 2], mode="lines", line={"color": colour, "width": 5},
-                name=name, legendgroup=f"sortie{idx}",
+                name=name, legendgroup=f"sortie{idx}" if n_sorties > 1 else "path",
                 customdata=np.column_stack([np.arange(a, b + 1), dist[a:b + 1]]),
                 hovertemplate=f"sortie {idx}<br>path point %{{customdata[0]}}<br>%{{x:.1f}}, %{{y:.1f}}, %{{z:.1f}} m"
                               "<br>%{customdata[1]:.1f} m along the path<extra></extra>"))
@@ -408,7 +408,8 @@ def build_figure(folder: OutputFolder, *, max_display_faces: int = 150_000,
             line={"color": colour, "width": 4, "dash": "dash"},
             name=(f"sortie {so.index} transits (out and back)" if len(folder.sorties) > 1
                   else "transit legs (out and back)"),
-            legendgroup=f"sortie{so.index}",
+            legendgroup=f"sortie{so.index}" if len(folder.sorties) > 1 else "transit",
+            showlegend=len(folder.sorties) == 1,      # with several sorties, the sortie's path entry toggles both
             hovertemplate=f"sortie {so.index} transit<br>%{{x:.1f}}, %{{y:.1f}}, %{{z:.1f}} m<extra></extra>"))
     t = folder.takeoff_m
     fig.add_trace(go.Scatter3d(

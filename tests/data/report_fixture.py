@@ -307,7 +307,7 @@ def build_output_folder(out_dir: Path, *, length_m: float = 30.0, n_spans: int =
         "output": {},
     }
     plan = {
-        "format": "missionplan.plan", "format_version": 1, "package_version": "0.1.0",
+        "format": "missionplan.plan", "format_version": 2, "package_version": "0.1.0",
         "site_name": site_name, "site_file": None, "interrupted": False, "seed": seed, "method": "ga",
         "settings": settings, "anchor": anchor,
         "takeoff": {"local_m": takeoff.tolist(), **dict(zip(("lat_deg", "lon_deg", "alt_amsl_m"),
@@ -321,8 +321,10 @@ def build_output_folder(out_dir: Path, *, length_m: float = 30.0, n_spans: int =
         ],
         "path": {"nodes": list(range(1000, 1000 + len(path))), "local_m": path.tolist(),
                  "wgs84": _wgs84(path, anchor)},
-        "transit": {"outbound_local_m": outbound.tolist(), "return_local_m": ret.tolist(),
-                    "outbound_wgs84": _wgs84(outbound, anchor), "return_wgs84": _wgs84(ret, anchor)},
+        "sorties": [{"index": 1, "of": 1, "path_start": 0, "path_end": len(path) - 1,
+                     "outbound_local_m": outbound.tolist(), "return_local_m": ret.tolist(),
+                     "outbound_wgs84": _wgs84(outbound, anchor), "return_wgs84": _wgs84(ret, anchor),
+                     "lengths_m": lengths, "items": 0, "photos": len(pose_rows)}],
         "poses": pose_rows,
         "lengths_m": lengths,
         "coverage": {

@@ -31,11 +31,12 @@ def write_tiny_folder(out_dir: Path, poses: list[dict[str, Any]], *, weight: lis
             if 0 <= j < 4:
                 pose_count[j] += 1
     plan = {
-        "format": "missionplan.plan", "format_version": 1, "site_name": "tiny", "seed": 1, "method": "ga",
+        "format": "missionplan.plan", "format_version": 2, "site_name": "tiny", "seed": 1, "method": "ga",
         "interrupted": False, "settings": {}, "no_fly_zones": [],
         "takeoff": {"local_m": [0.0, -1.0, 0.0]},
         "path": {"nodes": list(range(len(path))), "local_m": path},
-        "transit": {"outbound_local_m": [[0.0, -1.0, 0.0], path[0]], "return_local_m": [path[-1], [0.0, -1.0, 0.0]]},
+        "sorties": [{"index": 1, "of": 1, "path_start": 0, "path_end": len(path) - 1,
+                     "outbound_local_m": [[0.0, -1.0, 0.0], path[0]], "return_local_m": [path[-1], [0.0, -1.0, 0.0]]}],
         "poses": poses,
         "lengths_m": {"inspection": 3.0, "outbound": 3.0, "return": 3.0, "total": 9.0},
         "coverage": {"target": 0.5, "target_mode": "absolute", "target_absolute": 0.5, "achieved": 1.0,

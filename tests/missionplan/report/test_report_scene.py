@@ -47,8 +47,8 @@ def test_load_output__missing_scene(small_output: Path) -> None:
 
 
 def test_load_output__wrong_version(small_output: Path) -> None:
-    edit_plan(small_output, format_version=2)
-    with pytest.raises(PlanFileError, match="format_version 2"):
+    edit_plan(small_output, format_version=1)
+    with pytest.raises(PlanFileError, match="format_version 1"):
         load_output(small_output)
 
 
