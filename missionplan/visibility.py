@@ -33,11 +33,11 @@ Why the embree pass is exact
 ----------------------------
 The embree scene holds no mesh triangle but a *guard* per piece of every
 triangle (triangles longer than ``_PIECE_M`` are bisected into pieces first):
-a closed triangular prism around the piece (or, for a sliver with an angle
-below ``_FAT_MIN_ANGLE_DEG``, around a containing triangle with angles of at
-least that), grown by ``delta`` in the piece's plane and by ``delta`` on
-both sides of it. Every point within ``delta`` of the piece lies inside its
-guard. Each ray runs from ``p`` to ``tfar = |c_j - p| - delta / cos(inc) - 2 tau``:
+a closed convex prism, the piece grown by ``delta`` in its plane (corners
+sharper than ``_BEVEL_BELOW_DEG`` cut at ``delta`` from the vertex,
+:func:`guard_mesh`) and by ``delta`` on both sides of it (a degenerate piece is first replaced by a
+containing triangle, :func:`fat_triangles`). Every point within ``delta`` of
+the piece lies inside its guard. Each ray runs from ``p`` to ``tfar = |c_j - p| - delta / cos(inc) - 2 tau``:
 it stops before entering the slab of half-thickness ``delta`` about face
 ``j``'s own plane (``inc`` the incidence angle), so it does not reach
 ``j``'s own guard. The first guard triangle embree reports is decided so:
@@ -48,7 +48,10 @@ it stops before entering the slab of half-thickness ``delta`` about face
 * **clear** only when embree reports no guard at all and the float64 rule
   accepts none of the pair's listed *tail* and *head* triangles (below);
 * everything else (the guard of ``j``, a guard whose triangle the segment does
-  not touch, steep sight lines) is **confirmed** by the float64 walk.
+  not touch, steep sight lines) is **confirmed**: blocked when the first
+  triangle that embree finds on the unguarded mesh is one the float64 rule
+  accepts (most of these rays grazed one guard and are blocked further on),
+  otherwise decided by the float64 walk.
 
 So the only decision that rests on embree is "no guard reported => no triangle
 touched away from the ends". It holds when no guard is missed by a ray that passes through the
@@ -92,11 +95,9 @@ Pluecker triangle test of ``kernels/geometry/triangle_intersector_pluecker.h``):
   are confirmed in float64 outright.
 
 The residual assumption is the one embree documents for robust scenes: no ray
-slips between triangles sharing an edge or a vertex. (Sign consistency on
-shared edges leaves only vertex cracks; no line through two vertices of a
-prism meets its triangle, a tested property, so a touching ray cannot slip
-through cracks on both entering and leaving a guard.) Everything else above
-is a bound on float32 arithmetic. The tests build scenes whose sight lines
+slips between triangles sharing an edge or a vertex (the guards are closed
+meshes with shared vertices). Everything else above is a bound on float32
+arithmetic. The tests build scenes whose sight lines
 touch edges and vertices and run in the planes of coplanar faces, and compare
 the two backends pair for pair.
 
@@ -183,12 +184,12 @@ Progress = Callable[[str, float], None]
 _U = 2.0 ** -24
 #: triangles whose longest edge exceeds this are cut into pieces before guarding, metres
 _PIECE_M = 1.0
-#: pieces with a smaller angle are guarded through a containing triangle with angles >= this, degrees
-_FAT_MIN_ANGLE_DEG = 10.0
+#: degenerate pieces (an angle below this, degrees) are guarded through a containing triangle
+_FAT_MIN_ANGLE_DEG = 0.1
 #: constant of the float32 error bounds (module notes)
 _C_ERR = 10.0
-#: guard triangles per piece (a closed triangular prism)
-_PRIMS_PER_PIECE = 8
+#: corners of a piece sharper than this (degrees) are cut in its guard (the offset vertex would spike)
+_BEVEL_BELOW_DEG = 45.0
 #: sight lines at a cosine of incidence below this are confirmed in float64 (their tail would be long)
 _COS_CAP = 0.25
 #: bytes per visible pair the planner holds beyond the int32 face id (the cover-and-tour
@@ -202,8 +203,10 @@ _SAMPLE_PAIRS = 400_000
 _MIN_CHUNK_PAIRS = 1 << 16
 _MAX_CHUNK_PAIRS = 1 << 22
 
-_PRISM_FACES = np.array([[0, 1, 2], [3, 5, 4], [0, 3, 4], [0, 4, 1], [1, 4, 5], [1, 5, 2], [2, 5, 3], [2, 3, 0]],
-                        np.int32)
+_PRISM_FACES = np.array(
+    [[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 5], [6, 8, 7], [6, 9, 8], [6, 10, 9], [6, 11, 10]]
+    + [[k, (k + 1) % 6, 6 + (k + 1) % 6] for k in range(6)] + [[k, 6 + (k + 1) % 6, 6 + k] for k in range(6)],
+    np.int32)
 
 
 def embree_available() -> bool:
@@ -522,25 +525,29 @@ def fat_triangles(pieces_m: NDArray[np.float64], min_angle_deg: float = _FAT_MIN
 
 
 def guard_prisms(fat_m: NDArray[np.float64], normal: NDArray[np.float64], delta_m: float) -> NDArray[np.float64]:
-    """Vertices of the closed prism around each triangle: its ``delta_m`` in-plane offset, ``+-delta_m`` off its plane.
+    """Vertices of the closed hexagonal prism around each triangle, ``+-delta_m`` off its plane.
 
-    Each edge's line is moved ``delta_m`` outward in the triangle's plane; the
-    offset vertex of ``v_i`` is ``v_i + delta_m (m_a + m_b) / (1 + m_a . m_b)``
-    (``m_a``, ``m_b`` the outward unit normals of its two edges), at distance
-    ``delta_m`` from both moved lines. The prism contains every point within
-    ``delta_m`` of the triangle. Faces: :data:`_PRISM_FACES` (bottom 0-2, top 3-5).
+    Its cross-section is the triangle's ``delta_m`` offset with the corners cut:
+    each edge's line is moved ``delta_m`` outward in the plane, and each corner
+    is cut by the line at ``delta_m`` from the vertex across its outward
+    bisector ``b`` (tangent to the ``delta_m``-disc about the vertex). The two
+    cut points at vertex ``v`` are ``v + delta_m (b + m) / (1 + b . m)`` for the
+    outward unit normals ``m`` of its two edges. The prism is convex, contains
+    every point within ``delta_m`` of the triangle, and no vertex is farther
+    than ``sqrt(3) delta_m`` from it (no spike at sharp corners). Faces:
+    :data:`_PRISM_FACES` (bottom ring 0-5, top ring 6-11).
 
     Parameters
     ----------
     fat_m : (p, 3, 3) float64
-        Triangles counter-clockwise about ``normal`` with no tiny angle.
+        Non-degenerate triangles counter-clockwise about ``normal``.
     normal : (p, 3) float64
         Unit normals.
     delta_m : float
 
     Returns
     -------
-    (p, 6, 3) float64
+    (p, 12, 3) float64
     """
     v = np.asarray(fat_m, np.float64)
     n = np.asarray(normal, np.float64)
@@ -549,13 +556,15 @@ def guard_prisms(fat_m: NDArray[np.float64], normal: NDArray[np.float64], delta_
         e = v[:, (i + 1) % 3] - v[:, i]
         mi = np.cross(e, n)
         m.append(mi / np.maximum(np.linalg.norm(mi, axis=1), 1e-300)[:, None])
-    off = []
+    ring = []
     for i in range(3):
         ma, mb = m[(i - 1) % 3], m[i]
-        s = (ma + mb) / (1.0 + np.einsum("ij,ij->i", ma, mb))[:, None]
-        off.append(v[:, i] + delta_m * s)
-    bottom = [o - delta_m * n for o in off]
-    top = [o + delta_m * n for o in off]
+        b = ma + mb
+        b /= np.maximum(np.linalg.norm(b, axis=1), 1e-300)[:, None]
+        for mm in (ma, mb):
+            ring.append(v[:, i] + delta_m * (b + mm) / (1.0 + np.einsum("ij,ij->i", b, mm))[:, None])
+    bottom = [o - delta_m * n for o in ring]
+    top = [o + delta_m * n for o in ring]
     return np.stack(bottom + top, axis=1)
 
 
@@ -580,19 +589,98 @@ def guard_tolerances(coord_max_m: float, ray_m: float, diam_m: float) -> tuple[f
 @dataclass(eq=False)
 class _GuardScene:
     scene: Any
-    piece_src: NDArray[np.int32]
+    prim_src: NDArray[np.int32]
     shift: NDArray[np.float64]
     delta_m: float
     tau_m: float
     excess_m: float
     diam_m: float
     n_prims: int
+    n_pieces: int
     nbytes: int
 
 
 def _guard_bytes(n_pieces: int) -> int:
-    """Rough embree memory of ``n_pieces`` guards (vertices, indices, BVH)."""
-    return int(n_pieces * (6 * 16 + _PRIMS_PER_PIECE * (12 + 96)))
+    """Rough upper bound of the embree memory of ``n_pieces`` guards (vertices, indices, BVH, source ids)."""
+    return int(n_pieces * (12 * 16 + 20 * (12 + 96 + 4)))
+
+
+def guard_mesh(fat_m: NDArray[np.float64], normal: NDArray[np.float64], delta_m: float
+               ) -> tuple[NDArray[np.float64], NDArray[np.int32], NDArray[np.int32]]:
+    """The guards of all pieces as one closed-part mesh: prisms whose sharp corners are cut.
+
+    Each guard is the prism of :func:`guard_prisms`, except that a corner of
+    at least ``_BEVEL_BELOW_DEG`` keeps the single offset vertex
+    ``v + delta_m (m_a + m_b) / (1 + m_a . m_b)`` (at most ``delta_m / sin(22.5 deg)``
+    from ``v``) instead of two cut points: a near-equilateral piece gets a
+    triangular prism of 8 triangles, a sliver up to a hexagonal one of 20.
+    Every guard is convex, closed and wound outward, its vertices shared by
+    its triangles, and contains every point within ``delta_m`` of its triangle.
+
+    Parameters
+    ----------
+    fat_m : (p, 3, 3) float64
+        Non-degenerate triangles counter-clockwise about ``normal``.
+    normal : (p, 3) float64
+    delta_m : float
+
+    Returns
+    -------
+    vertices : (v, 3) float64
+    faces : (t, 3) int32
+    piece : (t,) int32
+        Piece of each guard triangle.
+    """
+    v = np.asarray(fat_m, np.float64)
+    n = np.asarray(normal, np.float64)
+    p = v.shape[0]
+    m = []
+    for i in range(3):
+        e = v[:, (i + 1) % 3] - v[:, i]
+        mi = np.cross(e, n)
+        m.append(mi / np.maximum(np.linalg.norm(mi, axis=1), 1e-300)[:, None])
+    points = []  # per vertex i: (single offset point, cut point a, cut point b)
+    sharp = np.zeros((p, 3), bool)
+    for i in range(3):
+        ma, mb = m[(i - 1) % 3], m[i]
+        e1 = v[:, (i + 1) % 3] - v[:, i]
+        e2 = v[:, (i - 1) % 3] - v[:, i]
+        cos = np.einsum("ij,ij->i", e1, e2) / np.maximum(np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1), 1e-300)
+        sharp[:, i] = cos > math.cos(math.radians(_BEVEL_BELOW_DEG))
+        single = v[:, i] + delta_m * (ma + mb) / (1.0 + np.einsum("ij,ij->i", ma, mb))[:, None]
+        b = ma + mb
+        b /= np.maximum(np.linalg.norm(b, axis=1), 1e-300)[:, None]
+        cut = [v[:, i] + delta_m * (b + mm) / (1.0 + np.einsum("ij,ij->i", b, mm))[:, None] for mm in (ma, mb)]
+        points.append((single, cut[0], cut[1]))
+    pattern = sharp[:, 0] * 1 + sharp[:, 1] * 2 + sharp[:, 2] * 4
+    verts_out: list[NDArray[np.float64]] = []
+    faces_out: list[NDArray[np.int32]] = []
+    piece_out: list[NDArray[np.int32]] = []
+    base = 0
+    for pat in range(8):
+        ids = np.flatnonzero(pattern == pat)
+        if ids.size == 0:
+            continue
+        ring = []
+        for i in range(3):
+            single, ca, cb = (x[ids] for x in points[i])
+            ring += [ca, cb] if pat >> i & 1 else [single]
+        r = len(ring)
+        rv = np.stack(ring, axis=1)  # (k, r, 3)
+        nn = n[ids][:, None, :]
+        gv = np.concatenate([rv - delta_m * nn, rv + delta_m * nn], axis=1)  # (k, 2r, 3)
+        # outward winding: bottom cap against the normal, top cap along it, sides e x n
+        tmpl = ([[0, i + 1, i] for i in range(1, r - 1)] + [[r, r + i, r + i + 1] for i in range(1, r - 1)]
+                + [[j, (j + 1) % r, r + (j + 1) % r] for j in range(r)] + [[j, r + (j + 1) % r, r + j] for j in range(r)])
+        t = np.asarray(tmpl, np.int64)
+        f = (t[None, :, :] + base + 2 * r * np.arange(ids.size)[:, None, None]).reshape(-1, 3)
+        verts_out.append(gv.reshape(-1, 3))
+        faces_out.append(f.astype(np.int32))
+        piece_out.append(np.repeat(ids.astype(np.int32), t.shape[0]))
+        base += ids.size * 2 * r
+    if not verts_out:
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int32), np.zeros(0, np.int32)
+    return np.concatenate(verts_out), np.concatenate(faces_out), np.concatenate(piece_out)
 
 
 def _build_guards(tris: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64],
@@ -600,13 +688,12 @@ def _build_guards(tris: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArra
                                              NDArray[np.float64], float, float, float, float]:
     """Pieces, fat triangles and tolerances; returns what :func:`_make_guard_scene` needs."""
     shift = 0.5 * (lo + hi)
-    # delta depends on the guard size and the guard size on delta (spikes): bound the size first
-    spike = 1.0 / math.sin(math.radians(_FAT_MIN_ANGLE_DEG / 2.0)) + 1.0
+    # delta depends on the guard size and the guard size on delta: bound the size first
     d0 = math.sqrt(3.0 * _C_ERR * _U * (max_ray_m + 2 * _PIECE_M) * 2 * _PIECE_M)
-    pad = 4.0 * spike * d0 + 1e-3
+    pad = 4.0 * d0 + 1e-3
     pieces, src = split_long_triangles(tris, _PIECE_M, lo, hi, pad)
     fat, normal = fat_triangles(pieces)
-    diam_bound = 1.05 * _PIECE_M + 2.0 * spike * 2.0 * d0
+    diam_bound = 1.01 * _PIECE_M + 2.0 * 3.0 * d0
     coord_max = float(np.max(np.abs(np.stack([lo, hi]) - shift))) + diam_bound + pad
     delta, tau = guard_tolerances(coord_max, max_ray_m + diam_bound, diam_bound)
     return pieces, src, fat, normal, delta, tau, diam_bound, coord_max
@@ -618,25 +705,31 @@ def _make_guard_scene(pieces: NDArray[np.float64], src: NDArray[np.int32], fat: 
     from embreex import rtcore_scene
     from embreex.mesh_construction import TriangleMesh
 
-    verts = guard_prisms(fat, normal, delta)  # (p, 6, 3)
-    p = verts.shape[0]
+    gv, gf, gpiece = guard_mesh(fat, normal, delta)
+    p = pieces.shape[0]
     if p:
-        # largest distance of a guard vertex from its piece, and the guards' largest extent
-        d = _geo.point_triangle_distance(verts.reshape(-1, 3), np.repeat(pieces, 6, axis=0))
+        # largest distance of a guard vertex from its piece, and the guards' largest extent (the
+        # largest distance between two vertices of one guard: both ends of a guard triangle's edge
+        # or of a segment from a vertex to its piece's own farthest vertex are bounded by it)
+        vpiece = np.empty(gv.shape[0], np.int32)
+        vpiece[gf.reshape(-1)] = np.repeat(gpiece, 3)
+        d = _geo.point_triangle_distance(gv, pieces[vpiece])
         excess = float(d.max())
-        diam = float(np.max(np.linalg.norm(verts.max(axis=1) - verts.min(axis=1), axis=1)))
+        # a guard's diameter is at most its piece's diameter + 2 * the largest vertex excess
+        pd = np.max(np.linalg.norm(pieces[:, [1, 2, 0]] - pieces, axis=2), axis=1)
+        diam = float(np.max(pd)) + 2.0 * excess
     else:
         excess = diam = 0.0
     if diam > diam_bound * (1 + 1e-9):  # pragma: no cover - guaranteed by the construction
         raise RuntimeError(f"guard diameter {diam} exceeds its bound {diam_bound}")
     scene = rtcore_scene.EmbreeScene(robust=True)
     if p:
-        faces = (_PRISM_FACES[None, :, :] + 6 * np.arange(p, dtype=np.int32)[:, None, None]).reshape(-1, 3)
-        TriangleMesh(scene, np.ascontiguousarray((verts.reshape(-1, 3) - shift), np.float32),
-                     np.ascontiguousarray(faces, np.int32))
-    return _GuardScene(scene=scene, piece_src=readonly(src.astype(np.int32)), shift=shift, delta_m=delta,
-                       tau_m=tau, excess_m=excess, diam_m=diam, n_prims=p * _PRIMS_PER_PIECE,
-                       nbytes=_guard_bytes(p))
+        TriangleMesh(scene, np.ascontiguousarray(gv - shift, np.float32), np.ascontiguousarray(gf, np.int32))
+    prim_src = src.astype(np.int32)[gpiece]  # source triangle of each guard triangle
+    nbytes = int(gv.shape[0] * 16 + gf.shape[0] * (12 + 96 + 4))
+    return _GuardScene(scene=scene, prim_src=readonly(prim_src), shift=shift, delta_m=delta,
+                       tau_m=tau, excess_m=excess, diam_m=diam, n_prims=int(gf.shape[0]), n_pieces=p,
+                       nbytes=nbytes)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -691,8 +784,18 @@ class _GuardedEmbreeCaster:
         self.head_hash = build_triangle_hash(exact.tris, cell_m=max(4.0 * head_radius_m, 0.25),
                                              radius_m=head_radius_m, bounds_m=bounds_m)
         self._no_face_flag = np.zeros(self.tail_ptr.shape[0] - 1, bool)
+        # the mesh itself, unguarded: only to propose a blocker for pairs left to confirm
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
+
+        self.plain = rtcore_scene.EmbreeScene(robust=True)
+        t = exact.tris.shape[0]
+        if t:
+            TriangleMesh(self.plain, np.ascontiguousarray(exact.tris.reshape(-1, 3) - guards.shift, np.float32),
+                         np.arange(3 * t, dtype=np.int32).reshape(-1, 3))
         self.rays = 0
         self.confirmed = 0
+        self.proposed_blocked = 0
         self.head_pairs = 0
 
     @property
@@ -702,7 +805,8 @@ class _GuardedEmbreeCaster:
     @property
     def nbytes(self) -> int:
         return int(self.exact.nbytes + self.guards.nbytes + self.tail_ids.nbytes + self.tail_ptr.nbytes
-                   + self.head_hash.cell_items.nbytes + self.head_hash.cell_start.nbytes)
+                   + self.head_hash.cell_items.nbytes + self.head_hash.cell_start.nbytes
+                   + self.exact.tris.shape[0] * (36 + 12 + 96))
 
     def head_lists(self, points: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.int32]]:
         """Triangles within the head radius of each point (CSR)."""
@@ -725,19 +829,34 @@ class _GuardedEmbreeCaster:
             prim = np.where(confirm, -1, prim).astype(np.int32)
         else:
             prim = np.full(m, -1, np.int32)
-        del org, dirs, tfar
+        del tfar
         self.rays += m
         head_ptr, head_ids = self.head_lists(points)
         self.head_pairs += int(head_ids.shape[0])
-        blocked, confirm = _geo.guard_decide(points, targets, indptr, faces, self.tris, prim, g.piece_src,
-                                             _PRIMS_PER_PIECE, confirm, _geo.INTERSECT_EPS, self.tail_ptr,
+        blocked, confirm = _geo.guard_decide(points, targets, indptr, faces, self.tris, prim, g.prim_src,
+                                             1, confirm, _geo.INTERSECT_EPS, self.tail_ptr,
                                              self.tail_ids, head_ptr, head_ids)
         idx = np.flatnonzero(confirm)
         if idx.size:
-            self.confirmed += int(idx.size)
             rows = np.repeat(np.arange(points.shape[0]), np.diff(indptr))[idx]
             j = faces[idx]
-            blocked[idx] = self.exact.segments(points[rows], targets[j], j.astype(np.int64))
+            a, b = points[rows], targets[j]
+            # most pairs left are a ray that grazed one guard and is blocked further on: ask the
+            # unguarded mesh for its first triangle and accept it only if the float64 rule does
+            length = np.linalg.norm(b - a, axis=1)
+            k = self.plain.run(org[idx], dirs[idx], dists=(length * (1.0 - 1e-6)).astype(np.float32),
+                               query="INTERSECT").astype(np.int64)
+            sel = np.flatnonzero((k >= 0) & (k != j))
+            if sel.size:
+                hit = _geo.segment_triangle_intersect(a[sel], b[sel], self.tris[k[sel]], _geo.INTERSECT_EPS)[0]
+                blocked[idx[sel[hit]]] = True
+                self.proposed_blocked += int(hit.sum())
+                keep = np.ones(idx.size, bool)
+                keep[sel[hit]] = False
+                idx, a, b, j = idx[keep], a[keep], b[keep], j[keep]
+            if idx.size:
+                self.confirmed += int(idx.size)
+                blocked[idx] = self.exact.segments(a, b, j.astype(np.int64))
         return blocked
 
 
@@ -768,7 +887,7 @@ class _Candidates:
         nrm = normals if subset is None else normals[subset]
         self.c = np.ascontiguousarray(c, np.float64)
         self.n = np.ascontiguousarray(nrm, np.float64)
-        self.hash = build_point_hash(self.c, cell_m=max(rules.distance_m / 2.0, 1e-3))
+        self.hash = build_point_hash(self.c, cell_m=max(rules.distance_m / 4.0, 1e-3))
 
     def _args(self) -> tuple:
         r = self.rules
@@ -815,33 +934,61 @@ class _Budget:
             f"visibility.visible_distance_m, or raise grid.interval_m")
 
 
+def _block_ends(n: int, sample_rows: NDArray[np.int64], sample_counts: NDArray[np.int64],
+                chunk_pairs: int) -> NDArray[np.int64]:
+    """Row block ends with about ``chunk_pairs`` candidates each, predicted from a sample of row counts.
+
+    A row's count is predicted by the nearest sampled row's (rows are in grid
+    order, so neighbours have similar counts); deterministic.
+    """
+    if n == 0:
+        return np.zeros(0, np.int64)
+    if sample_rows.size == 0:
+        return np.array([n], np.int64)
+    idx = np.searchsorted(sample_rows, np.arange(n), side="left").clip(0, sample_rows.size - 1)
+    prev = (idx - 1).clip(0)
+    nearer = np.abs(sample_rows[prev] - np.arange(n)) < np.abs(sample_rows[idx] - np.arange(n))
+    pred = np.where(nearer, sample_counts[prev], sample_counts[idx]).astype(np.float64) + 1.0
+    cum = np.cumsum(pred)
+    ends = np.searchsorted(cum, np.arange(1, int(cum[-1] // chunk_pairs) + 1) * float(chunk_pairs), side="left")
+    ends = np.unique(np.concatenate([ends.clip(1, n), [n]]))
+    return ends.astype(np.int64)
+
+
 def _pairs_pass(points: NDArray[np.float64], cand: _Candidates, caster: Any, targets: NDArray[np.float64],
                 normals_used: NDArray[np.float64], chunk_pairs: int,
                 budget: _Budget | None, progress: Progress | None, stage: str, seconds: dict[str, float],
-                cand_count: NDArray[np.int64] | None = None
+                cand_count: NDArray[np.int64] | None = None,
+                sample: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None,
                 ) -> tuple[NDArray[np.int64], NDArray[np.int32], int]:
     """The visible pairs of ``points``, in blocks of rows of about ``chunk_pairs`` candidates.
 
-    Returns ``indptr (n + 1,) int64``, ``faces (nnz,) int32`` (global ids,
-    sorted per row) and the number of candidate pairs; ``cand_count`` (f,)
-    is incremented with the candidate count of each face.
+    Block ends are predicted from ``sample`` (sampled row ids and their
+    candidate counts), or from the counts of an evenly spaced sample taken
+    here; a block that turns out more than 4 x denser is split in two before
+    it is cast. Returns ``indptr (n + 1,) int64``, ``faces (nnz,) int32``
+    (global ids, sorted per row) and the number of candidate pairs;
+    ``cand_count`` (f,) is incremented with the candidate count of each face.
     """
     n = points.shape[0]
     row_vis = np.zeros(n, np.int64)
     parts: list[NDArray[np.int32]] = []
     total_cand = 0
     total_vis = 0
+    if sample is None:
+        srows = _sample_rows(n, _SAMPLE_ROWS)
+        sample = (srows, cand.counts(points[srows]) if srows.size else np.zeros(0, np.int64))
+    ends = list(_block_ends(n, sample[0], sample[1], chunk_pairs)[::-1])
     r0 = 0
-    rows_per_block = max(1, min(n, 4096))
-    while r0 < n:
-        r1 = min(n, r0 + rows_per_block)
+    while ends:
+        r1 = int(ends.pop())
         t0 = time.perf_counter()
         lp, lf = cand.rows(points[r0:r1])
         seconds["candidates"] = seconds.get("candidates", 0.0) + time.perf_counter() - t0
         m = int(lf.shape[0])
-        if m > 2 * chunk_pairs and r1 - r0 > 1:
-            # denser than expected: halve the block (decided by the data alone)
-            rows_per_block = max(1, (r1 - r0) // 2)
+        if m > 4 * chunk_pairs and r1 - r0 > 1:
+            # far denser than predicted: split the block (decided by the data alone)
+            ends += [r1, (r0 + r1) // 2]
             continue
         t0 = time.perf_counter()
         blocked = caster.blocked(points[r0:r1], targets, normals_used, lp, lf)
@@ -856,10 +1003,7 @@ def _pairs_pass(points: NDArray[np.float64], cand: _Candidates, caster: Any, tar
         total_cand += m
         total_vis += int(keep.shape[0])
         if budget is not None:
-            budget.refuse(total_vis, chunk_pairs * _WORK_BYTES_PER_PAIR, "already")
-        # next block: aim at chunk_pairs candidates from the density just seen
-        per_row = m / max(r1 - r0, 1)
-        rows_per_block = int(max(1, min(n, chunk_pairs / max(per_row, 1.0))))
+            budget.refuse(total_vis, 4 * chunk_pairs * _WORK_BYTES_PER_PAIR, "already")
         r0 = r1
         if progress is not None:
             progress(stage, r0 / n)
@@ -966,7 +1110,7 @@ def compute_visibility(
         tail = _geo.triangles_within_csr(centroids, np.arange(f, dtype=np.int64), tris, *th.kernel_args(), r_tail)
         del th
         caster = _GuardedEmbreeCaster(exact, guards, tail, rules.double_sided, cos_cap, r_head, bounds)
-        guard_stats = {"guard_pieces": int(guards.piece_src.shape[0]), "guard_triangles": int(guards.n_prims),
+        guard_stats = {"guard_pieces": int(guards.n_pieces), "guard_triangles": int(guards.n_prims),
                        "guard_delta_m": float(delta), "guard_tau_m": float(tau),
                        "guard_excess_m": float(guards.excess_m), "guard_diameter_m": float(guards.diam_m),
                        "tail_radius_m": float(r_tail), "head_radius_m": float(r_head),
@@ -990,15 +1134,15 @@ def compute_visibility(
             est_vis = est_cand * float(1.0 - bl.mean())
         caster.rays = 0
         caster.confirmed = 0
-    budget.refuse(est_vis, _MIN_CHUNK_PAIRS * _WORK_BYTES_PER_PAIR, "an estimated")
+    budget.refuse(est_vis, 4 * _MIN_CHUNK_PAIRS * _WORK_BYTES_PER_PAIR, "an estimated")
     free = budget.budget - budget.need(est_vis, 0)
-    chunk_pairs = int(np.clip(0.1 * free / _WORK_BYTES_PER_PAIR, _MIN_CHUNK_PAIRS, _MAX_CHUNK_PAIRS))
+    chunk_pairs = int(np.clip(0.025 * free / _WORK_BYTES_PER_PAIR, _MIN_CHUNK_PAIRS, _MAX_CHUNK_PAIRS))
     seconds["estimate"] = time.perf_counter() - t0
 
     # ---- rule 3 on every candidate pair ----------------------------------------
     cand_count = np.zeros(f, np.int64)
     indptr, faces, n_cand = _pairs_pass(points, cand, caster, centroids, normals, chunk_pairs, budget,
-                                        progress, "visibility.rays", seconds, cand_count)
+                                        progress, "visibility.rays", seconds, cand_count, sample=(srows, scount))
     view_count = np.bincount(faces, minlength=f).astype(np.int32)
     rays_front = int(caster.rays)
 
@@ -1082,13 +1226,14 @@ def compute_visibility(
         "rays_cast": int(caster.rays),
         "rays_per_s": float(n_cand / t_rays) if t_rays > 0 else float("inf"),
         "confirmed_in_float64": int(caster.confirmed),
+        "blocked_by_plain_proposal": int(getattr(caster, "proposed_blocked", 0)),
         "head_neighbour_pairs": int(getattr(caster, "head_pairs", 0)),
         "back_face_candidate_pairs": int(n_cand_back),
         "nofly_points": int(nofly.shape[0]),
         "nofly_pairs": int(nofly_pairs),
         "ray_cell_m": float(cell),
         "memory_budget_mb": float(budget.budget / 2 ** 20),
-        "memory_estimate_mb": float(budget.need(est_vis, chunk_pairs * _WORK_BYTES_PER_PAIR) / 2 ** 20),
+        "memory_estimate_mb": float(budget.need(est_vis, 4 * chunk_pairs * _WORK_BYTES_PER_PAIR) / 2 ** 20),
         "estimated_visible_pairs": float(est_vis),
         "chunk_pairs": int(chunk_pairs),
         **guard_stats,

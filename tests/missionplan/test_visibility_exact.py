@@ -20,7 +20,7 @@ from missionplan.grid import GridStats, ViewpointSpace
 from missionplan.spatial import build_triangle_hash
 from missionplan.structure import Structure
 from missionplan.visibility import (VisibilityConfig, compute_visibility, embree_available, fat_triangles,
-                                    guard_prisms, guard_tolerances, split_long_triangles)
+                                    guard_mesh, guard_prisms, guard_tolerances, split_long_triangles)
 
 needs_embree = pytest.mark.skipif(not embree_available(), reason="embreex not installed")
 
@@ -246,55 +246,63 @@ def test_default_backend__equals_float64_rule_on_the_box_bridge_at_ten_metres(bo
 # the guards
 
 
-def _inside_prism(q: np.ndarray, verts: np.ndarray, tol: float) -> np.ndarray:
-    """q (m, 3) inside the convex prism with vertices verts (6, 3)? Half-space test on its 5 faces."""
-    c = verts.mean(axis=0)
-    ok = np.ones(len(q), bool)
-    for face in ([0, 1, 2], [3, 4, 5], [0, 1, 4, 3], [1, 2, 5, 4], [2, 0, 3, 5]):
-        a, b, d = verts[face[0]], verts[face[1]], verts[face[2]]
-        n = np.cross(b - a, d - a)
-        n /= np.linalg.norm(n)
-        if np.dot(c - a, n) > 0:
-            n = -n
-        ok &= (q - a) @ n <= tol
-    return ok
+def _inside_convex(q: np.ndarray, verts: np.ndarray, tol: float) -> np.ndarray:
+    """q (m, 3) inside the convex hull of verts (k, 3)? Half-space test on the hull's facets."""
+    from scipy.spatial import ConvexHull
+
+    eq = ConvexHull(verts).equations  # (facets, 4): normal . x + offset <= 0 inside
+    return np.all(q @ eq[:, :3].T + eq[:, 3] <= tol, axis=1)
 
 
 def test_guards__contain_every_point_within_delta_of_the_piece(rng: np.random.Generator) -> None:
     tris = rng.normal(size=(300, 3, 3))
     tris[:50, 2] = tris[:50, 0] + 0.01 * rng.normal(size=(50, 3)) + 3.0 * (tris[:50, 1] - tris[:50, 0])  # slivers
     tris[50:60, 2] = 0.5 * (tris[50:60, 0] + tris[50:60, 1])  # collinear
-    tris[60:65, 1] = tris[60:65, 0]
-    tris[60:65, 2] = tris[60:65, 0]  # points
+    tris[60:65, 1] = tris[60:65, 0] + 1e-9
+    tris[60:65, 2] = tris[60:65, 0] - 1e-9  # (nearly) a point
     delta = 0.01
     fat, n = fat_triangles(tris)
     verts = guard_prisms(fat, n, delta)
+    assert verts.shape == (300, 12, 3)
     for t in range(len(tris)):
         w = rng.dirichlet(np.ones(3), size=200)
         on = w @ tris[t]
         off = rng.normal(size=(200, 3))
         off *= (delta * rng.uniform(0, 1, (200, 1)) ** (1 / 3)) / np.linalg.norm(off, axis=1)[:, None]
-        assert np.all(_inside_prism(on + off, verts[t], 1e-12)), t
-    # fat triangles contain their piece and have no angle below 10 deg (bar the degenerate point case)
-    for t in range(65, len(tris)):
-        a, b, c = fat[t]
-        ang = [np.degrees(np.arccos(np.clip(np.dot(u, v) / np.linalg.norm(u) / np.linalg.norm(v), -1, 1)))
-               for u, v in ((b - a, c - a), (a - b, c - b), (a - c, b - c))]
-        assert min(ang) >= 10.0 - 1e-6
-
-
-def test_guards__no_line_through_two_guard_vertices_touches_the_triangle(rng: np.random.Generator) -> None:
-    """The property that leaves embree's vertex cracks harmless (module notes of missionplan.visibility)."""
-    tris = rng.normal(size=(200, 3, 3))
-    fat, n = fat_triangles(tris)
-    verts = guard_prisms(fat, n, 0.05)
+        q = on + off
+        q[:3] = tris[t] + delta * n[t]  # the vertices lifted by delta: on the boundary
+        assert np.all(_inside_convex(q, verts[t], 1e-9)), t
+        # no spike: every guard vertex within sqrt(3) delta of the (fat) triangle
+        d = geo.point_triangle_distance(verts[t], np.repeat(fat[t][None], 12, axis=0))
+        assert d.max() <= np.sqrt(3.0) * delta * (1 + 1e-9) + 3e-9, t
+    # fat triangles contain their piece
     for t in range(len(tris)):
-        for i in range(6):
-            for k in range(i + 1, 6):
-                a, b = verts[t, i], verts[t, k]
-                hit, _t, _ne = geo.segment_triangle_intersect((a - 50 * (b - a))[None], (b + 50 * (b - a))[None],
-                                                              fat[t][None], 0.0)
-                assert not hit[0], (t, i, k)
+        w = rng.dirichlet(np.ones(3), size=50)
+        d = geo.point_triangle_distance(w @ tris[t], np.repeat(fat[t][None], 50, axis=0))
+        assert d.max() < 1e-9, t
+
+
+def test_guard_mesh__closed_convex_guards_containing_the_delta_ball(rng: np.random.Generator) -> None:
+    tris = rng.normal(size=(120, 3, 3))
+    tris[:30, 2] = tris[:30, 0] + 0.02 * rng.normal(size=(30, 3)) + 2.0 * (tris[:30, 1] - tris[:30, 0])
+    delta = 0.02
+    fat, n = fat_triangles(tris)
+    v, f, piece = guard_mesh(fat, n, delta)
+    assert f.shape[0] == piece.shape[0] and set(np.unique(piece)) == set(range(120))
+    counts = np.bincount(piece, minlength=120)
+    assert set(counts.tolist()) <= {8, 12, 16} and 16 in counts and 8 in counts  # < 45 deg: at most 2 corners
+    for t in range(120):
+        g = trimesh.Trimesh(vertices=v, faces=f[piece == t], process=False)
+        g.remove_unreferenced_vertices()
+        assert g.is_watertight and g.is_winding_consistent, t
+        w = rng.dirichlet(np.ones(3), size=100)
+        off = rng.normal(size=(100, 3))
+        off *= (delta * rng.uniform(0, 1, (100, 1)) ** (1 / 3)) / np.linalg.norm(off, axis=1)[:, None]
+        assert np.all(_inside_convex(w @ tris[t] + off, g.vertices, 1e-9)), t
+        # every vertex of the guard is on its convex hull (the guard is convex)
+        from scipy.spatial import ConvexHull
+
+        assert len(ConvexHull(g.vertices).vertices) == len(g.vertices), t
 
 
 def test_split_long_triangles__pieces_cover_the_kept_triangles(rng: np.random.Generator) -> None:
