@@ -27,6 +27,9 @@ def _site_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="TABLE.KEY=VALUE",
                    help="override any site-file value, e.g. --set grid.interval_m=0.5 (repeatable; values are TOML)")
     p.add_argument("--seed", type=int, help="random seed (same as --set seed=N)")
+    p.add_argument("--preset", choices=["paper"],
+                   help="named settings under the site file's own: 'paper' = the paper's Table 1 and Table 2 "
+                        "baseline (same as --set preset=\"paper\")")
     p.add_argument("--out", help="output folder (same as --set output.dir=DIR)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress output, only the summary")
     p.add_argument("--verbose", "-v", action="store_true", help="log every stage")
@@ -128,6 +131,8 @@ def _load_site(args: argparse.Namespace, extra: dict[str, Any] | None = None):  
         overrides[k.strip()] = parse_value(v.strip())
     if getattr(args, "seed", None) is not None:
         overrides["seed"] = args.seed
+    if getattr(args, "preset", None):
+        overrides["preset"] = args.preset
     if getattr(args, "out", None):
         overrides["output.dir"] = str(Path(args.out).resolve())
     for k, v in (extra or {}).items():

@@ -142,6 +142,7 @@ class SiteConfig:
 
     name: str = "built-in reference bridge"
     seed: int = 0
+    preset: str | None = None
     model: ModelConfig = field(default_factory=ModelConfig)
     obstacles: tuple[ObstacleConfig, ...] = ()
     focus_zones: tuple[FocusZone, ...] = ()
@@ -166,7 +167,7 @@ class SiteConfig:
                   source_path: Path | None = None) -> "SiteConfig":
         """Build from a parsed site file (a dict of tables)."""
         data = dict(data)
-        known = {"name", "seed", *cls._TABLES, *cls._ARRAYS}
+        known = {"name", "seed", "preset", *cls._TABLES, *cls._ARRAYS}
         for key in data:
             if key not in known:
                 import difflib
@@ -175,6 +176,12 @@ class SiteConfig:
                 hint = f" (did you mean '{close[0]}'?)" if close else ""
                 raise ConfigError(f"unknown key '{key}'{hint}; valid top-level keys: {', '.join(sorted(known))}")
         kw: dict[str, Any] = {}
+        if data.get("preset") is not None:
+            name = data["preset"]
+            if name not in PRESETS:
+                raise ConfigError(f"preset: unknown preset {name!r}; known: {', '.join(sorted(PRESETS))}")
+            data = _under(PRESETS[name], data)
+            kw["preset"] = name
         if "name" in data:
             if not isinstance(data["name"], str):
                 raise ConfigError(f"name: expected a string, got {data['name']!r}")
@@ -225,6 +232,8 @@ class SiteConfig:
     def to_dict(self) -> dict[str, Any]:
         """All resolved settings as plain values (stored in plan.json for provenance)."""
         out: dict[str, Any] = {"name": self.name, "seed": self.seed}
+        if self.preset is not None:
+            out["preset"] = self.preset
         for key in self._TABLES:
             out[key] = to_table(getattr(self, key))
         for k in ("min_height_m", "pitch_min_deg", "pitch_max_deg"):  # derived from grid / camera
@@ -240,6 +249,39 @@ class SiteConfig:
         """The output folder, resolved against the site file's folder."""
         p = Path(self.output.dir)
         return p if p.is_absolute() else (self.base_dir / p)
+
+
+#: Named sets of settings (site key ``preset`` or ``--preset``): a base under the site file's own values.
+#: ``paper``: the paper's Table 1 (grid 1 m, visible distance 10 m, safety 0.5 m, incidence 45 deg) and
+#: its bold Table 2 baseline (the GA: IER 0.75, GER 0.1, tournament 25, rule-based share 0.5,
+#: population 250, 500 generations; coverage 95 %, cone FOV 90 deg).
+PRESETS: dict[str, dict[str, Any]] = {
+    "paper": {
+        "grid.interval_m": 1.0, "grid.safety_distance_m": 0.5,
+        "visibility.visible_distance_m": 10.0, "visibility.max_incidence_deg": 45.0,
+        "optimizer.method": "ga", "optimizer.ga.population": 250, "optimizer.ga.generations": 500,
+        "optimizer.ga.ier": 0.75, "optimizer.ga.ger": 0.1, "optimizer.ga.tournament": 25,
+        "optimizer.ga.rule_based_share": 0.5,
+        "coverage.target": 0.95, "coverage.mode": "absolute",
+        "camera.model": "cone", "camera.fov_deg": 90.0,
+    },
+}
+
+
+def _under(preset: Mapping[str, Any], data: Mapping[str, Any]) -> dict[str, Any]:
+    """``data`` with every dotted key of ``preset`` filled in where ``data`` does not set it."""
+    out = copy.deepcopy(dict(data))
+    for dotted, value in preset.items():
+        cur: Any = out
+        parts = dotted.split(".")
+        for part in parts[:-1]:
+            nxt = cur.setdefault(part, {})
+            if not isinstance(nxt, dict):
+                break
+            cur = nxt
+        else:
+            cur.setdefault(parts[-1], value)
+    return out
 
 
 def _set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:

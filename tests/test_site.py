@@ -362,3 +362,24 @@ def test_site_config__to_dict_round_trips() -> None:
     again = SiteConfig.from_dict(data, base_dir=site.base_dir, source_path=site.source_path)
     assert again.to_dict() == site.to_dict()
     assert again == site
+
+
+def test_preset__paper_sets_table_1_and_the_table_2_baseline_under_the_file(tmp_path: Path) -> None:
+    site = load_site(None, {"preset": "paper"})
+    assert site.preset == "paper"
+    assert (site.grid.interval_m, site.grid.safety_distance_m) == (1.0, 0.5)
+    assert (site.visibility.visible_distance_m, site.visibility.max_incidence_deg) == (10.0, 45.0)
+    ga = site.optimizer.ga
+    assert site.optimizer.method == "ga"
+    assert (ga.ier, ga.ger, ga.tournament, ga.rule_based_share, ga.population, ga.generations) == (
+        0.75, 0.1, 25, 0.5, 250, 500)
+    assert (site.coverage.target, site.camera.model, site.camera.fov_deg) == (0.95, "cone", 90.0)
+    # the file's own values win over the preset, --set over both
+    path = _write(tmp_path, 'preset = "paper"\n[visibility]\nvisible_distance_m = 7.0\n')
+    assert load_site(path).visibility.visible_distance_m == 7.0
+    assert load_site(path, ["visibility.visible_distance_m=8"]).visibility.visible_distance_m == 8.0
+    # the resolved settings round-trip (plan.json stores them with the preset's name)
+    again = SiteConfig.from_dict(load_site(path).to_dict())
+    assert again.visibility.visible_distance_m == 7.0 and again.preset == "paper"
+    with pytest.raises(ConfigError, match=r"preset: unknown preset 'papr'; known: paper"):
+        load_site(None, {"preset": "papr"})
