@@ -203,12 +203,6 @@ _SAMPLE_PAIRS = 400_000
 _MIN_CHUNK_PAIRS = 1 << 16
 _MAX_CHUNK_PAIRS = 1 << 22
 
-_PRISM_FACES = np.array(
-    [[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 5], [6, 8, 7], [6, 9, 8], [6, 10, 9], [6, 11, 10]]
-    + [[k, (k + 1) % 6, 6 + (k + 1) % 6] for k in range(6)] + [[k, 6 + (k + 1) % 6, 6 + k] for k in range(6)],
-    np.int32)
-
-
 def embree_available() -> bool:
     """True when trimesh can use embree (the ``embreex`` package imports)."""
     try:
@@ -524,50 +518,6 @@ def fat_triangles(pieces_m: NDArray[np.float64], min_angle_deg: float = _FAT_MIN
     return fat, n
 
 
-def guard_prisms(fat_m: NDArray[np.float64], normal: NDArray[np.float64], delta_m: float) -> NDArray[np.float64]:
-    """Vertices of the closed hexagonal prism around each triangle, ``+-delta_m`` off its plane.
-
-    Its cross-section is the triangle's ``delta_m`` offset with the corners cut:
-    each edge's line is moved ``delta_m`` outward in the plane, and each corner
-    is cut by the line at ``delta_m`` from the vertex across its outward
-    bisector ``b`` (tangent to the ``delta_m``-disc about the vertex). The two
-    cut points at vertex ``v`` are ``v + delta_m (b + m) / (1 + b . m)`` for the
-    outward unit normals ``m`` of its two edges. The prism is convex, contains
-    every point within ``delta_m`` of the triangle, and no vertex is farther
-    than ``sqrt(3) delta_m`` from it (no spike at sharp corners). Faces:
-    :data:`_PRISM_FACES` (bottom ring 0-5, top ring 6-11).
-
-    Parameters
-    ----------
-    fat_m : (p, 3, 3) float64
-        Non-degenerate triangles counter-clockwise about ``normal``.
-    normal : (p, 3) float64
-        Unit normals.
-    delta_m : float
-
-    Returns
-    -------
-    (p, 12, 3) float64
-    """
-    v = np.asarray(fat_m, np.float64)
-    n = np.asarray(normal, np.float64)
-    m = []
-    for i in range(3):
-        e = v[:, (i + 1) % 3] - v[:, i]
-        mi = np.cross(e, n)
-        m.append(mi / np.maximum(np.linalg.norm(mi, axis=1), 1e-300)[:, None])
-    ring = []
-    for i in range(3):
-        ma, mb = m[(i - 1) % 3], m[i]
-        b = ma + mb
-        b /= np.maximum(np.linalg.norm(b, axis=1), 1e-300)[:, None]
-        for mm in (ma, mb):
-            ring.append(v[:, i] + delta_m * (b + mm) / (1.0 + np.einsum("ij,ij->i", b, mm))[:, None])
-    bottom = [o - delta_m * n for o in ring]
-    top = [o + delta_m * n for o in ring]
-    return np.stack(bottom + top, axis=1)
-
-
 def guard_tolerances(coord_max_m: float, ray_m: float, diam_m: float) -> tuple[float, float]:
     """``(delta, tau)`` of the guards (module notes), metres.
 
@@ -609,11 +559,16 @@ def guard_mesh(fat_m: NDArray[np.float64], normal: NDArray[np.float64], delta_m:
                ) -> tuple[NDArray[np.float64], NDArray[np.int32], NDArray[np.int32]]:
     """The guards of all pieces as one closed-part mesh: prisms whose sharp corners are cut.
 
-    Each guard is the prism of :func:`guard_prisms`, except that a corner of
-    at least ``_BEVEL_BELOW_DEG`` keeps the single offset vertex
-    ``v + delta_m (m_a + m_b) / (1 + m_a . m_b)`` (at most ``delta_m / sin(22.5 deg)``
-    from ``v``) instead of two cut points: a near-equilateral piece gets a
-    triangular prism of 8 triangles, a sliver up to a hexagonal one of 20.
+    A guard's cross-section is the triangle's ``delta_m`` offset in its plane:
+    each edge's line moved ``delta_m`` outward; a corner of at least
+    ``_BEVEL_BELOW_DEG`` is the offset vertex ``v + delta_m (m_a + m_b) / (1 + m_a . m_b)``
+    (``m_a``, ``m_b`` the outward unit normals of its edges; at most
+    ``delta_m / sin(22.5 deg)`` from ``v``), a sharper corner is cut by the line
+    at ``delta_m`` from ``v`` across its outward bisector ``b`` (tangent to the
+    ``delta_m``-disc about ``v``; cut points ``v + delta_m (b + m) / (1 + b . m)``).
+    The prism spans ``+-delta_m`` about the triangle's plane: a near-equilateral
+    piece gets a triangular prism of 8 triangles, a sliver (at most two sharp
+    corners) up to 16.
     Every guard is convex, closed and wound outward, its vertices shared by
     its triangles, and contains every point within ``delta_m`` of its triangle.
 

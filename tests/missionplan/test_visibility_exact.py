@@ -20,7 +20,7 @@ from missionplan.grid import GridStats, ViewpointSpace
 from missionplan.spatial import build_triangle_hash
 from missionplan.structure import Structure
 from missionplan.visibility import (VisibilityConfig, compute_visibility, embree_available, fat_triangles,
-                                    guard_mesh, guard_prisms, guard_tolerances, split_long_triangles)
+                                    guard_mesh, guard_tolerances, split_long_triangles)
 
 needs_embree = pytest.mark.skipif(not embree_available(), reason="embreex not installed")
 
@@ -254,27 +254,26 @@ def _inside_convex(q: np.ndarray, verts: np.ndarray, tol: float) -> np.ndarray:
     return np.all(q @ eq[:, :3].T + eq[:, 3] <= tol, axis=1)
 
 
-def test_guards__contain_every_point_within_delta_of_the_piece(rng: np.random.Generator) -> None:
-    tris = rng.normal(size=(300, 3, 3))
+def test_guards__contain_every_point_within_delta_of_degenerate_and_sliver_pieces(rng: np.random.Generator) -> None:
+    tris = rng.normal(size=(200, 3, 3))
     tris[:50, 2] = tris[:50, 0] + 0.01 * rng.normal(size=(50, 3)) + 3.0 * (tris[:50, 1] - tris[:50, 0])  # slivers
     tris[50:60, 2] = 0.5 * (tris[50:60, 0] + tris[50:60, 1])  # collinear
     tris[60:65, 1] = tris[60:65, 0] + 1e-9
     tris[60:65, 2] = tris[60:65, 0] - 1e-9  # (nearly) a point
     delta = 0.01
     fat, n = fat_triangles(tris)
-    verts = guard_prisms(fat, n, delta)
-    assert verts.shape == (300, 12, 3)
+    v, f, piece = guard_mesh(fat, n, delta)
     for t in range(len(tris)):
+        gv = v[np.unique(f[piece == t])]
         w = rng.dirichlet(np.ones(3), size=200)
-        on = w @ tris[t]
         off = rng.normal(size=(200, 3))
         off *= (delta * rng.uniform(0, 1, (200, 1)) ** (1 / 3)) / np.linalg.norm(off, axis=1)[:, None]
-        q = on + off
+        q = w @ tris[t] + off
         q[:3] = tris[t] + delta * n[t]  # the vertices lifted by delta: on the boundary
-        assert np.all(_inside_convex(q, verts[t], 1e-9)), t
-        # no spike: every guard vertex within sqrt(3) delta of the (fat) triangle
-        d = geo.point_triangle_distance(verts[t], np.repeat(fat[t][None], 12, axis=0))
-        assert d.max() <= np.sqrt(3.0) * delta * (1 + 1e-9) + 3e-9, t
+        assert np.all(_inside_convex(q, gv, 1e-9)), t
+        # no spike: every guard vertex within delta * sqrt(1 / sin(22.5 deg)^2 + 1) of the (fat) triangle
+        d = geo.point_triangle_distance(gv, np.repeat(fat[t][None], len(gv), axis=0))
+        assert d.max() <= delta * np.sqrt(1.0 / np.sin(np.radians(22.5)) ** 2 + 1.0) * (1 + 1e-9), t
     # fat triangles contain their piece
     for t in range(len(tris)):
         w = rng.dirichlet(np.ones(3), size=50)
