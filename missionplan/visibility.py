@@ -1087,8 +1087,9 @@ def compute_visibility(
         if lf.size:
             bl = caster.blocked(points[rr], centroids, normals, lp, lf)
             est_vis = est_cand * float(1.0 - bl.mean())
-        caster.rays = 0
-        caster.confirmed = 0
+        for counter in ("rays", "confirmed", "proposed_blocked", "head_pairs"):
+            if hasattr(caster, counter):
+                setattr(caster, counter, 0)
     budget.refuse(est_vis, 4 * _MIN_CHUNK_PAIRS * _WORK_BYTES_PER_PAIR, "an estimated")
     free = budget.budget - budget.need(est_vis, 0)
     chunk_pairs = int(np.clip(0.025 * free / _WORK_BYTES_PER_PAIR, _MIN_CHUNK_PAIRS, _MAX_CHUNK_PAIRS))
@@ -1099,7 +1100,6 @@ def compute_visibility(
     indptr, faces, n_cand = _pairs_pass(points, cand, caster, centroids, normals, chunk_pairs, budget,
                                         progress, "visibility.rays", seconds, cand_count, sample=(srows, scount))
     view_count = np.bincount(faces, minlength=f).astype(np.int32)
-    rays_front = int(caster.rays)
 
     # ---- faces seen only from their back ----------------------------------------
     t0 = time.perf_counter()
@@ -1194,7 +1194,6 @@ def compute_visibility(
         **guard_stats,
         "seconds": seconds,
     }
-    del rays_front
     logger.info("visibility (%s): %d points x %d faces, %d candidate pairs, %d visible, achievable %.4f, %.2f s",
                 backend, n, f, n_cand, faces.size, achievable, seconds["total"])
     return Visibility(
