@@ -16,16 +16,27 @@ used lengths ``lens`` (m,) int32.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numba
 import numpy as np
 from numba import njit, prange
 
 __all__ = [
+    "thread_count",
     "evaluate_population",
     "evaluate_population_ref",
     "random_walks",
     "random_walks_ref",
+    "hop_table",
+    "hop_table_ref",
     "mutate_population",
     "mutate_population_ref",
+    "mutate_evaluate_population",
+    "mutate_evaluate_population_ref",
+    "cover_states",
+    "cover_states_ref",
     "count_pairs",
     "count_pairs_ref",
     "crossover_population",
@@ -34,6 +45,27 @@ __all__ = [
     "astar_path",
     "astar_path_ref",
 ]
+
+
+# --------------------------------------------------------------------------- threads
+
+
+@contextmanager
+def thread_count(n: int | None) -> Iterator[None]:
+    """Run the parallel kernels called from this thread on ``n`` threads (None: numba's setting).
+
+    Results never depend on it (rows are independent, sums sequential per
+    row); only the CPU time spent does. The previous setting is restored on exit.
+    """
+    if n is None:
+        yield
+        return
+    prev = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(prev)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -56,35 +88,6 @@ def _adj_or_eq(a, b, indptr, indices):
         else:
             return True
     return False
-
-
-@njit(cache=True)
-def _common(a, b, exclude, k, indptr, indices):
-    """Common neighbours of ``a`` and ``b`` other than ``exclude`` (sorted-row merge).
-
-    With ``k < 0`` returns their number; otherwise the ``k``-th of them in
-    ascending order (-1 if there are fewer). With ``a == b`` the neighbours of ``a``.
-    """
-    i = indptr[a]
-    ie = indptr[a + 1]
-    j = indptr[b]
-    je = indptr[b + 1]
-    c = 0
-    while i < ie and j < je:
-        x = indices[i]
-        y = indices[j]
-        if x < y:
-            i += 1
-        elif x > y:
-            j += 1
-        else:
-            if x != exclude:
-                if c == k:
-                    return x
-                c += 1
-            i += 1
-            j += 1
-    return c if k < 0 else -1
 
 
 def _adj_or_eq_ref(a: int, b: int, indptr: np.ndarray, indices: np.ndarray) -> bool:
@@ -257,70 +260,273 @@ def random_walks_ref(starts, u, indptr, indices):
     return X, lens
 
 
-# --------------------------------------------------------------------------- mutation
+# --------------------------------------------------------------------------- neighbourhoods within k hops
 #
-# The mutation keeps the face view counts of the path it is rewriting (distinct
-# nodes, Eq. 2) so that "add" and "change" can aim at faces the path leaves
-# uncovered while it is below the coverage target. ``mult[v]`` is how many
-# times node ``v`` occurs in the current path (rewritten part + original rest),
-# ``counts[f]`` the number of distinct path nodes seeing face ``f`` and
-# ``state[0]`` the covered area (faces with counts >= weight). Float sums run in
-# a fixed order, the same in the kernel and its twin.
+# The directed add looks for the best excursion target among the nodes within
+# ``hops`` graph hops of a path node, in breadth-first order (queue order from
+# the node, neighbours in ascending id order; ties go to the first). That order
+# depends on the graph only, so it is computed once per problem as a CSR table:
+# row ``v`` lists the nodes the search from ``v`` visits (``v`` itself left
+# out) and, per entry, the position in the same row of the node it was reached
+# from (-1 when reached from ``v``), which gives the fewest-hop route.
 
 
 @njit(cache=True)
-def _enter(v, mult, counts, state, vis_indptr, vis_faces, face_area, face_weight):
+def _bfs(root, hops, indptr, indices, stamp, queue, ppos):
+    """Breadth-first search from ``root`` to depth ``hops``; returns the queue length.
+
+    ``queue[0] = root``; ``queue[q]`` for ``q >= 1`` is reached from
+    ``queue[ppos[q]]``. ``stamp`` (n,) holds the root of the last search that
+    reached each node (so no clearing is needed between roots).
+    """
+    stamp[root] = root
+    queue[0] = root
+    ppos[0] = -1
+    qh = 0
+    qt = 1
+    depth_end = 1  # queue positions [level_start, depth_end) are at depth `level`
+    level = 0
+    while qh < qt:
+        if qh == depth_end:
+            level += 1
+            depth_end = qt
+        if level == hops:
+            break
+        v = queue[qh]
+        for e in range(indptr[v], indptr[v + 1]):
+            w = indices[e]
+            if stamp[w] != root:
+                stamp[w] = root
+                queue[qt] = w
+                ppos[qt] = qh
+                qt += 1
+        qh += 1
+    return qt
+
+
+@njit(cache=True)
+def hop_table(indptr, indices, hops):
+    """Nodes within ``hops`` hops of every node, in breadth-first order.
+
+    Parameters
+    ----------
+    indptr : (n + 1,) int64
+    indices : (e,) int32
+        CSR graph, rows sorted ascending.
+    hops : int
+        Search depth (0 gives empty rows).
+
+    Returns
+    -------
+    hop_indptr : (n + 1,) int64
+        Row pointers; row ``v`` is the search from ``v`` without ``v``.
+    hop_nodes : (t,) int32
+        Node ids in visiting order.
+    hop_parent : (t,) int32
+        Per entry, the position within its row of the entry it was reached
+        from; -1 when reached from the row's node itself.
+    """
+    n = indptr.shape[0] - 1
+    stamp = np.full(n, -1, np.int64)
+    queue = np.empty(max(n, 1), np.int32)
+    ppos = np.empty(max(n, 1), np.int32)
+    hop_indptr = np.zeros(n + 1, np.int64)
+    for r in range(n):
+        qt = _bfs(r, hops, indptr, indices, stamp, queue, ppos)
+        hop_indptr[r + 1] = hop_indptr[r] + qt - 1
+    hop_nodes = np.empty(hop_indptr[n], np.int32)
+    hop_parent = np.empty(hop_indptr[n], np.int32)
+    stamp[:] = -1
+    for r in range(n):
+        qt = _bfs(r, hops, indptr, indices, stamp, queue, ppos)
+        base = hop_indptr[r]
+        for q in range(1, qt):
+            hop_nodes[base + q - 1] = queue[q]
+            hop_parent[base + q - 1] = ppos[q] - 1
+    return hop_indptr, hop_nodes, hop_parent
+
+
+def hop_table_ref(indptr, indices, hops):
+    """NumPy twin of :func:`hop_table` (a plain breadth-first search per node)."""
+    n = len(indptr) - 1
+    rows_nodes: list[list[int]] = []
+    rows_parent: list[list[int]] = []
+    for r in range(n):
+        pos = {r: -1}  # node -> position in the row (-1: the root)
+        nodes: list[int] = []
+        parent: list[int] = []
+        level = [r]
+        for _ in range(hops):
+            nxt = []
+            for v in level:
+                for w in indices[indptr[v] : indptr[v + 1]]:
+                    w = int(w)
+                    if w not in pos:
+                        pos[w] = len(nodes)
+                        nodes.append(w)
+                        parent.append(pos[v])
+                        nxt.append(w)
+            level = nxt
+        rows_nodes.append(nodes)
+        rows_parent.append(parent)
+    hop_indptr = np.zeros(n + 1, np.int64)
+    hop_indptr[1:] = np.cumsum([len(x) for x in rows_nodes])
+    hop_nodes = np.array([v for x in rows_nodes for v in x], np.int32)
+    hop_parent = np.array([v for x in rows_parent for v in x], np.int32)
+    return hop_indptr, hop_nodes, hop_parent
+
+
+# --------------------------------------------------------------------------- mutation
+#
+# The mutation keeps the face bookkeeping of the path it is rewriting (distinct
+# nodes, Eq. 2) so that "add" and "change" can aim at faces the path leaves
+# uncovered while it is below the coverage target:
+#
+# * ``mult[v]``: how many times node ``v`` occurs in the current path
+#   (rewritten part + original rest);
+# * ``need[f]``: face ``f``'s weight minus the number of distinct path nodes
+#   seeing it (covered when <= 0, as in Eq. 2);
+# * ``unc``: bit set of the faces with ``need > 0`` (bit ``f & 63`` of word
+#   ``f >> 6``), so that the area a node would add is read from the few words
+#   its faces fall in (``blk_*``: per node, the words and masks of its faces);
+# * ``fst[0]``: the covered area as the float sum of the crossings in the
+#   order they happen (faces reaching ``need == 0`` on entering, leaving it on
+#   leaving), the quantity the directed decisions compare with the target;
+# * ``ist[0]``: the same area in fixed point (``area_fix``, integers: exact in
+#   any order); ``ist[1]``: the number of crossings counted.
+#
+# Float sums run in a fixed order, the same in the kernels and their twins.
+#
+# A child of the GA is most of one of its parents, so the population kernel
+# (:func:`mutate_evaluate_population`) does not count the child's faces from
+# scratch: it copies the bookkeeping of the parent that differs least (counts
+# are integers, so the order of entering does not matter), enters the child's
+# nodes and takes the parent's out (only nodes on one side touch their faces).
+# The float covered area is then not the sum in the from-scratch order, so the
+# directed decision ``covered < target`` is taken on the exact fixed-point
+# area instead; where that is closer to the target than the largest possible
+# rounding of the float sum (K crossings of at most 2^-52 of the total area
+# each, plus the fixed point's rounding) the row is redone from scratch with
+# the float sum. Every decision is therefore the one the from-scratch float
+# computation takes, and the results are bit for bit those of
+# :func:`mutate_population` followed by :func:`evaluate_population`.
+
+_ONE = np.uint64(1)
+_DEBRUIJN_MAGIC = np.uint64(0x03F79D71B4CB0A89)
+_DEBRUIJN = np.zeros(64, np.int64)
+for _i in range(64):
+    _DEBRUIJN[int((((1 << _i) * 0x03F79D71B4CB0A89) & 0xFFFFFFFFFFFFFFFF) >> 58)] = _i
+del _i
+
+
+@njit(cache=True)
+def _enter(v, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix):
     """Node ``v`` joins the path once more (its faces count when it is new)."""
     if mult[v] == 0:
         for e in range(vis_indptr[v], vis_indptr[v + 1]):
             f = vis_faces[e]
-            counts[f] += 1
-            if counts[f] == face_weight[f]:
-                state[0] += face_area[f]
+            c = need[f] - 1
+            need[f] = c
+            if c == 0:
+                fst[0] += face_area[f]
+                ist[0] += area_fix[f]
+                ist[1] += 1
+                unc[f >> 6] &= ~(_ONE << np.uint64(f & 63))
     mult[v] += 1
 
 
 @njit(cache=True)
-def _leave(v, mult, counts, state, vis_indptr, vis_faces, face_area, face_weight):
+def _leave(v, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix):
     """One occurrence of node ``v`` leaves the path (its faces stop counting at the last one)."""
     mult[v] -= 1
     if mult[v] == 0:
         for e in range(vis_indptr[v], vis_indptr[v + 1]):
             f = vis_faces[e]
-            if counts[f] == face_weight[f]:
-                state[0] -= face_area[f]
-            counts[f] -= 1
+            c = need[f]
+            if c == 0:
+                fst[0] -= face_area[f]
+                ist[0] -= area_fix[f]
+                ist[1] += 1
+                unc[f >> 6] |= _ONE << np.uint64(f & 63)
+            need[f] = c + 1
 
 
 @njit(cache=True)
-def _gain(v, mult, counts, vis_indptr, vis_faces, face_area, face_weight):
-    """Area of still-uncovered faces that node ``v`` would add (0 when ``v`` is on the path)."""
+def _enter_all(path, L, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix):
+    """Enter ``path[:L]`` in order (the from-scratch count); the call is skipped for repeated nodes."""
+    for s in range(L):
+        v = path[s]
+        if mult[v] == 0:
+            _enter(v, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
+        else:
+            mult[v] += 1
+
+
+@njit(cache=True, inline="always")
+def _gain(v, mult, unc, blk_indptr, blk_word, blk_mask, face_area):
+    """Area of still-uncovered faces that node ``v`` would add (0 when ``v`` is on the path).
+
+    Summed over the faces in ascending id order, as a loop over ``v``'s
+    (sorted) visibility row would: the set bits of each word, words ascending.
+    """
     g = 0.0
     if mult[v] > 0:
         return g
-    for e in range(vis_indptr[v], vis_indptr[v + 1]):
-        f = vis_faces[e]
-        if counts[f] < face_weight[f]:
-            g += face_area[f]
+    for e in range(blk_indptr[v], blk_indptr[v + 1]):
+        word = blk_word[e]
+        m = blk_mask[e] & unc[word]
+        base = word * 64
+        while m != 0:
+            low = m & (~m + _ONE)
+            g += face_area[base + _DEBRUIJN[(low * _DEBRUIJN_MAGIC) >> np.uint64(58)]]
+            m ^= low
     return g
 
 
 @njit(cache=True)
-def _loss(v, mult, counts, vis_indptr, vis_faces, face_area, face_weight):
+def _loss(v, mult, need, vis_indptr, vis_faces, face_area):
     """Area that drops below its weight when one occurrence of ``v`` leaves the path."""
     g = 0.0
     if mult[v] != 1:
         return g
     for e in range(vis_indptr[v], vis_indptr[v + 1]):
         f = vis_faces[e]
-        if counts[f] == face_weight[f]:
+        if need[f] == 0:
             g += face_area[f]
     return g
 
 
 @njit(cache=True)
-def _mutate_one(path, L, u, ger, c_change, c_add, cap, indptr, indices, vis_indptr, vis_faces, face_area,
-                face_weight, target_area, hops, out, mult, counts, stamp, parent, queue, depth):
+def _common_into(a, b, exclude, indptr, indices, buf):
+    """Write the common neighbours of ``a`` and ``b`` other than ``exclude`` into ``buf`` (ascending); their number.
+
+    With ``a == b`` the neighbours of ``a``. ``buf`` needs the largest degree.
+    """
+    i = indptr[a]
+    ie = indptr[a + 1]
+    j = indptr[b]
+    je = indptr[b + 1]
+    c = 0
+    while i < ie and j < je:
+        x = indices[i]
+        y = indices[j]
+        if x < y:
+            i += 1
+        elif x > y:
+            j += 1
+        else:
+            if x != exclude:
+                buf[c] = x
+                c += 1
+            i += 1
+            j += 1
+    return c
+
+
+@njit(cache=True)
+def _mutate_one(path, L, u, ger, c_change, c_add, cap, indptr, indices, hop_indptr, hop_nodes, hop_parent,
+                blk_indptr, blk_word, blk_mask, vis_indptr, vis_faces, face_area, area_fix, target_area,
+                fix_to_m2, eps_m2, exact, out, mult, need, unc, fst, ist, cand):
     """Stream ``path`` into ``out`` applying change / add / delete; returns the new length.
 
     Point ``i`` mutates when ``u[i, 0] < ger``; the kind is change when
@@ -336,23 +542,24 @@ def _mutate_one(path, L, u, ger, c_change, c_add, cap, indptr, indices, vis_indp
       (uncovered area it adds minus area lost with the replaced node); the
       random choice when none gains;
     * add makes an excursion ``node, r1, .., x, .., r1, node`` along a
-      fewest-hop route to the node ``x`` within ``hops`` hops that sees the
-      largest uncovered area (first in breadth-first order on ties); the plain
-      add when no node within reach sees anything new.
+      fewest-hop route to the node ``x`` of ``node``'s row of the hop table
+      that sees the largest uncovered area (first in breadth-first order on
+      ties); the plain add when no node within reach sees anything new.
 
-    ``mult``, ``counts`` (all 0), ``stamp``, ``parent``, ``queue``, ``depth``
-    are scratch arrays of sizes n, f, n + 1, n, n, n. ``stamp`` holds no value
-    above ``stamp[n]``, the last breadth-first tag used (0 at first); it is
-    updated, so the same scratch serves the next path without clearing.
+    On entry the bookkeeping (``mult``, ``need``, ``unc``, ``fst``, ``ist``)
+    is that of ``path[:L]``; on return that of ``out[:n]``. With ``exact`` the
+    decision "below the target" is ``fst[0] < target_area``; otherwise it is
+    taken on ``ist[0] * fix_to_m2`` and -1 is returned (``out`` and the
+    bookkeeping left half done) when that is within the float rounding bound
+    of the target (``eps_m2`` per crossing), so the caller redoes the row
+    exactly. ``cand`` is scratch of at least the largest degree.
     """
-    state = np.zeros(1, np.float64)
-    for i in range(L):
-        _enter(path[i], mult, counts, state, vis_indptr, vis_faces, face_area, face_weight)
-    n_nodes = indptr.shape[0] - 1
-    tag = stamp[n_nodes]
+    n_faces = need.shape[0]
     n = 0
+    rest = L
     for i in range(L):
         if n >= cap:
+            rest = i
             break
         node = path[i]
         prev = out[n - 1] if n > 0 else -1
@@ -362,7 +569,18 @@ def _mutate_one(path, L, u, ger, c_change, c_add, cap, indptr, indices, vis_indp
             n += 1
             continue
         t = u[i, 1]
-        directed = state[0] < target_area
+        if exact:
+            directed = fst[0] < target_area
+        else:
+            # the from-scratch float sum is within `margin` of the exact area
+            margin = (ist[1] + 2 * n_faces + 4096) * eps_m2
+            covered = ist[0] * fix_to_m2
+            if covered < target_area - margin:
+                directed = True
+            elif covered >= target_area + margin:
+                directed = False
+            else:
+                return -1
         if t < c_change:
             # replace by a node adjacent to both sides (only one side at an end)
             if prev >= 0 and nxt >= 0:
@@ -377,16 +595,16 @@ def _mutate_one(path, L, u, ger, c_change, c_add, cap, indptr, indices, vis_indp
             else:
                 a = node
                 b = node
-            cnt = _common(a, b, node, -1, indptr, indices)
+            cnt = _common_into(a, b, node, indptr, indices, cand)
             new = node
             if cnt > 0:
                 best = -1
                 if directed:
-                    lost = _loss(node, mult, counts, vis_indptr, vis_faces, face_area, face_weight)
+                    lost = _loss(node, mult, need, vis_indptr, vis_faces, face_area)
                     best_net = 0.0
                     for k in range(cnt):
-                        x = _common(a, b, node, k, indptr, indices)
-                        net = _gain(x, mult, counts, vis_indptr, vis_faces, face_area, face_weight) - lost
+                        x = cand[k]
+                        net = _gain(x, mult, unc, blk_indptr, blk_word, blk_mask, face_area) - lost
                         if net > best_net:
                             best_net = net
                             best = x
@@ -394,64 +612,49 @@ def _mutate_one(path, L, u, ger, c_change, c_add, cap, indptr, indices, vis_indp
                     new = best
                 else:
                     k = min(np.int64(u[i, 2] * cnt), cnt - 1)
-                    new = _common(a, b, node, k, indptr, indices)
-                _leave(node, mult, counts, state, vis_indptr, vis_faces, face_area, face_weight)
-                _enter(new, mult, counts, state, vis_indptr, vis_faces, face_area, face_weight)
+                    new = cand[k]
+                _leave(node, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
+                _enter(new, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
             out[n] = new
             n += 1
         elif t < c_add:
             out[n] = node
             n += 1
-            best = -1
+            row0 = hop_indptr[node]
+            best_e = -1
             bd = 0
-            if directed and hops > 0:
-                # breadth-first search up to `hops` hops for the best excursion target
-                tag += 1
-                stamp[node] = tag
-                queue[0] = node
-                depth[0] = 0
-                qh = 0
-                qt = 1
+            if directed:
                 bg = 0.0
-                while qh < qt:
-                    v = queue[qh]
-                    dv = depth[qh]
-                    qh += 1
-                    if dv > 0:
-                        g = _gain(v, mult, counts, vis_indptr, vis_faces, face_area, face_weight)
-                        if g > bg:
-                            bg = g
-                            best = v
-                            bd = dv
-                    if dv == hops:
-                        continue
-                    for e in range(indptr[v], indptr[v + 1]):
-                        w = indices[e]
-                        if stamp[w] != tag:
-                            stamp[w] = tag
-                            parent[w] = v
-                            queue[qt] = w
-                            depth[qt] = dv + 1
-                            qt += 1
-            if best >= 0 and n + 2 * bd <= cap:
-                v = best
+                for e in range(row0, hop_indptr[node + 1]):
+                    g = _gain(hop_nodes[e], mult, unc, blk_indptr, blk_word, blk_mask, face_area)
+                    if g > bg:
+                        bg = g
+                        best_e = e
+                if best_e >= 0:
+                    bd = 1
+                    q = hop_parent[best_e]
+                    while q >= 0:
+                        bd += 1
+                        q = hop_parent[row0 + q]
+            if best_e >= 0 and n + 2 * bd <= cap:
+                e = best_e
                 for s in range(bd - 1, -1, -1):
-                    out[n + s] = v
-                    v = parent[v]
+                    out[n + s] = hop_nodes[e]
+                    e = row0 + hop_parent[e]
                 for s in range(bd - 1):
                     out[n + bd + s] = out[n + bd - 2 - s]
                 out[n + 2 * bd - 1] = node
                 for s in range(2 * bd):
-                    _enter(out[n + s], mult, counts, state, vis_indptr, vis_faces, face_area, face_weight)
+                    _enter(out[n + s], mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
                 n += 2 * bd
             else:
                 b = nxt if nxt >= 0 else node
-                cnt = _common(node, b, -1, -1, indptr, indices)
+                cnt = _common_into(node, b, -1, indptr, indices, cand)
                 if cnt > 0:
                     if n < cap:
                         k = min(np.int64(u[i, 2] * cnt), cnt - 1)
-                        out[n] = _common(node, b, -1, k, indptr, indices)
-                        _enter(out[n], mult, counts, state, vis_indptr, vis_faces, face_area, face_weight)
+                        out[n] = cand[k]
+                        _enter(out[n], mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
                         n += 1
                 else:
                     # detour: out to a neighbour and back
@@ -460,35 +663,92 @@ def _mutate_one(path, L, u, ger, c_change, c_add, cap, indptr, indices, vis_indp
                         k = min(np.int64(u[i, 2] * deg), deg - 1)
                         out[n] = indices[indptr[node] + k]
                         out[n + 1] = node
-                        _enter(out[n], mult, counts, state, vis_indptr, vis_faces, face_area, face_weight)
-                        _enter(node, mult, counts, state, vis_indptr, vis_faces, face_area, face_weight)
+                        _enter(out[n], mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
+                        _enter(node, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
                         n += 2
         else:
             remaining = n + (L - i - 1)
             if remaining >= 1 and (prev < 0 or nxt < 0 or _adj_or_eq(prev, nxt, indptr, indices)):
-                _leave(node, mult, counts, state, vis_indptr, vis_faces, face_area, face_weight)
+                _leave(node, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
                 continue
             out[n] = node
             n += 1
-    stamp[n_nodes] = tag
+    # cut at ``cap``: the unread rest of the input leaves the bookkeeping
+    for s in range(rest, L):
+        _leave(path[s], mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
     return n
 
 
 @njit(cache=True)
-def _clear_cover(out, n, mult, counts, vis_indptr, vis_faces):
-    """Zero ``mult`` and ``counts`` after a path ``out[:n]`` was mutated (they are 0 off its nodes)."""
-    for s in range(n):
-        v = out[s]
-        if mult[v] != 0:
-            mult[v] = 0
-            for e in range(vis_indptr[v], vis_indptr[v + 1]):
-                counts[vis_faces[e]] = 0
+def _path_length(row, L, points):
+    """Sum of the Euclidean steps of ``row[:L]`` (metres), in path order."""
+    s = 0.0
+    for i in range(1, L):
+        a = row[i - 1]
+        b = row[i]
+        dx = points[b, 0] - points[a, 0]
+        dy = points[b, 1] - points[a, 1]
+        dz = points[b, 2] - points[a, 2]
+        s += np.sqrt(dx * dx + dy * dy + dz * dz)
+    return s
+
+
+@njit(cache=True)
+def _max_degree(indptr):
+    d = 0
+    for v in range(indptr.shape[0] - 1):
+        d = max(d, indptr[v + 1] - indptr[v])
+    return d
+
+
+@njit(cache=True)
+def _empty_cover(need, unc, face_weight):
+    """Bookkeeping of the empty path: ``need`` = weights, ``unc`` = faces of positive weight."""
+    unc[:] = 0
+    for f in range(need.shape[0]):
+        need[f] = face_weight[f]
+        if face_weight[f] > 0:
+            unc[f >> 6] |= _ONE << np.uint64(f & 63)
+
+
+@njit(cache=True)
+def _switch_cost(C, LC, P, LP, in_c, in_p, tag, nvis):
+    """Face visits to turn the bookkeeping of path ``P`` into that of ``C``: nodes on one side only.
+
+    ``in_c``, ``in_p`` (n,) int32 are marks; ``tag`` must be new for them.
+    """
+    for s in range(LP):
+        in_p[P[s]] = tag
+    for s in range(LC):
+        in_c[C[s]] = tag
+    cost = 0
+    for s in range(LP):
+        v = P[s]
+        if in_c[v] != tag:
+            cost += nvis[v]
+            in_c[v] = tag  # count once
+    for s in range(LC):
+        v = C[s]
+        if in_p[v] != tag:
+            cost += nvis[v]
+            in_p[v] = tag
+    return cost
+
+
+@njit(cache=True)
+def _covered_area(need, face_area):
+    """Covered area (Eq. 2) from the face deficits: faces in ascending order, as :func:`evaluate_population`."""
+    covered = 0.0
+    for j in range(need.shape[0]):
+        if need[j] <= 0:
+            covered += face_area[j]
+    return covered
 
 
 @njit(cache=True, parallel=True)
-def mutate_population(X, lens, u, ger, c_change, c_add, cap, indptr, indices, vis_indptr, vis_faces,
-                      face_area, face_weight, target_area, hops):
-    """Change / add / delete mutation of every row (see :func:`_mutate_one`).
+def mutate_population(X, lens, u, ger, c_change, c_add, cap, indptr, indices, hop_indptr, hop_nodes, hop_parent,
+                      blk_indptr, blk_word, blk_mask, vis_indptr, vis_faces, face_area, face_weight, target_area):
+    """Change / add / delete mutation of every row (see :func:`_mutate_one`), each counted from scratch.
 
     Parameters
     ----------
@@ -503,15 +763,19 @@ def mutate_population(X, lens, u, ger, c_change, c_add, cap, indptr, indices, vi
     cap : int
         Maximum path length (nodes); the output width.
     indptr, indices : CSR graph.
+    hop_indptr, hop_nodes, hop_parent : the :func:`hop_table` of the graph
+        (its depth is the reach of the directed add; 0: plain adds only).
+    blk_indptr : (n + 1,) int64
+    blk_word : (b,) int64
+    blk_mask : (b,) uint64
+        Per node, the 64-face words its visible faces fall in and their bits.
     vis_indptr : (n + 1,) int64
     vis_faces : (nnz,) int32
-        CSR visibility.
+        CSR visibility, rows sorted ascending.
     face_area : (f,) float64, square metres
     face_weight : (f,) int32
     target_area : float
         Covered area (square metres) below which add and change aim at uncovered faces.
-    hops : int
-        Reach of the directed add (0: plain adds only).
 
     Returns
     -------
@@ -523,27 +787,249 @@ def mutate_population(X, lens, u, ger, c_change, c_add, cap, indptr, indices, vi
     n_faces = face_area.shape[0]
     Y = np.full((m, cap), -1, np.int32)
     lens_out = np.zeros(m, np.int32)
-    # scratch once per block of rows (cleared along each mutated path), not once per row
+    deg = _max_degree(indptr) + 1
+    area_fix = np.zeros(n_faces, np.int64)  # unused in exact mode
     n_blocks = min(m, 16)
     for t in prange(n_blocks):
         mult = np.zeros(n_nodes, np.int32)
-        counts = np.zeros(n_faces, np.int32)
-        stamp = np.zeros(n_nodes + 1, np.int32)
-        parent = np.empty(n_nodes, np.int32)
-        queue = np.empty(n_nodes, np.int32)
-        depth = np.empty(n_nodes, np.int32)
+        need = np.empty(n_faces, np.int32)
+        unc = np.empty((n_faces + 63) // 64, np.uint64)
+        cand = np.empty(deg, np.int32)
+        fst = np.zeros(1, np.float64)
+        ist = np.zeros(2, np.int64)
         for r in range(t * m // n_blocks, (t + 1) * m // n_blocks):
-            lens_out[r] = _mutate_one(X[r], lens[r], u[r], ger, c_change, c_add, cap, indptr, indices,
-                                      vis_indptr, vis_faces, face_area, face_weight, target_area, hops, Y[r],
-                                      mult, counts, stamp, parent, queue, depth)
-            # a path cut at ``cap`` leaves its unread rest entered: clear along the input too
-            _clear_cover(Y[r], lens_out[r], mult, counts, vis_indptr, vis_faces)
-            _clear_cover(X[r], lens[r], mult, counts, vis_indptr, vis_faces)
+            _empty_cover(need, unc, face_weight)
+            fst[0] = 0.0
+            _enter_all(X[r], lens[r], mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
+            n = _mutate_one(X[r], lens[r], u[r], ger, c_change, c_add, cap, indptr, indices, hop_indptr,
+                            hop_nodes, hop_parent, blk_indptr, blk_word, blk_mask, vis_indptr, vis_faces,
+                            face_area, area_fix, target_area, 0.0, 0.0, True, Y[r], mult, need, unc, fst, ist,
+                            cand)
+            lens_out[r] = n
+            for s in range(n):
+                mult[Y[r, s]] = 0
     return Y, lens_out
 
 
+@njit(cache=True, parallel=True)
+def mutate_evaluate_population(X, lens, parents, Xp, lens_p, need_p, unc_p, cfix_p, u, ger, c_change, c_add,
+                               indptr, indices, hop_indptr, hop_nodes, hop_parent, blk_indptr, blk_word, blk_mask,
+                               vis_indptr, vis_faces, face_area, face_weight, area_fix, fix_to_m2, eps_m2,
+                               target_area, points, total_area, target, alpha, Y, lens_y, need_y, unc_y, cfix_y,
+                               rows):
+    """:func:`mutate_population` then :func:`evaluate_population`, each row's faces counted from a parent's.
+
+    Row ``r`` of ``X`` is a child of the parents ``Xp[parents[r, 0]]`` and
+    ``Xp[parents[r, 1]]`` (-1: none), whose face bookkeeping
+    (:func:`cover_states`) is given. The row starts from the bookkeeping of the
+    parent it differs least from (module notes above), is mutated, and is
+    evaluated from the bookkeeping the mutation keeps. Its new path and
+    bookkeeping are written to row ``rows[r]`` of the outputs. The results are
+    bit for bit those of :func:`mutate_population`, :func:`evaluate_population`
+    and :func:`cover_states` called one after the other.
+
+    Parameters
+    ----------
+    X : (m, w) int32
+    lens : (m,) int32
+    parents : (m, k) int64
+        Rows of ``Xp`` each child may start from (-1: none).
+    Xp : (mp, wp) int32
+    lens_p : (mp,) int32
+    need_p : (mp, f) int16 or int32
+    unc_p : (mp, ceil(f / 64)) uint64
+    cfix_p : (mp,) int64
+        Bookkeeping of the parents (:func:`cover_states`).
+    u, ger, c_change, c_add, indptr, indices, hop_indptr, hop_nodes, hop_parent, blk_indptr, blk_word,
+    blk_mask, vis_indptr, vis_faces, face_area, face_weight, target_area :
+        As :func:`mutate_population`.
+    area_fix : (f,) int64
+        Face areas in fixed point (0 for faces of weight 0).
+    fix_to_m2 : float
+        Square metres per fixed-point unit.
+    eps_m2 : float
+        Bound on the rounding of one float crossing (2^-52 x twice the total area).
+    points : (n, 3) float64, metres
+    total_area : float
+        Coverage denominator, square metres.
+    target : float
+        Coverage target in (0, 1].
+    alpha : float
+        Penalty constant of Eq. 1.
+    Y : (M, cap) int32
+    lens_y : (M,) int32
+    need_y : (M, f), dtype of ``need_p``
+    unc_y : (M, ceil(f / 64)) uint64
+    cfix_y : (M,) int64
+        Outputs (written in rows ``rows`` only; ``Y`` padded with -1 after
+        each new path); none may share memory with an input. ``cap`` = ``Y.shape[1]``
+        is the maximum path length.
+    rows : (m,) int64
+        Distinct output row of each input row.
+
+    Returns
+    -------
+    coverage : (m,) float64
+    length_m : (m,) float64
+    fitness : (m,) float64
+    n_scratch : int
+        Rows counted from scratch (no parent, or a decision too close to the
+        target for the fixed-point area; the twin reports every row).
+    """
+    m = X.shape[0]
+    cap = Y.shape[1]
+    n_nodes = indptr.shape[0] - 1
+    coverage = np.zeros(m, np.float64)
+    length = np.zeros(m, np.float64)
+    fitness = np.zeros(m, np.float64)
+    scratch_row = np.zeros(m, np.int64)
+    nvis = np.empty(n_nodes, np.int64)
+    for v in range(n_nodes):
+        nvis[v] = vis_indptr[v + 1] - vis_indptr[v]
+    deg = _max_degree(indptr) + 1
+    n_blocks = min(m, 16)
+    for t in prange(n_blocks):
+        mult = np.zeros(n_nodes, np.int32)
+        in_c = np.zeros(n_nodes, np.int32)
+        in_p = np.zeros(n_nodes, np.int32)
+        cand = np.empty(deg, np.int32)
+        fst = np.zeros(1, np.float64)
+        ist = np.zeros(2, np.int64)
+        tag = 0
+        for r in range(t * m // n_blocks, (t + 1) * m // n_blocks):
+            o = rows[r]
+            out = Y[o]
+            need = need_y[o]
+            unc = unc_y[o]
+            L = lens[r]
+            base = -1
+            best_cost = np.int64(-1)
+            for k in range(parents.shape[1]):
+                p = parents[r, k]
+                if p >= 0:
+                    tag += 1
+                    cost = _switch_cost(X[r], L, Xp[p], lens_p[p], in_c, in_p, tag, nvis)
+                    if base < 0 or cost < best_cost:
+                        base = p
+                        best_cost = cost
+            n = -1
+            if base >= 0:
+                need[:] = need_p[base]
+                unc[:] = unc_p[base]
+                fst[0] = 0.0
+                ist[0] = cfix_p[base]
+                ist[1] = 0
+                P = Xp[base]
+                LP = lens_p[base]
+                for s in range(LP):
+                    mult[P[s]] += 1
+                for s in range(L):  # enter first: nodes on both sides keep their faces untouched
+                    v = X[r, s]
+                    if mult[v] == 0:
+                        _enter(v, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
+                    else:
+                        mult[v] += 1
+                for s in range(LP):
+                    v = P[s]
+                    if mult[v] == 1:
+                        _leave(v, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
+                    else:
+                        mult[v] -= 1
+                n = _mutate_one(X[r], L, u[r], ger, c_change, c_add, cap, indptr, indices, hop_indptr, hop_nodes,
+                                hop_parent, blk_indptr, blk_word, blk_mask, vis_indptr, vis_faces, face_area,
+                                area_fix, target_area, fix_to_m2, eps_m2, False, out, mult, need, unc, fst, ist,
+                                cand)
+                if n < 0:
+                    mult[:] = 0
+            if n < 0:
+                # from scratch, deciding on the float sum in path order
+                scratch_row[r] = 1
+                _empty_cover(need, unc, face_weight)
+                fst[0] = 0.0
+                ist[0] = 0
+                ist[1] = 0
+                _enter_all(X[r], L, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
+                n = _mutate_one(X[r], L, u[r], ger, c_change, c_add, cap, indptr, indices, hop_indptr, hop_nodes,
+                                hop_parent, blk_indptr, blk_word, blk_mask, vis_indptr, vis_faces, face_area,
+                                area_fix, target_area, fix_to_m2, eps_m2, True, out, mult, need, unc, fst, ist,
+                                cand)
+            out[n:] = -1
+            lens_y[o] = n
+            cfix_y[o] = ist[0]
+            s_m = _path_length(out, n, points)
+            cov = _covered_area(need, face_area) / total_area if total_area > 0.0 else 0.0
+            length[r] = s_m
+            coverage[r] = cov
+            fitness[r] = -s_m if cov >= target else -alpha / max(cov, 1e-12)
+            for s in range(n):
+                mult[out[s]] = 0
+    return coverage, length, fitness, scratch_row.sum()
+
+
+@njit(cache=True, parallel=True)
+def cover_states(X, lens, vis_indptr, vis_faces, face_weight, area_fix, need_dtype_like):
+    """Face bookkeeping of every row, counted from scratch (what :func:`mutate_evaluate_population` starts from).
+
+    Parameters
+    ----------
+    X : (m, w) int32
+    lens : (m,) int32
+    vis_indptr : (n + 1,) int64
+    vis_faces : (nnz,) int32
+    face_weight : (f,) int32
+    area_fix : (f,) int64
+        Face areas in fixed point (0 for faces of weight 0).
+    need_dtype_like : (0,) array
+        Its dtype is that of ``need`` (int16 or int32).
+
+    Returns
+    -------
+    need : (m, f)
+        Weight minus the number of distinct row nodes seeing each face.
+    unc : (m, ceil(f / 64)) uint64
+        Bit ``f & 63`` of word ``f >> 6`` set when ``need[f] > 0``.
+    cfix : (m,) int64
+        Sum of ``area_fix`` over the faces with ``need <= 0`` and weight > 0.
+    """
+    m = X.shape[0]
+    n_nodes = vis_indptr.shape[0] - 1
+    n_faces = face_weight.shape[0]
+    need_out = np.empty((m, n_faces), need_dtype_like.dtype)
+    unc_out = np.empty((m, (n_faces + 63) // 64), np.uint64)
+    cfix_out = np.zeros(m, np.int64)
+    face_area = np.zeros(n_faces, np.float64)
+    for r in prange(m):
+        mult = np.zeros(n_nodes, np.int32)
+        fst = np.zeros(1, np.float64)
+        ist = np.zeros(2, np.int64)
+        _empty_cover(need_out[r], unc_out[r], face_weight)
+        _enter_all(X[r], lens[r], mult, need_out[r], unc_out[r], fst, ist, vis_indptr, vis_faces, face_area,
+                   area_fix)
+        cfix_out[r] = ist[0]
+    return need_out, unc_out, cfix_out
+
+
+def cover_states_ref(X, lens, vis_indptr, vis_faces, face_weight, area_fix, need_dtype_like):
+    """NumPy twin of :func:`cover_states`."""
+    m = X.shape[0]
+    n_faces = face_weight.shape[0]
+    n_words = (n_faces + 63) // 64
+    need = np.empty((m, n_faces), need_dtype_like.dtype)
+    unc = np.zeros((m, n_words), np.uint64)
+    cfix = np.zeros(m, np.int64)
+    for r in range(m):
+        nodes = np.unique(X[r, : lens[r]])
+        faces = (np.concatenate([vis_faces[vis_indptr[v] : vis_indptr[v + 1]] for v in nodes])
+                 if nodes.size else np.zeros(0, np.int64))
+        need[r] = face_weight - np.bincount(faces, minlength=n_faces)
+        idx = np.flatnonzero(need[r] > 0)
+        np.bitwise_or.at(unc[r], idx >> 6, np.left_shift(np.uint64(1), (idx & 63).astype(np.uint64)))
+        cfix[r] = int(area_fix[(need[r] <= 0) & (face_weight > 0)].sum())
+    return need, unc, cfix
+
+
 class _Cover:
-    """Reference twin of the kernel's path coverage state (``mult``, ``counts``, covered area)."""
+    """Reference twin of the kernel's path coverage state (``mult``, view counts, covered area)."""
 
     def __init__(self, path, vis_indptr, vis_faces, face_area, face_weight):
         self.vi, self.vf, self.area, self.w = vis_indptr, vis_faces, face_area, face_weight
@@ -591,37 +1077,25 @@ class _Cover:
         return g
 
 
-def excursion_ref(cover: _Cover, node: int, hops: int, indptr, indices) -> list[int]:
-    """Route ``[r1, .., x]`` to the best excursion target within ``hops`` hops (empty when none gains)."""
-    parent = {node: -1}
-    level = [node]
-    best, best_gain, best_route = -1, 0.0, []
-    order: list[tuple[int, int]] = []  # breadth-first order (node, depth)
-    for d in range(1, hops + 1):
-        nxt_level = []
-        for v in level:
-            for w in indices[indptr[v] : indptr[v + 1]]:
-                w = int(w)
-                if w not in parent:
-                    parent[w] = v
-                    nxt_level.append(w)
-                    order.append((w, d))
-        level = nxt_level
-    for v, d in order:
-        g = cover.gain(v)
+def excursion_ref(cover: _Cover, node: int, hop_indptr, hop_nodes, hop_parent) -> list[int]:
+    """Route ``[r1, .., x]`` to the best excursion target in ``node``'s hop-table row (empty when none gains)."""
+    row0, row1 = int(hop_indptr[node]), int(hop_indptr[node + 1])
+    best, best_gain = -1, 0.0
+    for e in range(row0, row1):
+        g = cover.gain(int(hop_nodes[e]))
         if g > best_gain:
-            best, best_gain = v, g
-    if best < 0:
-        return best_route
-    v = best
-    while v != node:
-        best_route.append(v)
-        v = parent[v]
-    return best_route[::-1]
+            best, best_gain = e, g
+    route: list[int] = []
+    e = best
+    while e >= 0:
+        route.append(int(hop_nodes[e]))
+        q = int(hop_parent[e])
+        e = row0 + q if q >= 0 else -1
+    return route[::-1]
 
 
-def mutate_one_ref(path, u, ger, c_change, c_add, cap, indptr, indices, vis_indptr, vis_faces, face_area,
-                   face_weight, target_area, hops) -> np.ndarray:
+def mutate_one_ref(path, u, ger, c_change, c_add, cap, indptr, indices, hop_indptr, hop_nodes, hop_parent,
+                   vis_indptr, vis_faces, face_area, face_weight, target_area) -> np.ndarray:
     """Reference twin of the single-path mutation; returns the new path (k,) int32."""
     L = len(path)
     cover = _Cover(path, vis_indptr, vis_faces, face_area, face_weight)
@@ -663,7 +1137,7 @@ def mutate_one_ref(path, u, ger, c_change, c_add, cap, indptr, indices, vis_indp
             out.append(new)
         elif t < c_add:
             out.append(node)
-            route = excursion_ref(cover, node, hops, indptr, indices) if directed and hops > 0 else []
+            route = excursion_ref(cover, node, hop_indptr, hop_nodes, hop_parent) if directed else []
             if route and len(out) + 2 * len(route) <= cap:
                 loop = route + route[-2::-1] + [node]
                 for v in loop:
@@ -693,18 +1167,34 @@ def mutate_one_ref(path, u, ger, c_change, c_add, cap, indptr, indices, vis_indp
     return np.asarray(out, np.int32)
 
 
-def mutate_population_ref(X, lens, u, ger, c_change, c_add, cap, indptr, indices, vis_indptr, vis_faces,
-                          face_area, face_weight, target_area, hops):
-    """NumPy twin of :func:`mutate_population`."""
+def mutate_population_ref(X, lens, u, ger, c_change, c_add, cap, indptr, indices, hop_indptr, hop_nodes, hop_parent,
+                          blk_indptr, blk_word, blk_mask, vis_indptr, vis_faces, face_area, face_weight, target_area):
+    """NumPy twin of :func:`mutate_population` (reads the face lists, not the ``blk_*`` words)."""
     m = X.shape[0]
     Y = np.full((m, cap), -1, np.int32)
     lens_out = np.zeros(m, np.int32)
     for r in range(m):
-        p = mutate_one_ref(X[r, : lens[r]], u[r], ger, c_change, c_add, cap, indptr, indices, vis_indptr,
-                           vis_faces, face_area, face_weight, target_area, hops)
+        p = mutate_one_ref(X[r, : lens[r]], u[r], ger, c_change, c_add, cap, indptr, indices, hop_indptr,
+                           hop_nodes, hop_parent, vis_indptr, vis_faces, face_area, face_weight, target_area)
         Y[r, : p.size] = p
         lens_out[r] = p.size
     return Y, lens_out
+
+
+def mutate_evaluate_population_ref(X, lens, parents, Xp, lens_p, need_p, unc_p, cfix_p, u, ger, c_change, c_add,
+                                   indptr, indices, hop_indptr, hop_nodes, hop_parent, blk_indptr, blk_word,
+                                   blk_mask, vis_indptr, vis_faces, face_area, face_weight, area_fix, fix_to_m2,
+                                   eps_m2, target_area, points, total_area, target, alpha, Y, lens_y, need_y, unc_y,
+                                   cfix_y, rows):
+    """NumPy twin of :func:`mutate_evaluate_population`: the three twins one after the other (parents unused)."""
+    Ym, lm = mutate_population_ref(X, lens, u, ger, c_change, c_add, Y.shape[1], indptr, indices, hop_indptr,
+                                   hop_nodes, hop_parent, blk_indptr, blk_word, blk_mask, vis_indptr, vis_faces,
+                                   face_area, face_weight, target_area)
+    cov, length, fit = evaluate_population_ref(Ym, lm, points, vis_indptr, vis_faces, face_area, face_weight,
+                                               total_area, target, alpha)
+    need, unc, cfix = cover_states_ref(Ym, lm, vis_indptr, vis_faces, face_weight, area_fix, need_y[:0, 0])
+    Y[rows], lens_y[rows], need_y[rows], unc_y[rows], cfix_y[rows] = Ym, lm, need, unc, cfix
+    return cov, length, fit, X.shape[0]
 
 
 # --------------------------------------------------------------------------- crossover
@@ -728,7 +1218,7 @@ def mutate_population_ref(X, lens, u, ger, c_change, c_add, cap, indptr, indices
 # Without a switch the children are copies of A and B (cut at ``cap``).
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pair_ok(i, j, LA, LB, max_offset):
     """True when positions ``i`` of A and ``j`` of B are close enough (always when max_offset >= 1)."""
     if max_offset >= 1.0:
@@ -752,7 +1242,7 @@ def _unlink(B, LB, head):
         head[B[j]] = -1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _row_count(A, i, LA, LB, head, link, max_offset, indptr, indices):
     """Number of neighbouring pairs ``(i, j)`` for one ``i`` (B linked into ``head``/``link``)."""
     v0 = A[i]
@@ -794,18 +1284,24 @@ def _kth_in_row(A, i, LA, LB, head, link, max_offset, k, indptr, indices, scratc
 
 
 @njit(cache=True)
-def _cut_one(A, LA, B, LB, u0, u1, ger, max_offset, indptr, indices, head, link, scratch):
-    """The switch pair ``(i, j)`` of one couple, ``(-1, -1)`` for none; also the pair count."""
+def _cut_one(A, LA, B, LB, u0, u1, ger, max_offset, indptr, indices, head, link, scratch, rowc):
+    """The switch pair ``(i, j)`` of one couple, ``(-1, -1)`` for none; also the pair count.
+
+    ``head`` (n,) must be all -1 (restored on return); ``link``, ``scratch``
+    (>= LB) and ``rowc`` (>= LA) are scratch.
+    """
     _link(B, LB, head, link)
     P = 0
     for i in range(LA):
-        P += _row_count(A, i, LA, LB, head, link, max_offset, indptr, indices)
+        c = _row_count(A, i, LA, LB, head, link, max_offset, indptr, indices)
+        rowc[i] = c
+        P += c
     ci = -1
     cj = -1
     if P > 0 and u0 < 1.0 - (1.0 - ger) ** np.float64(P):
         r = min(np.int64(u1 * P), P - 1)
         for i in range(LA):
-            c = _row_count(A, i, LA, LB, head, link, max_offset, indptr, indices)
+            c = rowc[i]
             if r < c:
                 ci = i
                 cj = _kth_in_row(A, i, LA, LB, head, link, max_offset, r, indptr, indices, scratch)
@@ -900,32 +1396,38 @@ def crossover_population(X, lens, ia, ib, u, ger, max_offset, cap, indptr, indic
         The switch pair ``(i, j)`` of each couple, ``(-1, -1)`` for none.
     """
     m = ia.shape[0]
+    w = X.shape[1]
     Y = np.full((2 * m, cap), -1, np.int32)
     lens_out = np.zeros(2 * m, np.int32)
     cut = np.full((m, 2), -1, np.int32)
-    for c in prange(m):
+    # scratch once per block of couples (``head`` is restored by _cut_one), not once per couple
+    n_blocks = min(m, 16)
+    for t in prange(n_blocks):
         head = np.full(indptr.shape[0] - 1, -1, np.int32)
-        a = ia[c]
-        b = ib[c]
-        A = X[a]
-        B = X[b]
-        LA = lens[a]
-        LB = lens[b]
-        link = np.empty(LB, np.int32)
-        scratch = np.empty(LB, np.int32)
-        ci, cj, _ = _cut_one(A, LA, B, LB, u[c, 0], u[c, 1], ger, max_offset, indptr, indices, head, link, scratch)
-        if ci < 0:
-            la = min(LA, cap)
-            lb = min(LB, cap)
-            Y[c, :la] = A[:la]
-            Y[m + c, :lb] = B[:lb]
-            lens_out[c] = la
-            lens_out[m + c] = lb
-        else:
-            cut[c, 0] = ci
-            cut[c, 1] = cj
-            lens_out[c] = _splice(A, ci, B, cj, LB, cap, Y[c])
-            lens_out[m + c] = _splice(B, cj, A, ci, LA, cap, Y[m + c])
+        link = np.empty(w, np.int32)
+        scratch = np.empty(w, np.int32)
+        rowc = np.empty(w, np.int64)
+        for c in range(t * m // n_blocks, (t + 1) * m // n_blocks):
+            a = ia[c]
+            b = ib[c]
+            A = X[a]
+            B = X[b]
+            LA = lens[a]
+            LB = lens[b]
+            ci, cj, _ = _cut_one(A, LA, B, LB, u[c, 0], u[c, 1], ger, max_offset, indptr, indices, head, link,
+                                 scratch, rowc)
+            if ci < 0:
+                la = min(LA, cap)
+                lb = min(LB, cap)
+                Y[c, :la] = A[:la]
+                Y[m + c, :lb] = B[:lb]
+                lens_out[c] = la
+                lens_out[m + c] = lb
+            else:
+                cut[c, 0] = ci
+                cut[c, 1] = cj
+                lens_out[c] = _splice(A, ci, B, cj, LB, cap, Y[c])
+                lens_out[m + c] = _splice(B, cj, A, ci, LA, cap, Y[m + c])
     return Y, lens_out, cut
 
 

@@ -9,7 +9,8 @@ One generation (:meth:`GeneticPlanner.ask` then :meth:`GeneticPlanner.tell`):
    pair of its parents, then change / add / delete mutations of both
    children; otherwise the children are copies of the parents (and keep their
    fitness, not re-evaluated);
-4. the evolved children are evaluated (Eq. 1, Eq. 2) in a parallel kernel.
+4. the evolved children are evaluated (Eq. 1, Eq. 2) in the same parallel
+   kernel pass as their mutation, from the face view counts the mutation keeps.
 
 Runs are deterministic: every random number comes from the ``rng`` passed to
 :meth:`GeneticPlanner.run`, drawn in NumPy in a fixed order, and the kernels'
@@ -26,13 +27,14 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from .._kernels.ga import thread_count
 from ..errors import ConfigError, InfeasiblePlanError
 from ..graph import edge_lengths_m
 from ..problem import CoverageProblem, readonly
 from .config import GAConfig
 from .crossover import NeighbourPairCrossover
 from .fitness import evaluate
-from .mutation import ChangeAddDeleteMutation
+from .mutation import ChangeAddDeleteMutation, OutRows, Parents, PathCover
 from .sampling import RandomWalkSampling, RuleBasedSampling
 from .selection import TournamentSelection
 from .termination import AnyOf, MaxGenerations, StopFlag, Termination
@@ -81,7 +83,7 @@ class GAResult:
 
 @dataclass(eq=False)
 class GAState:
-    """Mutable state of a run (population, evaluations, best so far, history)."""
+    """Mutable state of a run (population, evaluations, face bookkeeping, best so far, history)."""
 
     problem: CoverageProblem
     rng: np.random.Generator
@@ -90,6 +92,7 @@ class GAState:
     coverage: NDArray[np.float64]
     length_m: NDArray[np.float64]
     fitness: NDArray[np.float64]
+    cover: PathCover | None = None
     generation: int = 0
     best_path: NDArray[np.int32] = field(default_factory=lambda: np.zeros(0, np.int32))
     best_length_m: float = 0.0
@@ -105,7 +108,8 @@ class GAState:
 
 @dataclass(eq=False)
 class Offspring:
-    """Next population before evaluation; rows with ``known`` keep their parent's values."""
+    """Next population; rows with ``known`` are evaluated already (copies keep their parent's values,
+    mutated children are evaluated with their mutation), :meth:`GeneticPlanner.tell` evaluates the rest."""
 
     X: NDArray[np.int32]
     lens: NDArray[np.int32]
@@ -113,6 +117,7 @@ class Offspring:
     coverage: NDArray[np.float64]
     length_m: NDArray[np.float64]
     fitness: NDArray[np.float64]
+    cover: PathCover | None = None
 
 
 class GeneticPlanner:
@@ -123,15 +128,27 @@ class GeneticPlanner:
     cfg : GAConfig
     backend : {"numba", "numpy"}
         Kernels or their NumPy reference twins (slow; for tests).
+    threads : int or None, default 1
+        Threads of the parallel kernels during :meth:`setup`, :meth:`ask` and
+        :meth:`tell` (None: numba's setting, all cores). The result is the same
+        for any value. One by default: a generation runs two short parallel
+        kernels with Python in between, and numba's OpenMP threads spin-wait
+        in the gaps and at the end of each kernel, so on the shared 2-core
+        machine two threads cost about twice the CPU time for little or no
+        gain in wall time (benchmarks/bench_ga.py, ``--threads``); sweeps run
+        one process per core instead.
     """
 
-    def __init__(self, cfg: GAConfig, backend: Backend = "numba") -> None:
+    def __init__(self, cfg: GAConfig, backend: Backend = "numba", threads: int | None = 1) -> None:
         if not isinstance(cfg, GAConfig):
             raise TypeError(f"cfg must be a GAConfig, got {type(cfg).__name__}")
         if backend not in ("numba", "numpy"):
             raise ValueError(f'backend must be "numba" or "numpy", got {backend!r}')
+        if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
+            raise ValueError(f"threads must be an integer >= 1 or None, got {threads!r}")
         self.cfg = cfg
         self.backend: Backend = backend
+        self.threads = threads
         self.selection = TournamentSelection(cfg.tournament)
         # pairs at close relative positions only (|i/len(A) - j/len(B)| <= 0.1): children stay near their
         # parents' lengths; on the built-in bridge (10 seeds, baseline settings) shorter paths than with
@@ -187,17 +204,26 @@ class GeneticPlanner:
 
     def setup(self, problem: CoverageProblem, rng: np.random.Generator) -> GAState:
         """Check the problem, draw and evaluate the initial population."""
+        with thread_count(self.threads):
+            return self._setup(problem, rng)
+
+    def _setup(self, problem: CoverageProblem, rng: np.random.Generator) -> GAState:
         self._check_problem(problem)
         X, lens = self.initial_population(problem, rng)
         cov, length, fit = evaluate(problem, X, lens, self.cfg.alpha, self.backend)
-        state = GAState(problem=problem, rng=rng, X=X, lens=lens, coverage=cov, length_m=length, fitness=fit)
+        state = GAState(problem=problem, rng=rng, X=X, lens=lens, coverage=cov, length_m=length, fitness=fit,
+                        cover=self.mutation.cover(problem, X, lens))
         self._record(state)
         return state
 
     # ------------------------------------------------------------------ one generation
 
     def ask(self, state: GAState) -> Offspring:
-        """Build the next population (elites, copies, evolved children) without evaluating it."""
+        """Build the next population: elites and copies keep their evaluation, evolved children are evaluated."""
+        with thread_count(self.threads):
+            return self._ask(state)
+
+    def _ask(self, state: GAState) -> Offspring:
         cfg, rng, problem = self.cfg, state.rng, state.problem
         pop = cfg.population
         order = np.argsort(-state.fitness, kind="stable")
@@ -210,22 +236,48 @@ class GeneticPlanner:
         ie = np.flatnonzero(evolve)
         # child slots: child 1 of couple k in slot 2k, child 2 in slot 2k + 1
         src = np.concatenate([elites, np.stack([pa, pb], 1).ravel()[:n_off]])  # row sources for known rows
-        X = state.X[src]
-        lens = state.lens[src]
         Yc, lc = self.crossover(problem, state.X, state.lens, pa[ie], pb[ie], rng)
         slots = np.concatenate([2 * ie, 2 * ie + 1])
         keep = slots < n_off
-        Ym, lm = self.mutation(problem, Yc[keep], lc[keep], rng)
-        rows = elites.size + slots[keep]
-        X[rows] = Ym
-        lens[rows] = lm
-        known = np.ones(pop, bool)
-        known[rows] = False
-        return Offspring(X=X, lens=lens, known=known, coverage=state.coverage[src],
-                         length_m=state.length_m[src], fitness=state.fitness[src])
+        rows = elites.size + slots[keep]  # destination of each evolved child
+        # copies and elites first (only their rows are copied), children written in place below
+        copied = np.ones(pop, bool)
+        copied[rows] = False
+        copy_rows = np.flatnonzero(copied)
+        parent_cover = self._cover(state)
+        X = np.empty_like(state.X)
+        X[copy_rows] = state.X[src[copy_rows]]
+        lens = state.lens[src]
+        cover = PathCover.empty(problem, pop, X.shape[1])
+        cover.put(copy_rows, parent_cover.take(src[copy_rows]))
+        # the parents of each child (child 1 of a couple first from A, child 2 from B)
+        a, b = pa[ie], pb[ie]
+        from_rows = np.concatenate([np.stack([a, b], 1), np.stack([b, a], 1)])
+        if not keep.all():
+            Yc, lc, from_rows = Yc[keep], lc[keep], from_rows[keep]
+        # mutation and evaluation in one pass, each child's face counts taken from a parent's
+        # (bit for bit the mutation, then fitness.evaluate)
+        cov, length, fit, _ = self.mutation.mutate_and_evaluate(
+            problem, Yc, lc, rng, cfg.alpha, parents=Parents(state.X, state.lens, parent_cover, from_rows),
+            out=OutRows(X, lens, cover, rows.astype(np.int64)))
+        coverage, length_m, fitness = state.coverage[src], state.length_m[src], state.fitness[src]
+        coverage[rows] = cov
+        length_m[rows] = length
+        fitness[rows] = fit
+        return Offspring(X=X, lens=lens, known=np.ones(pop, bool), coverage=coverage, length_m=length_m,
+                         fitness=fitness, cover=cover)
+
+    def _cover(self, state: GAState) -> PathCover:
+        if state.cover is None:
+            state.cover = self.mutation.cover(state.problem, state.X, state.lens)
+        return state.cover
 
     def tell(self, state: GAState, off: Offspring) -> None:
         """Evaluate the new rows of ``off`` and make it the population."""
+        with thread_count(self.threads):
+            self._tell(state, off)
+
+    def _tell(self, state: GAState, off: Offspring) -> None:
         todo = np.flatnonzero(~off.known)
         if todo.size:
             k = int(off.lens[todo].max())
@@ -234,7 +286,9 @@ class GeneticPlanner:
             off.coverage[todo] = cov
             off.length_m[todo] = length
             off.fitness[todo] = fit
-        state.X, state.lens = off.X, off.lens
+            if off.cover is not None:
+                off.cover.put(todo, self.mutation.cover(state.problem, off.X[todo], off.lens[todo]))
+        state.X, state.lens, state.cover = off.X, off.lens, off.cover
         state.coverage, state.length_m, state.fitness = off.coverage, off.length_m, off.fitness
         state.generation += 1
         self._record(state)

@@ -4,6 +4,7 @@ import pytest
 from _ga_synthetic import grid_graph, random_continuous_paths, tiny_problem
 from missionplan._kernels import ga as K
 from missionplan.ga import ChangeAddDeleteMutation, is_continuous, mutate_path, pack_paths, unpack_paths
+from missionplan.ga.mutation import MutationTables
 from missionplan.problem import CoverageProblem
 
 C1, C2 = 1 / 3, 2 / 3
@@ -24,10 +25,12 @@ def plane():
 
 
 def _args(problem, target_share=None, hops=2):
-    """Graph, visibility, target area and reach arguments of the mutation kernels."""
+    """Graph, hop table, face words, visibility and target area arguments of :func:`K.mutate_population`."""
     share = problem.coverage_target if target_share is None else target_share
-    return (problem.nbr_indptr, problem.nbr_indices, problem.vis_indptr, problem.vis_faces, problem.face_area_m2,
-            problem.face_weight, share * problem.total_area_m2, hops)
+    t = MutationTables.from_problem(problem, hops)
+    return (problem.nbr_indptr, problem.nbr_indices, t.hop_indptr, t.hop_nodes, t.hop_parent, t.blk_indptr,
+            t.blk_word, t.blk_mask, problem.vis_indptr, problem.vis_faces, problem.face_area_m2, problem.face_weight,
+            share * problem.total_area_m2)
 
 
 def _u(*rows, pick=None):
