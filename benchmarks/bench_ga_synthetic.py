@@ -19,11 +19,13 @@ generation reaching the target and the one after which the best length never
 improves by more than 1 %), then mean and std.
 
 Prints the problem size, the JIT warm-up time, time per generation, total
-time (wall and CPU) and evaluations per second, and the ratio to the 15 s target.
+time (wall and CPU) and evaluations per second, and the ratio to the 15 s
+(CPU) target. ``--threads`` sets the GA kernels' numba threads (default 1, the
+GA's default; ``all`` for numba's setting).
 
 On a busy machine numba's default OpenMP layer spin-waits and loses badly to
 other processes; ``NUMBA_THREADING_LAYER=workqueue`` (or
-``OMP_WAIT_POLICY=passive``) keeps the 2-thread run near half the CPU time.
+``OMP_WAIT_POLICY=passive``) keeps a multi-thread run near half the CPU time.
 """
 
 from __future__ import annotations
@@ -190,20 +192,20 @@ def plateau_generation(best_length_m: np.ndarray, start: int, tol: float = 0.01)
     return start + (int(np.flatnonzero(later)[-1]) + 1 if later.any() else 0)
 
 
-def run_seeds(problem: CoverageProblem, population: int, generations: int, seeds: int) -> None:
+def run_seeds(problem: CoverageProblem, population: int, generations: int, seeds: int, threads: int | None) -> None:
     """Baseline runs for seeds 0..seeds-1: one table row each, then mean and std."""
     import numba
 
     from missionplan.ga import GAConfig, GeneticPlanner
 
     cfg = GAConfig(population=population, generations=generations)
-    print(f"threading layer {numba.threading_layer()}, {numba.get_num_threads()} numba thread(s)")
+    print(f"threading layer {numba.threading_layer()}, GA kernels on {threads or numba.get_num_threads()} thread(s)")
     print(f"{'seed':>4} {'coverage':>8} {'length_m':>8} {'nodes':>5} {'wall_s':>6} {'cpu_s':>6} "
           f"{'gen_target':>10} {'gen_plateau':>11} {'load':>4}")
     rows = []
     for seed in range(seeds):
         t0, c0 = time.perf_counter(), time.process_time()
-        res = GeneticPlanner(cfg).run(problem, np.random.default_rng(seed))
+        res = GeneticPlanner(cfg, threads=threads).run(problem, np.random.default_rng(seed))
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         ok = np.flatnonzero(res.history["best_coverage"] >= problem.coverage_target)
         g_t = int(ok[0]) if ok.size else -1
@@ -229,7 +231,9 @@ def main() -> None:
     ap.add_argument("--target", type=float, default=0.95)
     ap.add_argument("--npz", default=None, help="saved CoverageProblem (.npz of its fields) instead of the box")
     ap.add_argument("--seeds", type=int, default=0, help="run seeds 0..N-1 and print a table")
+    ap.add_argument("--threads", default="1", help="numba threads of the GA kernels: an integer or 'all' (default 1)")
     args = ap.parse_args()
+    threads = None if args.threads == "all" else int(args.threads)
 
     t = time.perf_counter()
     problem = load_problem_npz(args.npz) if args.npz else box_bridge_problem(coverage_target=args.target)
@@ -241,14 +245,15 @@ def main() -> None:
           f"achievable coverage {problem.achievable_coverage():.4f}  (built in {t_build:.1f} s)")
 
     t = time.perf_counter()
-    GeneticPlanner(GAConfig(population=20, generations=2, tournament=5)).run(problem, np.random.default_rng(0))
+    GeneticPlanner(GAConfig(population=20, generations=2, tournament=5), threads=threads).run(
+        problem, np.random.default_rng(0))
     print(f"JIT warm-up (cache load or compile): {time.perf_counter() - t:.2f} s")
     if args.seeds:
-        run_seeds(problem, args.population, args.generations, args.seeds)
+        run_seeds(problem, args.population, args.generations, args.seeds, threads)
         return
 
     cfg = GAConfig(population=args.population, generations=args.generations)
-    planner = GeneticPlanner(cfg)
+    planner = GeneticPlanner(cfg, threads=threads)
     gen_times: list[float] = []
     last = [0.0]
 
@@ -265,7 +270,7 @@ def main() -> None:
     last[0] = time.perf_counter()
     while state.generation < cfg.generations:
         off = planner.ask(state)
-        evals += int((~off.known).sum())
+        evals += int(off.evolved.sum()) if off.evolved is not None else int((~off.known).sum())
         planner.tell(state, off)
         cb(state.generation, state.best_length_m, state.best_coverage)
     total = time.perf_counter() - t0
@@ -277,9 +282,9 @@ def main() -> None:
           f"max {1e3 * g.max():.1f} ms")
     import numba
 
-    print(f"total: {total:.2f} s wall, {cpu:.2f} s CPU on {numba.get_num_threads()} numba thread(s), "
-          f"threading layer {numba.threading_layer()}  "
-          f"(target 15 s wall: ratio {total / 15.0:.2f}); load average now {os.getloadavg()[0]:.1f}")
+    print(f"total: {total:.2f} s wall, {cpu:.2f} s CPU with the GA kernels on {threads or numba.get_num_threads()} "
+          f"thread(s), threading layer {numba.threading_layer()}  "
+          f"(target 15 s CPU: ratio {cpu / 15.0:.2f}); load average now {os.getloadavg()[0]:.1f}")
     print(f"evaluations: {evals} ({evals / max(total - t_init, 1e-9):.0f} /s in the loop)")
     print(f"best: length {state.best_length_m:.1f} m, coverage {state.best_coverage:.4f}, "
           f"fitness {state.best_fitness:.1f}; final population length mean {lens.mean():.0f} nodes "

@@ -118,6 +118,7 @@ class Offspring:
     length_m: NDArray[np.float64]
     fitness: NDArray[np.float64]
     cover: PathCover | None = None
+    evolved: NDArray[np.bool_] | None = None  # rows that are new children (crossover and mutation this generation)
 
 
 class GeneticPlanner:
@@ -265,7 +266,7 @@ class GeneticPlanner:
         length_m[rows] = length
         fitness[rows] = fit
         return Offspring(X=X, lens=lens, known=np.ones(pop, bool), coverage=coverage, length_m=length_m,
-                         fitness=fitness, cover=cover)
+                         fitness=fitness, cover=cover, evolved=~copied)
 
     def _cover(self, state: GAState) -> PathCover:
         if state.cover is None:
