@@ -59,6 +59,12 @@ def run(name: str) -> dict:
     print("   " + " ".join(cmd[2:]))
     for stage, mb in rep.get("peak_rss_mb", {}).items():
         print(f"   after {stage:<20s} {mb:8,.0f} MB   ({rep['seconds'][stage]:.2f} s)")
+    geo = max((mb for st, mb in rep.get("peak_rss_mb", {}).items() if st in ("load", "grid", "visibility")),
+              default=0.0)
+    if geo:
+        print(f"   geometry stages (load, grid, visibility) peak at {geo:,.0f} MB (target < {TARGET_MB:,.0f} MB: "
+              f"{'met' if geo < TARGET_MB else 'MISSED'}); the process peak of {peak_mb:,.0f} MB is reached "
+              f"{'after them (check.json copies the last figure for later stages)' if peak_mb > geo + 64 else 'in them'}")
     vs = rep.get("visibility_stats", {})
     if vs:
         print(f"   visibility: {rep['faces']:,} faces, {rep['free_viewpoints']:,} free points, "
