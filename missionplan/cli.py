@@ -1,6 +1,6 @@
 """The ``missionplan`` command line: the one place that wires missionplan, geo and exporters.
 
-Subcommands: ``check``, ``plan``, ``export``, ``upload``, ``validate``, ``view``,
+Subcommands: ``check``, ``plan``, ``export``, ``upload``, ``validate``, ``view``, ``sweep``,
 ``save-bridge``. Every user error is one line on stderr and exit code 2; no
 traceback, no partial file.
 """
@@ -101,6 +101,10 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace an existing file")
     p.add_argument("--quiet", "-q", action="store_true")
     p.add_argument("--verbose", "-v", action="store_true")
+
+    from .sweep import command as sweep_command
+
+    sweep_command.add_parser(sub)
     return parser
 
 
@@ -249,9 +253,16 @@ def cmd_save_bridge(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep.command import run
+
+    return run(args)
+
+
 COMMANDS = {
     "check": cmd_check,
     "save-bridge": cmd_save_bridge,
+    "sweep": cmd_sweep,
 }
 
 

@@ -1,0 +1,1 @@
+"""Parameter sweeps of the paper's GA (see :mod:`missionplan.sweep.command`)."""

@@ -1,0 +1,187 @@
+"""``missionplan sweep``: the paper's sensitivity study (or any one-at-a-time / grid design) in one command.
+
+Registered by :mod:`missionplan.cli` (``add_parser`` then ``run``); this
+module imports nothing heavy until :func:`run` is called. Output: the results
+folder of :mod:`missionplan.sweep.results`; on stdout the summary tables.
+Exit codes: 0 done, 2 bad input (one ``error:`` line, nothing written), 130
+interrupted (the finished runs are kept; the same command resumes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_parser", "run"]
+
+log = logging.getLogger(__name__)
+
+EXIT_INTERRUPTED = 130
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``sweep`` subcommand to an argparse ``subparsers`` object; returns its parser."""
+    p = subparsers.add_parser(
+        "sweep", help="run the GA over a design of settings x seeds (the paper's Table 2 by default) on one coverage "
+                      "problem; write runs, summaries, figures and a page into a results folder",
+        description="Build the coverage problem of SITE once, run the paper's GA for every (setting, seed) pair of "
+                    "a design, and write a results folder (runs/, runs.csv, summary.csv/.md, figures/, index.html). "
+                    "Resumable: runs already in the folder are not run again; Ctrl-C keeps the finished ones.")
+    p.add_argument("site", nargs="?", default=None,
+                   help="site file (TOML); omit for the built-in reference bridge")
+    p.add_argument("--design", default="table2",
+                   help="'table2' (the paper's Table 2, default) or a sweep TOML file (format: "
+                        "examples/sweep_ga_rates.toml)")
+    p.add_argument("--seeds", type=int, help="repetitions per setting (default: the design's, 10 for table2)")
+    p.add_argument("--generations", type=int, help="GA generations of every setting (quick runs)")
+    p.add_argument("--out", help="results folder (default: sweep_<design name> in the working directory)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="TABLE.KEY=VALUE",
+                   help="override any site-file value, e.g. --set grid.interval_m=0.5 (repeatable; values are TOML)")
+    p.add_argument("--seed", type=int, help="site seed: repetition r uses seed + r (same as --set seed=N)")
+    p.add_argument("--preset", choices=["paper", "none"],
+                   help="settings under the site file's own: 'paper' (the default for sweeps unless the site file "
+                        "names a preset) or 'none'")
+    p.add_argument("--workers", type=int, help="local worker processes (default: the CPU count; 1 = this process)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on a Dask distributed cluster, e.g. tcp://host:8786 (needs missionplan[cluster])")
+    p.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
+                   help="seconds to wait for the scheduler and its first worker (default 10)")
+    p.add_argument("--retries", type=int, default=2,
+                   help="extra attempts of a run whose worker failed or was lost (default 2)")
+    p.add_argument("--no-figures", action="store_true", help="write the tables only (no PNGs, no index.html)")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress output, only the summary")
+    p.add_argument("--verbose", "-v", action="store_true", help="log every stage and run")
+    return p
+
+
+def _load_site(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    from ..errors import ConfigError
+    from ..settings import parse_value
+    from ..site import load_site, read_site_dict
+
+    overrides: dict[str, Any] = {}
+    for item in args.overrides:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected TABLE.KEY=VALUE, e.g. --set grid.interval_m=0.5")
+        k, v = item.split("=", 1)
+        overrides[k.strip()] = parse_value(v.strip())
+    if args.seed is not None:
+        overrides["seed"] = args.seed
+    if args.preset == "none":
+        overrides["preset"] = None
+    elif args.preset:
+        overrides["preset"] = args.preset
+    elif "preset" not in overrides:
+        data, _, _ = read_site_dict(Path(args.site) if args.site else None)
+        if "preset" not in data:
+            overrides["preset"] = "paper"
+    return load_site(args.site, overrides)
+
+
+def _stage_progress(quiet: bool):  # type: ignore[no-untyped-def]
+    if quiet:
+        return None
+    last: dict[str, int] = {}
+
+    def progress(stage: str, fraction: float) -> None:
+        pct = int(fraction * 100)
+        if last.get(stage) == pct:
+            return
+        last[stage] = pct
+        sys.stderr.write(f"\r{stage:<28s} {pct:3d}%")
+        if fraction >= 1.0:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    return progress
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handle ``missionplan sweep``; returns the exit code (user errors are raised as PlannerError)."""
+    from .core import build_problem, execute, finish, open_sweep
+    from .design import load_design
+    from .errors import SweepError
+    from .executors import DaskExecutor, LocalPoolExecutor, SerialExecutor
+
+    t0 = time.perf_counter()
+    if args.seeds is not None and args.seeds < 1:
+        raise SweepError(f"--seeds {args.seeds}: expected at least 1 repetition per setting")
+    if args.workers is not None and args.workers < 1:
+        raise SweepError(f"--workers {args.workers}: expected at least 1")
+    if args.retries < 0:
+        raise SweepError(f"--retries {args.retries}: expected 0 or more")
+    design = load_design(args.design).with_overrides(seeds=args.seeds, generations=args.generations)
+    site = _load_site(args)
+    out = Path(args.out) if args.out else Path.cwd() / f"sweep_{design.name}"
+    sw = open_sweep(site, design, out)
+
+    executor: Any = None
+    if args.scheduler:
+        if args.workers is not None:
+            log.warning("--workers is ignored with --scheduler: the cluster's workers run the sweep")
+        executor = DaskExecutor.connect(args.scheduler, timeout_s=args.connect_timeout, retries=args.retries)
+    bar: Any = None
+    try:
+        build_problem(sw, progress=_stage_progress(args.quiet))
+        todo = sw.todo
+        for label, reason in sw.skipped.items():
+            print(f"warning: setting {label} is not run: {reason}", file=sys.stderr)
+        if executor is None:
+            workers = args.workers or os.cpu_count() or 1
+            n = min(workers, len(todo))
+            executor = (SerialExecutor(sw.prep.problem) if n <= 1
+                        else LocalPoolExecutor(sw.prep.problem, n, retries=args.retries))
+        elif todo:
+            executor.scatter(sw.prep.problem)
+        total = len(sw.tasks)
+        if not args.quiet:
+            print(f"sweep {design.name}: {len(sw.runnable)} settings x {len(sw.seeds)} seeds = {total} runs, "
+                  f"{total - len(todo)} already in {sw.folder.path}, {len(todo)} to run on {executor.description}",
+                  file=sys.stderr)
+        if not args.quiet and todo:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(todo), desc="sweep", unit="run", file=sys.stderr, dynamic_ncols=True)
+
+        def on_row(row: dict[str, Any]) -> None:
+            if bar is not None:
+                bar.set_postfix_str(f"{row['setting']} seed {row['seed']}: {row['length_m']:.1f} m", refresh=False)
+                bar.update(1)
+
+        try:
+            new = execute(sw, executor, on_row)
+        except KeyboardInterrupt:
+            if bar is not None:
+                bar.close()
+                bar = None
+            executor.close()
+            finish(sw, figures=False)
+            done = len(sw.rows())
+            print(f"\ninterrupted: {done} of {total} runs are finished and kept in {sw.folder.path}; "
+                  f"run the same command again to run the other {total - done}", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        if bar is not None:
+            bar.close()
+            bar = None
+        if not args.quiet and not args.no_figures:
+            print("writing tables, figures and index.html ...", file=sys.stderr)
+        written = finish(sw, figures=not args.no_figures)
+    finally:
+        if bar is not None:
+            bar.close()
+        if executor is not None:
+            executor.close()
+    rows = sw.rows()
+    cpu = sum(float(r["cpu_s"]) for r in rows if r["key"] in {t.key for t in todo})
+    print((sw.folder.path / "summary.md").read_text(encoding="utf-8"))
+    print(f"{len(rows)} runs in {sw.folder.path} ({new} new, {len(rows) - new} already there); "
+          f"{time.perf_counter() - t0:.1f} s wall, {cpu:.1f} CPU-s in the new runs; "
+          f"geometry {sum(sw.prep.clock.seconds.values()):.1f} s")
+    print(f"wrote {len(written)} files: runs/, runs.csv, history.csv, summary.csv, summary.md"
+          + ("" if args.no_figures else ", figures/, index.html"))
+    return 0
