@@ -249,9 +249,14 @@ def _view_matrix(
         axis=1,
     )
     up = np.cross(right, f)
-    fwd = f @ vectors.T
-    rc = right @ vectors.T
-    uc = up @ vectors.T
+    # element by element, not by BLAS matrix products: each entry is then computed the same way whatever
+    # the block of rows it is part of (the greedy poses recompute single rows), on every machine
+    vx, vy, vz = vectors[None, :, 0], vectors[None, :, 1], vectors[None, :, 2]
+
+    def dot(a: NDArray[np.float64]) -> NDArray[np.float64]:
+        return a[:, 0, None] * vx + a[:, 1, None] * vy + a[:, 2, None] * vz
+
+    fwd, rc, uc = dot(f), dot(right), dot(up)
     nonzero = np.any(vectors != 0.0, axis=1)[None, :]
     if camera.model == "cone":
         angle_deg = np.degrees(np.arctan2(np.hypot(rc, uc), fwd))

@@ -209,7 +209,9 @@ def cmd_check(args: argparse.Namespace) -> int:
         t0 = _time.perf_counter()
         pred = predict_sorties(prep, _frame_for(site))
         rep["seconds"]["sortie prediction"] = _time.perf_counter() - t0
-        rep["peak_rss_mb"]["sortie prediction"] = max(rep["peak_rss_mb"].values()) if rep["peak_rss_mb"] else 0.0
+        import resource
+
+        rep["peak_rss_mb"]["sortie prediction"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
         rep["predicted"] = pred
         rows.append(("predicted sorties", f"{pred['sorties']} (at most {pred['sortie_time_limit_s'] / 60:.1f} min and "
                                           f"{pred['sortie_item_limit']} items each; {pred['flight_time_s'] / 60:.1f} min "

@@ -175,24 +175,71 @@ def validate_path(problem: CoverageProblem, path: object) -> NDArray[np.int32]:
     return arr.astype(np.int32)
 
 
-@dataclass(frozen=True, eq=False)
-class _Candidates:
-    """Candidate poses of the distinct path nodes, as flat arrays (internal).
+#: elements of a (candidates x faces) view block computed at once: bounds the working memory
+_VIEW_BLOCK_ELEMENTS = 2_000_000
+#: view rows kept for re-use by the greedy (candidate -> face slots), in slot entries
+_VIEW_CACHE_ENTRIES = 20_000_000
 
-    A *slot* is one (distinct path node, visible face) pair. Candidate ``c``
-    (ranked in tie-break order: path index, then target face) sees the slots
-    ``slots[indptr[c]:indptr[c + 1]]``.
+
+class _Candidates:
+    """Candidate poses of the distinct path nodes (internal).
+
+    A *slot* is one (distinct path node, visible face) pair: node ``t``'s slots are
+    ``slot_start[t] .. slot_start[t + 1]``, one per face of ``problem.visible_faces(node)``.
+    Candidate ``c`` (ranked in tie-break order: path index, then target face) looks
+    from node ``cand_node[c]`` along ``cand_dir[c]``. Which slots a candidate sees
+    is computed on demand (:meth:`slots_of`, a bounded cache), never stored for
+    all candidates at once: that table grows with the square of the faces per
+    node (10.8 GB on a 105 m bridge at a 10 m visible distance).
     """
 
-    node_order: NDArray[np.int64]  # (t,) path index of each distinct node
-    nodes: NDArray[np.int32]  # (t,) distinct node ids in path order
-    slot_face: NDArray[np.int32]  # (S,)
-    cand_node: NDArray[np.int64]  # (C,) index into nodes
-    cand_face: NDArray[np.int32]  # (C,) target face
-    cand_dir: NDArray[np.float64]  # (C, 3) unit direction
-    indptr: NDArray[np.int64]  # (C + 1,)
-    slots: NDArray[np.int64]  # (nnz,)
-    visible_from_path: NDArray[np.bool_]  # (f,)
+    def __init__(self, problem: CoverageProblem, camera: CameraConfig, node_order: NDArray[np.int64],
+                 nodes: NDArray[np.int32], slot_start: NDArray[np.int64], cand_node: NDArray[np.int64],
+                 cand_face: NDArray[np.int32], cand_dir: NDArray[np.float64], cand_start: NDArray[np.int64],
+                 visible_from_path: NDArray[np.bool_]) -> None:
+        self.problem, self.camera = problem, camera
+        self.node_order, self.nodes, self.slot_start = node_order, nodes, slot_start
+        self.cand_node, self.cand_face, self.cand_dir, self.cand_start = cand_node, cand_face, cand_dir, cand_start
+        self.visible_from_path = visible_from_path
+        self.slot_face = (np.concatenate([problem.visible_faces(int(i)) for i in nodes]).astype(np.int32)
+                          if nodes.size else np.zeros(0, np.int32))
+        self._cache: dict[int, NDArray[np.int64]] = {}
+        self._cached = 0
+
+    @property
+    def n(self) -> int:
+        return int(self.cand_face.shape[0])
+
+    def _vectors(self, t: int) -> NDArray[np.float64]:
+        i = int(self.nodes[t])
+        faces = self.problem.visible_faces(i)
+        return self.problem.face_centroid_m[faces] - self.problem.points_m[i]
+
+    def view_block(self, t: int, c0: int, c1: int) -> NDArray[np.bool_]:
+        """(c1 - c0, m_t) bool: which of node ``t``'s faces candidates ``c0 .. c1`` see."""
+        return _view_matrix(self.camera, self.cand_dir[c0:c1], self._vectors(t))
+
+    def slots_of(self, c: int) -> NDArray[np.int64]:
+        """Slot ids candidate ``c`` sees (ascending)."""
+        hit = self._cache.get(c)
+        if hit is not None:
+            return hit
+        t = int(self.cand_node[c])
+        s0 = int(self.slot_start[t])
+        c_lo, c_hi = int(self.cand_start[t]), int(self.cand_start[t + 1])
+        m = int(self.slot_start[t + 1]) - s0
+        if self._cached + (c_hi - c_lo) * m // 4 <= _VIEW_CACHE_ENTRIES:
+            # the greedy tends to ask for a node's candidates together: compute and keep the node's rows
+            step = max(1, _VIEW_BLOCK_ELEMENTS // max(m, 1))
+            for b0 in range(c_lo, c_hi, step):
+                b1 = min(c_hi, b0 + step)
+                block = self.view_block(t, b0, b1)
+                for r in range(b1 - b0):
+                    row = np.flatnonzero(block[r]).astype(np.int64) + s0
+                    self._cache[b0 + r] = row
+                    self._cached += row.size
+            return self._cache[c]
+        return np.flatnonzero(self.view_block(t, c, c + 1)[0]).astype(np.int64) + s0
 
 
 def _build_candidates(problem: CoverageProblem, path: NDArray[np.int32], camera: CameraConfig,
@@ -200,18 +247,16 @@ def _build_candidates(problem: CoverageProblem, path: NDArray[np.int32], camera:
     _, first = np.unique(path, return_index=True)
     node_order = np.sort(first).astype(np.int64)
     nodes = path[node_order]
-    slot_face_parts: list[NDArray[np.int32]] = []
     cand_node_parts: list[NDArray[np.int64]] = []
     cand_face_parts: list[NDArray[np.int32]] = []
     cand_dir_parts: list[NDArray[np.float64]] = []
-    counts_parts: list[NDArray[np.int64]] = []
-    slots_parts: list[NDArray[np.int64]] = []
     visible_from_path = np.zeros(problem.n_faces, dtype=bool)
-    offset = 0
+    counts = np.zeros(len(nodes) + 1, np.int64)
+    ncand = np.zeros(len(nodes) + 1, np.int64)
     for t, i in enumerate(nodes):
         faces = problem.visible_faces(int(i))
-        m = faces.shape[0]
-        if m == 0:
+        counts[t + 1] = faces.shape[0]
+        if faces.shape[0] == 0:
             continue
         visible_from_path[faces] = True
         vec = problem.face_centroid_m[faces] - problem.points_m[i]
@@ -222,39 +267,53 @@ def _build_candidates(problem: CoverageProblem, path: NDArray[np.int32], camera:
         if direction_map is not None and dirs.shape[0]:
             dirs = np.asarray(direction_map(dirs), np.float64).reshape(-1, 3)
             dirs = dirs / np.linalg.norm(dirs, axis=1)[:, None]
-        seen = _view_matrix(camera, dirs, vec)  # (c, m)
-        rows, cols = np.nonzero(seen)  # row-major: ascending face order within each row
-        slot_face_parts.append(faces.astype(np.int32))
+        ncand[t + 1] = dirs.shape[0]
         cand_node_parts.append(np.full(dirs.shape[0], t, dtype=np.int64))
         cand_face_parts.append(faces[allowed].astype(np.int32))
         cand_dir_parts.append(dirs)
-        counts_parts.append(seen.sum(axis=1).astype(np.int64))
-        slots_parts.append(cols.astype(np.int64) + offset)
-        offset += m
 
     def cat(parts: list, dtype: type, shape: tuple[int, ...] = (0,)) -> np.ndarray:
         return np.concatenate(parts).astype(dtype) if parts else np.zeros(shape, dtype)
 
-    counts = cat(counts_parts, np.int64)
-    indptr = np.zeros(counts.shape[0] + 1, dtype=np.int64)
-    np.cumsum(counts, out=indptr[1:])
-    return _Candidates(
-        node_order=node_order,
-        nodes=nodes,
-        slot_face=cat(slot_face_parts, np.int32),
-        cand_node=cat(cand_node_parts, np.int64),
-        cand_face=cat(cand_face_parts, np.int32),
-        cand_dir=cat(cand_dir_parts, np.float64, (0, 3)),
-        indptr=indptr,
-        slots=cat(slots_parts, np.int64),
-        visible_from_path=visible_from_path,
-    )
+    return _Candidates(problem, camera, node_order, nodes, np.cumsum(counts), cat(cand_node_parts, np.int64),
+                       cat(cand_face_parts, np.int32), cat(cand_dir_parts, np.float64, (0, 3)), np.cumsum(ncand),
+                       visible_from_path)
 
 
-def _demand(problem: CoverageProblem, cand: _Candidates, honour_weights: bool) -> NDArray[np.int64]:
+def _blocks(cand: _Candidates):  # type: ignore[no-untyped-def]
+    """(node t, first candidate, end candidate, (rows, m_t) seen) blocks of bounded size, in candidate order."""
+    for t in range(len(cand.nodes)):
+        c_lo, c_hi = int(cand.cand_start[t]), int(cand.cand_start[t + 1])
+        m = int(cand.slot_start[t + 1] - cand.slot_start[t])
+        if c_hi <= c_lo or m == 0:
+            continue
+        step = max(1, _VIEW_BLOCK_ELEMENTS // m)
+        for c0 in range(c_lo, c_hi, step):
+            c1 = min(c_hi, c0 + step)
+            yield t, c0, c1, cand.view_block(t, c0, c1)
+
+
+def _scan(cand: _Candidates, area: NDArray[np.float64]) -> tuple[NDArray[np.bool_], NDArray[np.float64],
+                                                                   NDArray[np.int64]]:
+    """One pass over every candidate's view: (slot seen by some candidate, area sum, face count) per candidate."""
+    seen_slot = np.zeros(cand.slot_face.shape[0], dtype=bool)
+    area_sum = np.zeros(cand.n)
+    count = np.zeros(cand.n, np.int64)
+    for t, c0, c1, seen in _blocks(cand):
+        s0, s1 = int(cand.slot_start[t]), int(cand.slot_start[t + 1])
+        seen_slot[s0:s1] |= seen.any(axis=0)
+        face_area = area[cand.slot_face[s0:s1]]
+        area_sum[c0:c1] = np.where(seen, face_area[None, :], 0.0).sum(axis=1)
+        count[c0:c1] = seen.sum(axis=1)
+    return seen_slot, area_sum, count
+
+
+def _demand(problem: CoverageProblem, cand: _Candidates, honour_weights: bool,
+            seen_slot: NDArray[np.bool_] | None = None) -> NDArray[np.int64]:
     """Distinct nodes that must see each face: min(weight (or 1), seeable nodes)."""
-    seen_slots = np.unique(cand.slots)
-    seeable_nodes = np.bincount(cand.slot_face[seen_slots], minlength=problem.n_faces)
+    if seen_slot is None:
+        seen_slot = _scan(cand, problem.face_area_m2)[0]
+    seeable_nodes = np.bincount(cand.slot_face[seen_slot], minlength=problem.n_faces)
     want = np.maximum(problem.face_weight.astype(np.int64), 1) if honour_weights else 1
     return np.minimum(want, seeable_nodes).astype(np.int64)
 
@@ -267,13 +326,11 @@ class _GainState:
         self.area = problem.face_area_m2
         self.remaining = demand.copy()
         self.slot_open = np.ones(cand.slot_face.shape[0], dtype=bool)
-        self.slot_faces = cand.slot_face[cand.slots]  # (nnz,) face of each candidate entry
 
     def new_slots(self, c: int) -> tuple[NDArray[np.int64], NDArray[np.int32]]:
         """Slots of candidate ``c`` that still add a view, and their faces."""
-        a, b = self.cand.indptr[c], self.cand.indptr[c + 1]
-        s = self.cand.slots[a:b]
-        f = self.slot_faces[a:b]
+        s = self.cand.slots_of(c)
+        f = self.cand.slot_face[s]
         keep = self.slot_open[s] & (self.remaining[f] > 0)
         return s[keep], f[keep]
 
@@ -289,7 +346,7 @@ class _GainState:
         self.remaining[f] -= 1
 
 
-def _greedy_lazy(state: _GainState) -> list[int]:
+def _greedy_lazy(state: _GainState, upper_bounds: tuple | None = None) -> list[int]:
     """Lazy greedy: candidate ids in the order they are chosen (mutates ``state``).
 
     Heap keys are ``(-area, -count, candidate)``; a popped key is recomputed and
@@ -297,19 +354,13 @@ def _greedy_lazy(state: _GainState) -> list[int]:
     picks equal those of :func:`_greedy_eager_ref`.
     """
     cand = state.cand
-    n_cand = cand.cand_face.shape[0]
+    n_cand = cand.n
     heap: list[tuple[float, int, int]] = []
-    if n_cand and cand.slots.size:
-        # Initial upper bounds, vectorised: the plain float sum inflated far beyond its
-        # rounding error, so that every stored key is <= (in heap order) the exact one.
-        faces = cand.slot_face[cand.slots]
-        wanted = state.remaining[faces] > 0
-        starts = cand.indptr[:-1]
-        nonempty = cand.indptr[1:] > starts
-        area_ub = np.zeros(n_cand)
-        count_ub = np.zeros(n_cand, dtype=np.int64)
-        area_ub[nonempty] = np.add.reduceat(np.where(wanted, state.area[faces], 0.0), starts[nonempty])
-        count_ub[nonempty] = np.add.reduceat(wanted.astype(np.int64), starts[nonempty])
+    if n_cand:
+        # Initial upper bounds from one bounded pass over every view: the area of ALL faces a candidate
+        # sees (a superset of the still-wanted ones), the plain float sum inflated far beyond its rounding
+        # error, so that every stored key is <= (in heap order) the exact one.
+        _, area_ub, count_ub = _scan(cand, state.area) if upper_bounds is None else upper_bounds
         area_ub = area_ub * (1.0 + _UB_REL_MARGIN) + _UB_ABS_MARGIN_M2
         heap = [(-a, -n, c) for c, (a, n) in enumerate(zip(area_ub.tolist(), count_ub.tolist())) if n > 0]
         heapq.heapify(heap)
@@ -330,7 +381,7 @@ def _greedy_lazy(state: _GainState) -> list[int]:
 
 def _greedy_eager_ref(state: _GainState) -> list[int]:
     """Plain greedy (every gain recomputed every round): the reference of ``_greedy_lazy``."""
-    n_cand = state.cand.cand_face.shape[0]
+    n_cand = state.cand.n
     chosen: list[int] = []
     while True:
         best: tuple[float, int, int] | None = None
@@ -389,25 +440,22 @@ def greedy_poses(
     t0 = time.perf_counter()
     path_arr = validate_path(problem, path)
     cand = _build_candidates(problem, path_arr, camera, direction_map)
-    demand = _demand(problem, cand, honour_weights)
+    scan = _scan(cand, problem.face_area_m2)
+    demand = _demand(problem, cand, honour_weights, scan[0])
     state = _GainState(problem, cand, demand)
-    chosen = np.array(sorted(_greedy_lazy(state)), dtype=np.int64)
+    chosen = np.array(sorted(_greedy_lazy(state, scan)), dtype=np.int64)
 
     direction = cand.cand_dir[chosen] if chosen.size else np.zeros((0, 3))
     if chosen.size:
         pitch_deg, yaw_local_deg = direction_pitch_yaw(direction)
     else:
         pitch_deg = yaw_local_deg = np.zeros(0)
-    counts = cand.indptr[chosen + 1] - cand.indptr[chosen]
+    lists = [cand.slot_face[cand.slots_of(int(c))] for c in chosen]
     faces_indptr = np.zeros(chosen.size + 1, dtype=np.int64)
-    np.cumsum(counts, out=faces_indptr[1:])
-    faces = (
-        np.concatenate([cand.slot_face[cand.slots[cand.indptr[c] : cand.indptr[c + 1]]] for c in chosen])
-        if chosen.size
-        else np.zeros(0, np.int32)
-    )
+    np.cumsum([len(x) for x in lists], out=faces_indptr[1:])
+    faces = np.concatenate(lists).astype(np.int32) if lists else np.zeros(0, np.int32)
     seeable = np.zeros(problem.n_faces, dtype=bool)
-    seeable[cand.slot_face[cand.slots]] = True
+    seeable[cand.slot_face[scan[0]]] = True
     not_seeable = np.flatnonzero(cand.visible_from_path & ~seeable).astype(np.int32)
     node_t = cand.cand_node[chosen]
     node = cand.nodes[node_t]
@@ -429,7 +477,7 @@ def greedy_poses(
         "greedy poses: %d distinct path nodes, %d candidates, %d poses, %d faces not seeable "
         "under the pitch limits, %.3f s",
         cand.nodes.shape[0],
-        cand.cand_face.shape[0],
+        cand.n,
         poses.n_poses,
         not_seeable.shape[0],
         time.perf_counter() - t0,
