@@ -77,8 +77,8 @@ def worker(args: argparse.Namespace) -> None:
     if args.tree:
         sys.path.insert(0, args.tree)
     import missionplan
-    from missionplan.ga import GAConfig, GeneticPlanner
-    from missionplan.problem import CoverageProblem
+    from missionplan.optimise.ga import GAConfig, GeneticPlanner
+    from missionplan.visibility.problem import CoverageProblem
 
     if args.tree and not Path(missionplan.__file__).resolve().is_relative_to(Path(args.tree).resolve()):
         raise SystemExit(f"imported {missionplan.__file__}, not the tree {args.tree}")
@@ -222,9 +222,9 @@ def main() -> None:
         if t != "all" and not (t.isdigit() and int(t) >= 1):
             ap.error(f"--threads takes integers >= 1 or 'all', got {t!r}")
 
-    from missionplan.coverage import coverage_by_points
-    from missionplan.ga.engine import GeneticPlanner
-    from missionplan.pipeline import prepare
+    from missionplan.poses.coverage import coverage_by_points
+    from missionplan.optimise.ga.engine import GeneticPlanner
+    from missionplan.planning.pipeline import prepare
     from missionplan.report import plot_runs
     from missionplan.site import load_site
 

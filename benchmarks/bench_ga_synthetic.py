@@ -37,7 +37,7 @@ import time
 import numpy as np
 from scipy.spatial import cKDTree
 
-from missionplan.problem import CoverageProblem
+from missionplan.visibility.problem import CoverageProblem
 
 
 def _segment_hits_box(p0: np.ndarray, p1: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -196,7 +196,7 @@ def run_seeds(problem: CoverageProblem, population: int, generations: int, seeds
     """Baseline runs for seeds 0..seeds-1: one table row each, then mean and std."""
     import numba
 
-    from missionplan.ga import GAConfig, GeneticPlanner
+    from missionplan.optimise.ga import GAConfig, GeneticPlanner
 
     cfg = GAConfig(population=population, generations=generations)
     print(f"threading layer {numba.threading_layer()}, GA kernels on {threads or numba.get_num_threads()} thread(s)")
@@ -222,7 +222,7 @@ def run_seeds(problem: CoverageProblem, population: int, generations: int, seeds
 
 
 def main() -> None:
-    from missionplan.ga import GAConfig, GeneticPlanner
+    from missionplan.optimise.ga import GAConfig, GeneticPlanner
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--population", type=int, default=250)

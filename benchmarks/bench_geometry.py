@@ -36,9 +36,9 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from missionplan.pipeline import _visibility_config, prepare
+from missionplan.planning.pipeline import visibility_config, prepare
 from missionplan.site import load_site
-from missionplan.visibility import VisibilityConfig, compute_visibility, embree_available
+from missionplan.visibility.matrix import VisibilityConfig, compute_visibility, embree_available
 
 ROOT = Path(__file__).resolve().parents[1]
 BIG = Path("/work/shared/models/girder_bridge_box_5span.obj")
@@ -79,8 +79,8 @@ def run(label: str, site, exact: bool) -> dict:
     s, vs = prep.structure, prep.space
     print(f"   prepared in {time.perf_counter() - t0:.1f} s: {s.n_faces:,} target faces, "
           f"{len(s.all_triangles_m):,} triangles, {vs.points_m.shape[0]:,} free points; peak RSS {rss_mb():,.0f} MB")
-    cfg = _visibility_config(site)
-    from missionplan.camera import half_vertical_fov_deg
+    cfg = visibility_config(site)
+    from missionplan.visibility.camera import half_vertical_fov_deg
 
     fov = half_vertical_fov_deg(site.camera)
     t0, c0 = time.perf_counter(), time.process_time()
@@ -131,7 +131,7 @@ def vis_cand_indptr(s, vs, cfg: VisibilityConfig, fov: float):
     """Candidate pairs (rules 1, 2, pitch) as CSR: the rays both engines cast."""
     key = (id(s), id(vs), cfg.visible_distance_m)
     if key not in _CAND:
-        from missionplan.visibility import RuleParams, _Candidates
+        from missionplan.visibility.matrix import RuleParams, _Candidates
 
         cand = _Candidates(np.ascontiguousarray(s.face_centroid_m), np.ascontiguousarray(s.face_normal),
                            RuleParams.from_config(cfg, fov, bool(s.double_sided)))

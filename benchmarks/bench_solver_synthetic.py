@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from missionplan.solver import CoverTourConfig, plain_greedy_tour, solve_cover_tour
+from missionplan.optimise.solver import CoverTourConfig, plain_greedy_tour, solve_cover_tour
 
 
 def _load_synth():

@@ -45,16 +45,16 @@ from typing import Any  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
-from missionplan.baselines import layered_orbit  # noqa: E402
-from missionplan.camera import half_vertical_fov_deg  # noqa: E402
-from missionplan.coverage import coverage_by_points, coverage_by_poses  # noqa: E402
-from missionplan.ga.engine import GeneticPlanner  # noqa: E402
-from missionplan.graph import path_length_m, shortest_path_nodes  # noqa: E402
-from missionplan.pipeline import _visibility_config, prepare  # noqa: E402
-from missionplan.poses import greedy_poses  # noqa: E402
-from missionplan.safety import SafetyChecker  # noqa: E402
+from missionplan.optimise.baselines import layered_orbit  # noqa: E402
+from missionplan.visibility.camera import half_vertical_fov_deg  # noqa: E402
+from missionplan.poses.coverage import coverage_by_points, coverage_by_poses  # noqa: E402
+from missionplan.optimise.ga.engine import GeneticPlanner  # noqa: E402
+from missionplan.optimise.graph import path_length_m, shortest_path_nodes  # noqa: E402
+from missionplan.planning.pipeline import visibility_config, prepare  # noqa: E402
+from missionplan.poses.greedy import greedy_poses  # noqa: E402
+from missionplan.space.safety import SafetyChecker  # noqa: E402
 from missionplan.site import load_site  # noqa: E402
-from missionplan.solver.engine import plain_greedy_tour, solve_cover_tour  # noqa: E402
+from missionplan.optimise.solver.engine import plain_greedy_tour, solve_cover_tour  # noqa: E402
 
 DEFAULT_SITES = ["bridge", "examples/beamslab.toml", "examples/truss.toml"]
 REPO = Path(__file__).resolve().parents[1]
@@ -121,7 +121,7 @@ def run_orbit(prep, checker, top: bool) -> dict[str, Any]:  # type: ignore[no-un
     t, c = time.perf_counter(), time.process_time()
     o = layered_orbit(prep.structure, checker, site.camera, standoff, 1.0, 0.0, site.grid.safety_distance_m,
                       site.no_fly_zones, photo_spacing_m=1.0, min_height_m=site.grid.min_height_m, top_layer=top,
-                      visibility=_visibility_config(site), fov_half_vertical_deg=half_vertical_fov_deg(site.camera))
+                      visibility=visibility_config(site), fov_half_vertical_deg=half_vertical_fov_deg(site.camera))
     dt, dc = time.perf_counter() - t, time.process_time() - c
     pr = prep.problem
     wp = np.asarray(o.waypoints_m)

@@ -36,7 +36,7 @@ def _site_args(p: argparse.ArgumentParser) -> None:
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from missionplan._version import __version__
 
     parser = argparse.ArgumentParser(
         prog="missionplan",
@@ -102,7 +102,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", "-q", action="store_true")
     p.add_argument("--verbose", "-v", action="store_true")
 
-    from .sweep import command as sweep_command
+    from missionplan.sweep import command as sweep_command
 
     sweep_command.add_parser(sub)
     return parser
@@ -121,14 +121,14 @@ def _setup_logging(args: argparse.Namespace) -> None:
 
 
 def _load_site(args: argparse.Namespace, extra: dict[str, Any] | None = None):  # type: ignore[no-untyped-def]
-    from .site import load_site
+    from missionplan.site import load_site
 
     overrides: dict[str, Any] = {}
-    from .settings import parse_value
+    from missionplan.settings import parse_value
 
     for item in args.overrides:
         if "=" not in item:
-            from .errors import ConfigError
+            from missionplan.errors import ConfigError
 
             raise ConfigError(f"--set {item!r}: expected TABLE.KEY=VALUE, e.g. --set grid.interval_m=0.5")
         k, v = item.split("=", 1)
@@ -145,22 +145,64 @@ def _load_site(args: argparse.Namespace, extra: dict[str, Any] | None = None):  
     return load_site(args.site, overrides)
 
 
-def _stage_progress(quiet: bool):  # type: ignore[no-untyped-def]
-    if quiet:
-        return None
-    last: dict[str, int] = {}
+class _Terminal:
+    """Progress on stderr: a line per geometry stage, a tqdm bar for the GA, a line per solver step."""
 
-    def progress(stage: str, fraction: float) -> None:
-        pct = int(fraction * 100)
-        if last.get(stage) == pct:
+    def __init__(self) -> None:
+        self.last: dict[str, int] = {}
+        self.bar = None
+        self.line_open = False
+
+    def __call__(self, stage: str, fraction: float, info: Any = None) -> None:
+        if stage == "optimise.ga":
+            self._ga(fraction, info or {})
             return
-        last[stage] = pct
-        sys.stderr.write(f"\r{stage:<28s} {pct:3d}%")
+        self.close_bar()
+        label, text = stage, ""
+        if stage.startswith("optimise."):
+            label = stage[len("optimise."):]
+            if info and "best_length_m" in info:
+                text = f"  best {info['best_length_m']:8.1f} m"
+        pct = int(fraction * 100)
+        if self.last.get(stage) == pct and not text:
+            return
+        self.last[stage] = pct
+        sys.stderr.write(f"\r{label:<28s} {pct:3d}%{text}")
+        self.line_open = True
         if fraction >= 1.0:
             sys.stderr.write("\n")
+            self.line_open = False
         sys.stderr.flush()
 
-    return progress
+    def _ga(self, fraction: float, info: Any) -> None:
+        if self.bar is None:
+            from tqdm import tqdm
+
+            if self.line_open:
+                sys.stderr.write("\n")
+                self.line_open = False
+            self.total = max(1, round(1.0 / max(fraction, 1e-9))) if fraction > 0 else 1
+            self.bar = tqdm(total=self.total, desc="GA", unit="gen", file=sys.stderr, dynamic_ncols=True, leave=True)
+        gen = int(info.get("generation", self.bar.n)) + 1
+        if "best_length_m" in info:
+            self.bar.set_postfix_str(f"best {info['best_length_m']:.1f} m, coverage "
+                                     f"{info.get('best_coverage', 0.0) * 100:.2f}%")
+        self.bar.update(max(0, gen - self.bar.n))
+
+    def close_bar(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+    def close(self) -> None:
+        self.close_bar()
+        if self.line_open:
+            sys.stderr.write("\n")
+            self.line_open = False
+
+
+def _progress(args: argparse.Namespace) -> _Terminal | None:
+    return None if getattr(args, "quiet", False) else _Terminal()
 
 
 def _fmt_table(rows: list[tuple[str, str]]) -> str:
@@ -168,16 +210,23 @@ def _fmt_table(rows: list[tuple[str, str]]) -> str:
     return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)
 
 
-def cmd_check(args: argparse.Namespace) -> int:
-    from .io import write_json_atomic
-    from .pipeline import check_report, prepare
+# ------------------------------------------------------------------ check
 
-    from .plan_commands import _check_output_dir
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from missionplan.io import write_json_atomic
+    from missionplan.planning import check
+    from missionplan.planning.outputs import check_output_folder
 
     site = _load_site(args)
-    _check_output_dir(site.output_dir())
-    prep = prepare(site, progress=_stage_progress(args.quiet))
-    rep = check_report(prep)
+    check_output_folder(site.output_dir())
+    progress = _progress(args)
+    try:
+        result = check(site, progress=progress)
+    finally:
+        if progress is not None:
+            progress.close()
+    rep = result.to_dict()
     rows = [
         ("site", rep["site_name"]),
         ("target faces", f"{rep['faces']:,}"),
@@ -201,47 +250,248 @@ def cmd_check(args: argparse.Namespace) -> int:
     if rep.get("reoriented_faces"):
         rows.append(("re-oriented to viewpoints", f"{rep['reoriented_area_m2']:,.2f} m2 ({rep['reoriented_faces']:,} faces, "
                                                   f"model.orient_normals = \"viewpoints\")"))
-    if rep["target_reachable"]:
-        from .plan_commands import _frame_for, predict_sorties
-
-        import time as _time
-
-        t0 = _time.perf_counter()
-        pred = predict_sorties(prep, _frame_for(site))
-        rep["seconds"]["sortie prediction"] = _time.perf_counter() - t0
-        import resource
-
-        rep["peak_rss_mb"]["sortie prediction"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-        rep["predicted"] = pred
-        rows.append(("predicted sorties", f"{pred['sorties']} (at most {pred['sortie_time_limit_s'] / 60:.1f} min and "
-                                          f"{pred['sortie_item_limit']} items each; {pred['flight_time_s'] / 60:.1f} min "
-                                          f"of flight, {pred['poses']} poses, {pred['mission_items']} items in all)"))
-        rows.append(("  prediction from", pred["basis"]))
+    pred = result.predicted
+    if pred is not None:
+        rows.append(("predicted sorties", f"{pred.sorties} (at most {pred.sortie_time_limit_s / 60:.1f} min and "
+                                          f"{pred.sortie_item_limit} items each; {pred.flight_time_s / 60:.1f} min "
+                                          f"of flight, {pred.poses} poses, {pred.mission_items} items in all)"))
+        rows.append(("  prediction from", pred.basis))
     for stage, sec in rep["seconds"].items():
         rows.append((f"time {stage}", f"{sec:.2f} s (peak memory {rep['peak_rss_mb'][stage]:,.0f} MB)"))
     rows.append(("time total", f"{sum(rep['seconds'].values()):.2f} s"))
-    out_dir = site.output_dir()
-    path = write_json_atomic(out_dir / "check.json", rep)
+    path = write_json_atomic(site.output_dir() / "check.json", rep)
     rows.append(("written", str(path)))
     print(_fmt_table(rows))
     return 0
 
 
+# ------------------------------------------------------------------ plan
+
+#: exit code of a plan that was written but is below its coverage target (interrupted, or the optimiser fell short)
+EXIT_INCOMPLETE = 3
+
+
+class _StopFlag:
+    """Ctrl-C once stops the optimiser (the best plan so far is written); a second Ctrl-C aborts."""
+
+    def __init__(self) -> None:
+        self.stop = False
+        self.optimising = True
+
+    def __call__(self) -> bool:
+        return self.stop
+
+    def on_sigint(self, signum: int, frame: Any) -> None:
+        if self.stop:
+            raise KeyboardInterrupt
+        self.stop = True
+        if self.optimising:
+            sys.stderr.write("\nCtrl-C: stopping the optimiser, writing the best plan so far (Ctrl-C again to abort)\n")
+        else:
+            sys.stderr.write("\nCtrl-C: finishing the plan (Ctrl-C again to abort; the output folder then keeps "
+                             "its earlier result)\n")
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    import signal
+    import time
+
+    from missionplan.planning.outputs import check_output_folder
+    from missionplan.planning.run import frame_of, plan
+
+    site = _load_site(args, {
+        "optimizer.method": getattr(args, "method", None), "coverage.target": getattr(args, "coverage", None),
+        "optimizer.ga.population": getattr(args, "population", None),
+        "optimizer.ga.generations": getattr(args, "generations", None),
+        "optimizer.ga.ier": getattr(args, "ier", None), "optimizer.ga.ger": getattr(args, "ger", None),
+        "optimizer.ga.tournament": getattr(args, "tournament", None),
+        "mission.firmware": getattr(args, "firmware", None),
+    })
+    t_all = time.perf_counter()
+    out_dir = site.output_dir()
+    check_output_folder(out_dir)
+    frame_of(site)                    # refuses an anchor off the globe before any work
+    flag = _StopFlag()
+    progress = _progress(args)
+
+    def watch(stage: str, fraction: float, info: Any = None) -> None:
+        if not stage.startswith("optimise") and stage in ("poses", "sorties"):
+            flag.optimising = False
+        if progress is not None:
+            progress(stage, fraction, info)
+
+    # Ctrl-C once: the optimiser stops and the best plan so far is written. Ctrl-C again, any time
+    # before the new folder is swapped in, aborts: the output folder is built beside the old one and
+    # swapped in whole (missionplan.io.staged_folder), so it keeps its earlier result.
+    old = signal.signal(signal.SIGINT, flag.on_sigint)
+    try:
+        try:
+            result = plan(site, progress=watch, should_stop=flag)
+        finally:
+            if progress is not None:
+                progress.close()
+        flag.optimising = False
+        pictures = None
+        if site.output.report and not args.no_report:
+            from missionplan.report import write_all as pictures
+        written = result.save(out_dir, missions=not args.no_export, pictures=pictures)
+        timings = dict(result.timings_s)
+        timings["total"] = time.perf_counter() - t_all
+    finally:
+        signal.signal(signal.SIGINT, old)
+    _print_plan_summary(result, written, timings, exported=not args.no_export)
+    if not result.complete:
+        print(f"error: the plan is INCOMPLETE: {result.incomplete_reason}. Its mission files are marked "
+              f"_INCOMPLETE; `missionplan export` and `upload` refuse it unless given --allow-incomplete",
+              file=sys.stderr)
+        return EXIT_INCOMPLETE
+    return 0
+
+
+def _print_plan_summary(plan: Any, written: list[Path], timings: dict[str, float], *, exported: bool) -> None:
+    c, L, sm = plan.coverage, plan.lengths, plan.summary
+    rows = [
+        ("site", plan.site.name),
+        ("method", f"{plan.method} (seed {plan.seed})" + ("  INTERRUPTED: best so far" if plan.interrupted else "")),
+        ("coverage achieved", f"{c.achieved * 100:.2f} % by path points, {c.achieved_by_poses * 100:.2f} % by poses"),
+        ("coverage target", f"{c.target_absolute * 100:.2f} % absolute ({c.target_mode} {c.target * 100:.1f} %)"),
+        ("coverage achievable", f"{c.achievable * 100:.2f} %  (never visible: {c.never_visible_area_m2:.2f} m2)"),
+        ("inspection path", f"{L.inspection:.1f} m"),
+        ("total flown", f"{L.total:.1f} m (inspected {L.inspected:.1f} m, transits out {L.outbound:.1f} m "
+                        f"and back {L.return_:.1f} m)"),
+        ("viewpoints / poses", f"{sm.n_viewpoints} / {sm.n_poses}"),
+        ("estimated flight", f"{sm.estimated_flight_time_s / 60:.1f} min in {sm.n_sorties} sortie(s) "
+                             f"({sm.mission_items} mission items)"),
+        ("battery", f"{sm.battery_time_s / 60:g} min, {sm.battery_reserve * 100:g} % reserve: at most "
+                    f"{sm.sortie_time_limit_s / 60:.1f} min and {sm.sortie_item_limit} items per sortie"),
+    ]
+    for so in plan.sorties:
+        Ls = so.lengths
+        rows.append((f"sortie {so.index} of {so.of}",
+                     f"{so.time_s / 60:.1f} min ({so.battery_share * 100:.0f} % of a battery), {Ls.total:.1f} m "
+                     f"(transits {Ls.outbound:.1f} + {Ls.return_:.1f} m), {so.items} items, {so.photos} photos"))
+    import math
+
+    if exported and math.isfinite(sm.min_rtl_alt_m):
+        rows.append(("min RTL altitude", f"{sm.min_rtl_alt_m:.1f} m above home (the mission itself never uses RTL)"))
+    for note in sm.notes:
+        rows.append(("note", note))
+    if plan.optimiser.get("deterministic") is False:
+        rows.append(("note", "an opt-in wall-clock limit (optimizer.cover_tour.*time_limit_s) cut the optimiser: "
+                             "this plan may differ on a faster or busier machine; unset it for a plan that depends "
+                             "only on the input and the seed"))
+    for k, v in timings.items():
+        rows.append((f"time {k}", f"{v:.2f} s"))
+    for p in written:
+        rows.append(("written", str(p)))
+    print(_fmt_table(rows))
+    if exported:
+        from exporters.validate import summary_notes
+
+        pitches = plan.poses.pitch_deg
+        hi, lo = (float(pitches.max()), float(pitches.min())) if len(pitches) else (None, None)
+        notes = summary_notes(plan.site.mission, max_pitch_deg=hi, min_pitch_deg=lo,
+                              rtl_alt_m=sm.min_rtl_alt_m if math.isfinite(sm.min_rtl_alt_m) else None)
+        if notes:
+            print("\nThe mission assumes these autopilot settings:")
+            for n in notes:
+                print(f"  - {n}")
+
+
+# ------------------------------------------------------------------ export / upload / validate / view
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from exporters.timing import estimated_flight_time_s
+
+    from missionplan.planning import export_missions
+
+    formats = ("plan", "waypoints") if args.format == "all" else (args.format,)
+    paths, missions, mcfg = export_missions(Path(args.dir), formats=formats, firmware=args.firmware,
+                                            allow_incomplete=args.allow_incomplete)
+    for p in paths:
+        print(f"wrote {p}")
+    times = [estimated_flight_time_s(m, mcfg) for m in missions]
+    print(f"{sum(len(m) for m in missions)} items in {len(missions)} sortie(s) "
+          f"({', '.join(f'{t / 60:.1f}' for t in times)} min), firmware {mcfg.firmware}, "
+          f"estimated flight time {sum(times) / 60:.1f} min")
+    return 0
+
+
+def cmd_upload(args: argparse.Namespace) -> int:
+    from exporters.errors import ExportError
+
+    from missionplan.planning import load_plan
+    from missionplan.planning.outputs import checked_missions, refuse_incomplete
+
+    plan = load_plan(Path(args.dir))
+    refuse_incomplete(plan, args.allow_incomplete, "upload")
+    missions, mcfg = checked_missions(plan, firmware=args.firmware)
+    if args.sortie is not None and not 1 <= args.sortie <= len(missions):
+        raise ExportError(f"--sortie {args.sortie}: the plan has {len(missions)} sortie(s); give 1..{len(missions)}")
+    if len(missions) > 1 and args.sortie is None and not args.dry_run:
+        raise ExportError(f"the plan has {len(missions)} sorties (one battery each); upload one at a time, before "
+                          f"each flight, with --sortie 1 .. --sortie {len(missions)}")
+    mission = missions[(args.sortie or 1) - 1]
+    if args.dry_run:
+        print(f"dry run: {sum(len(m) for m in missions)} items in {len(missions)} sortie(s) for {mcfg.firmware} "
+              f"validated; nothing was sent")
+        return 0
+    if not args.connect:
+        raise ExportError("upload needs --connect URL (e.g. udpin://0.0.0.0:14550), or --dry-run to only validate")
+    from exporters.mavsdk_upload import UploadError, upload_mission
+
+    try:
+        rep = upload_mission(mission, args.connect, timeout_s=args.timeout)
+    except UploadError as exc:
+        print(f"error: upload failed: {exc}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    print(f"uploaded {rep.n_items} items to {args.connect}; read back and compared: "
+          f"{'identical' if rep.verified else 'DIFFERENT'} ({rep.seconds:.1f} s)")
+    return 0 if rep.verified else EXIT_USER_ERROR
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from missionplan.planning import validate_mission_file
+
+    site = _load_site(args, {"mission.firmware": getattr(args, "firmware", None)})
+    from exporters.readers import read_mission_file
+
+    mission = read_mission_file(Path(args.mission))
+    report = validate_mission_file(Path(args.mission), site)
+    if report.ok:
+        print(f"{args.mission}: {len(mission)} items, no problem found")
+        return 0
+    # numbered as QGroundControl and the .waypoints file number them: home = 0, first item = 1
+    print(f"{args.mission}: {len(report.problems)} problem(s) (items numbered as in the file, home = 0):")
+    for index, reason in report.problems:
+        print(f"  item {index + 1}: {reason}" if index >= 0 else f"  mission: {reason}")
+    return 1
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    from missionplan.report import redraw
+
+    for p in redraw(Path(args.dir)):
+        print(f"wrote {p}")
+    return 0
+
+
 def cmd_save_bridge(args: argparse.Namespace) -> int:
-    from .bridge import BridgeParams, build_reference_bridge, save_mesh
-    from .settings import from_table, parse_value
+    from missionplan.structure.bridge import BridgeParams, build_reference_bridge, save_mesh
+    from missionplan.settings import from_table, parse_value
 
     table = {}
     for item in args.overrides:
         if "=" not in item:
-            from .errors import ConfigError
+            from missionplan.errors import ConfigError
 
             raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. --set deck_width_m=10")
         k, v = item.split("=", 1)
         table[k.strip()] = parse_value(v.strip())
     params = from_table(BridgeParams, table, "model.bridge")
     if Path(args.path).exists() and not args.overwrite:
-        from .errors import MeshError
+        from missionplan.errors import MeshError
 
         raise MeshError(f"cannot save mesh to {args.path}: the file exists; pass --overwrite to replace it")
     meshes = build_reference_bridge(params)
@@ -256,20 +506,25 @@ def cmd_save_bridge(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from .sweep.command import run
+    from missionplan.sweep.command import run
 
     return run(args)
 
 
 COMMANDS = {
     "check": cmd_check,
+    "plan": cmd_plan,
+    "export": cmd_export,
+    "upload": cmd_upload,
+    "validate": cmd_validate,
+    "view": cmd_view,
     "save-bridge": cmd_save_bridge,
     "sweep": cmd_sweep,
 }
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
-    from .errors import PlannerError
+    from missionplan.errors import PlannerError
 
     errs: list[type[BaseException]] = [PlannerError]
     try:
@@ -298,10 +553,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
     args = parser.parse_args(argv)
     _setup_logging(args)
-    try:
-        from . import plan_commands  # noqa: F401  (registers plan/export/upload/validate/view)
-    except ImportError:
-        pass
     handler = COMMANDS.get(args.command)
     if handler is None:
         print(f"error: the '{args.command}' command is not available in this build", file=sys.stderr)

@@ -16,7 +16,7 @@ import types
 import typing
 from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
 
-from .errors import ConfigError
+from missionplan.errors import ConfigError
 
 __all__ = ["from_table", "to_table", "parse_value"]
 

@@ -21,16 +21,16 @@ from typing import Any, Literal, Mapping
 
 from exporters.config import MissionConfig
 
-from .bridge import BridgeParams  # noqa: F401  (re-exported for users' scripts)
-from .camera import CameraConfig
-from .errors import ConfigError
-from .ga.config import GAConfig
-from .grid import GridConfig
-from .model import FocusZone, ModelConfig, ObstacleConfig
-from .settings import from_table, parse_value, to_table
-from .solver.config import CoverTourConfig
-from .visibility import VisibilityConfig
-from .zones import zone_from_dict, zone_to_dict
+from missionplan.structure.bridge import BridgeParams  # noqa: F401  (re-exported for users' scripts)
+from missionplan.visibility.camera import CameraConfig
+from missionplan.errors import ConfigError
+from missionplan.optimise.ga.config import GAConfig
+from missionplan.space.grid import GridConfig
+from missionplan.structure.model import FocusZone, ModelConfig, ObstacleConfig
+from missionplan.settings import from_table, parse_value, to_table
+from missionplan.optimise.solver.config import CoverTourConfig
+from missionplan.visibility.matrix import VisibilityConfig
+from missionplan.space.zones import zone_from_dict, zone_to_dict
 
 __all__ = [
     "SiteConfig",

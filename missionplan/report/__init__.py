@@ -11,14 +11,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .html import REPORT_FILE, build_figure, cluster_decimate, write_report
-from .plots import PLOT_FILES, plot_runs, write_plots
-from .scene import OutputFolder, load_output
+from missionplan.report.html import REPORT_FILE, build_figure, cluster_decimate, write_report
+from missionplan.report.plots import PLOT_FILES, plot_runs, write_plots
+from missionplan.report.scene import OutputFolder, load_output
 
 __all__ = [
     "write_report",
     "write_plots",
     "write_all",
+    "redraw",
     "plot_runs",
     "load_output",
     "OutputFolder",
@@ -33,3 +34,16 @@ def write_all(out_dir: Path, *, title: str | None = None, max_display_faces: int
     """Write the PNG plots and then report.html into ``out_dir``; returns every file written."""
     pngs = write_plots(Path(out_dir))
     return [*pngs, write_report(Path(out_dir), title=title, max_display_faces=max_display_faces)]
+
+
+def redraw(out_dir: Path | str) -> list[Path]:
+    """Re-draw report.html and the PNG plots of a saved plan; the rest of the folder is carried over untouched
+    (the folder is rebuilt beside itself and swapped in whole)."""
+    from missionplan.io import staged_folder
+    from missionplan.planning.outputs import load_plan
+
+    out = Path(out_dir)
+    load_plan(out)
+    redrawn = {REPORT_FILE, *PLOT_FILES}
+    with staged_folder(out, keep=lambda name: name not in redrawn) as stage:
+        return [out / p.name for p in write_all(stage)]

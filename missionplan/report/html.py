@@ -28,11 +28,11 @@ import plotly.graph_objects as go
 import plotly.io as pio
 from numpy.typing import NDArray
 
-from ..io import write_text_atomic
-from ..errors import ConfigError
-from ..problem import readonly
-from .plots import PLOT_FILES, write_plots
-from .scene import OutputFolder, estimated_flight_time, load_output, path_distance_m
+from missionplan.io import write_text_atomic
+from missionplan.errors import ConfigError
+from missionplan.arrays import readonly
+from missionplan.report.plots import PLOT_FILES, write_plots
+from missionplan.report.scene import OutputFolder, estimated_flight_time, load_output, path_distance_m
 
 __all__ = ["DisplayMesh", "cluster_decimate", "build_figure", "write_report", "REPORT_FILE"]
 

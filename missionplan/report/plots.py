@@ -23,9 +23,9 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 from numpy.typing import NDArray
 
-from ..io import write_atomic
-from ..errors import PlanFileError
-from .scene import (
+from missionplan.io import write_atomic
+from missionplan.errors import PlanFileError
+from missionplan.report.scene import (
     OutputFolder,
     cumulative_coverage,
     history_arrays,

@@ -9,7 +9,6 @@ here draws; :mod:`missionplan.report.plots` and :mod:`missionplan.report.html` d
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 from dataclasses import dataclass
@@ -19,8 +18,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import PlanFileError
-from ..problem import readonly
+from missionplan.arrays import readonly
+from missionplan.errors import PlanFileError
+from missionplan.planning.planfile import FORMAT as PLAN_FORMAT
+from missionplan.planning.planfile import FORMAT_VERSION as PLAN_FORMAT_VERSION
 
 __all__ = [
     "OutputFolder",
@@ -36,17 +37,6 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
-
-PLAN_FORMAT = "missionplan.plan"
-PLAN_FORMAT_VERSION = 2
-
-_SCENE_KEYS = (
-    "target_vertices_m",
-    "target_faces",
-    "obstacle_vertices_m",
-    "obstacle_faces",
-    "face_weight",
-)
 
 
 @dataclass(frozen=True, eq=False)
@@ -214,65 +204,8 @@ def _float_array(values: Any, name: str) -> NDArray[np.float64]:
         raise PlanFileError(f"plan.json {name} must be a list of numbers: {exc}") from exc
 
 
-def _points(values: Any, name: str) -> NDArray[np.float64]:
-    if values is None:
-        return readonly(np.zeros((0, 3)))
-    try:
-        a = np.asarray(values, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise PlanFileError(f"plan.json {name} must be a list of [x, y, z] points: {exc}") from exc
-    if a.size == 0:
-        a = np.zeros((0, 3))
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise PlanFileError(f"plan.json {name} must be a list of [x, y, z] points, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise PlanFileError(f"plan.json {name} has non-finite coordinates")
-    return readonly(a)
-
-
-def _num(v: Any, default: float) -> float:
-    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else default
-
-
-def _sorties(raw: Any, n_path: int) -> tuple[SortieLegs, ...]:
-    if not isinstance(raw, list):
-        raise PlanFileError("plan.json sorties must be a list")
-    out = []
-    for k, so in enumerate(raw):
-        if not isinstance(so, dict):
-            raise PlanFileError(f"plan.json sorties[{k}] is not an object")
-        try:
-            a, b = int(so["path_start"]), int(so["path_end"])
-        except (KeyError, TypeError, ValueError):
-            raise PlanFileError(f"plan.json sorties[{k}] needs integer path_start and path_end") from None
-        if not 0 <= a <= b < max(n_path, 1):
-            raise PlanFileError(f"plan.json sorties[{k}] covers path points {a}..{b} outside path.local_m")
-        length = (so.get("lengths_m") or {}).get("total")
-        out.append(SortieLegs(
-            index=int(so.get("index", k + 1)), path_start=a, path_end=b,
-            outbound_m=_points(so.get("outbound_local_m"), f"sorties[{k}].outbound_local_m"),
-            return_m=_points(so.get("return_local_m"), f"sorties[{k}].return_local_m"),
-            time_s=_num(so.get("time_s"), math.nan), battery_share=_num(so.get("battery_share"), math.nan),
-            items=int(_num(so.get("items"), -1)), photos=int(_num(so.get("photos"), -1)),
-            length_m=_num(length, math.nan)))
-    return tuple(out)
-
-
-def _per_face(faces: dict[str, Any], key: str, f: int, dtype: type, default: Any = None) -> np.ndarray:
-    values = faces.get(key, default)
-    if values is None:
-        raise PlanFileError(f"plan.json faces.{key} is missing (docs/outputs.md requires it)")
-    a = np.asarray(values, dtype=dtype)
-    if a.shape != (f,):
-        raise PlanFileError(
-            f"plan.json faces.{key} has {a.shape[0] if a.ndim else 'no'} entries but scene.npz "
-            f"target_faces has {f} faces; plan.json and scene.npz come from different runs"
-        )
-    return a
-
-
 def load_output(out_dir: Path | str) -> OutputFolder:
-    """Read and check ``plan.json`` and ``scene.npz`` of a planner output folder.
+    """Read a planner output folder through :func:`missionplan.planning.load_plan` (the one reader).
 
     Parameters
     ----------
@@ -282,133 +215,46 @@ def load_output(out_dir: Path | str) -> OutputFolder:
     Returns
     -------
     OutputFolder
-        Read-only arrays of the scene, path, poses and per-face counts.
+        Read-only arrays of the scene, path, sorties, poses and per-face counts.
 
     Raises
     ------
     PlanFileError
-        When a file is missing or unreadable, ``plan.json`` is not format
-        ``missionplan.plan`` version 1, or the per-face arrays disagree with the mesh.
+        A file is missing or unreadable, ``plan.json`` is of another format version or
+        misses parts, or scene.npz is not the plan's.
     """
+    from missionplan.planning.outputs import load_plan
+
     out = Path(out_dir)
-    plan_path = out / "plan.json"
-    scene_path = out / "scene.npz"
-    if not plan_path.is_file():
-        raise PlanFileError(f"{plan_path} not found: run `missionplan plan SITE.toml --out {out}` first")
-    if not scene_path.is_file():
-        raise PlanFileError(f"{scene_path} not found: the report needs scene.npz next to plan.json")
-    try:
-        plan = json.loads(plan_path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise PlanFileError(f"{plan_path} is not readable JSON: {exc}") from exc
-    if not isinstance(plan, dict) or plan.get("format") != PLAN_FORMAT:
-        raise PlanFileError(f"{plan_path} is not a missionplan plan (format must be {PLAN_FORMAT!r})")
-    if plan.get("format_version") != PLAN_FORMAT_VERSION:
-        raise PlanFileError(
-            f"{plan_path} has format_version {plan.get('format_version')!r}; this report reads "
-            f"version {PLAN_FORMAT_VERSION}: re-run the planner with this package version"
-        )
-    try:
-        with np.load(scene_path, allow_pickle=False) as npz:
-            missing = [k for k in _SCENE_KEYS if k not in npz.files]
-            if missing:
-                raise PlanFileError(f"{scene_path} lacks arrays {missing} (docs/outputs.md lists them)")
-            scene = {k: np.array(npz[k]) for k in _SCENE_KEYS}
-    except PlanFileError:
-        raise
-    except Exception as exc:  # zipfile / numpy format errors have no common base class
-        raise PlanFileError(f"{scene_path} is not a readable .npz: {exc}") from exc
-
-    tv = np.asarray(scene["target_vertices_m"], dtype=np.float64).reshape(-1, 3)
-    tf = np.asarray(scene["target_faces"], dtype=np.int32).reshape(-1, 3)
-    ov = np.asarray(scene["obstacle_vertices_m"], dtype=np.float64).reshape(-1, 3)
-    of = np.asarray(scene["obstacle_faces"], dtype=np.int32).reshape(-1, 3)
-    fw = np.asarray(scene["face_weight"], dtype=np.int32).reshape(-1)
-    f = len(tf)
-    if f == 0:
-        raise PlanFileError(f"{scene_path} has no target faces")
-    if tf.min() < 0 or tf.max() >= len(tv):
-        raise PlanFileError(f"{scene_path} target_faces index vertices outside target_vertices_m")
-    if len(of) and (of.min() < 0 or of.max() >= len(ov)):
-        raise PlanFileError(f"{scene_path} obstacle_faces index vertices outside obstacle_vertices_m")
-    if fw.shape != (f,):
-        raise PlanFileError(f"{scene_path} face_weight has {fw.shape[0]} entries for {f} faces")
-
-    faces = plan.get("faces") or {}
-    if faces.get("count", f) != f:
-        raise PlanFileError(
-            f"plan.json faces.count is {faces.get('count')} but scene.npz has {f} target faces; "
-            "plan.json and scene.npz come from different runs"
-        )
-    if faces.get("area_m2") is not None:
-        area = _per_face(faces, "area_m2", f, np.float64)
-    else:
-        tri = tv[tf]
-        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    view_count = _per_face(faces, "view_count", f, np.int64)
-    never = np.asarray(faces.get("never_visible") or [], dtype=np.int64).reshape(-1)
-    if never.size and (never.min() < 0 or never.max() >= f):
-        raise PlanFileError("plan.json faces.never_visible holds face ids outside the mesh")
-
-    path = plan.get("path") or {}
-    path_m = _points(path.get("local_m"), "path.local_m")
-    sorties = _sorties(plan.get("sorties") or [], len(path_m))
-    takeoff = (plan.get("takeoff") or {}).get("local_m")
-    if takeoff is None:
-        takeoff_m = sorties[0].outbound_m[0] if sorties and len(sorties[0].outbound_m) else (
-            path_m[0] if len(path_m) else np.zeros(3))
-    else:
-        takeoff_m = _points([takeoff], "takeoff.local_m")[0]
-
-    poses = plan.get("poses") or []
-    p = len(poses)
-    try:
-        pidx = np.asarray([q["path_index"] for q in poses], dtype=np.int64).reshape(p)
-        ppos = _points([q["local_m"] for q in poses] if p else None, "poses[].local_m")
-        pdir = _points([q["direction"] for q in poses] if p else None, "poses[].direction")
-        pitch = np.asarray([q.get("pitch_deg", math.nan) for q in poses], dtype=np.float64).reshape(p)
-        yaw_n = np.asarray([q.get("yaw_north_deg", math.nan) for q in poses], dtype=np.float64).reshape(p)
-        yaw_l = np.asarray([q.get("yaw_local_deg", math.nan) for q in poses], dtype=np.float64).reshape(p)
-        lists = [np.asarray(q.get("faces") or [], dtype=np.int64).reshape(-1) for q in poses]
-    except (KeyError, TypeError, ValueError) as exc:
-        raise PlanFileError(f"plan.json poses are malformed: {exc!r}") from exc
-    if p and (pidx.min() < 0 or pidx.max() >= len(path_m)):
-        raise PlanFileError("plan.json poses[].path_index points outside path.local_m")
-    indptr = np.zeros(p + 1, dtype=np.int64)
-    if p:
-        indptr[1:] = np.cumsum([len(a) for a in lists])
-    indices = np.concatenate(lists) if p else np.zeros(0, dtype=np.int64)
-    if indices.size and (indices.min() < 0 or indices.max() >= f):
-        raise PlanFileError("plan.json poses[].faces hold face ids outside the mesh")
-    if faces.get("pose_count") is not None:
-        pose_count = _per_face(faces, "pose_count", f, np.int64)
-    else:
-        log.info("plan.json has no faces.pose_count; counting it from poses[].faces")
-        pose_count = np.bincount(indices, minlength=f).astype(np.int64)
-
+    result = load_plan(out)
+    sc, fc, ps = result.scene, result.faces, result.poses
+    sorties = tuple(SortieLegs(index=so.index, path_start=so.path_start, path_end=so.path_end,
+                               outbound_m=so.outbound_m, return_m=so.return_m, time_s=so.time_s,
+                               battery_share=so.battery_share, items=so.items, photos=so.photos,
+                               length_m=so.lengths.total) for so in result.sorties)
     return OutputFolder(
         out_dir=out,
-        plan=plan,
-        target_vertices_m=readonly(tv),
-        target_faces=readonly(tf),
-        obstacle_vertices_m=readonly(ov),
-        obstacle_faces=readonly(of),
-        face_weight=readonly(fw),
-        face_area_m2=readonly(area),
-        view_count=readonly(view_count),
-        pose_count=readonly(pose_count),
-        never_visible=readonly(never),
-        path_m=path_m,
+        plan=result.to_dict(),
+        target_vertices_m=sc.target_vertices_m,
+        target_faces=sc.target_faces,
+        obstacle_vertices_m=sc.obstacle_vertices_m,
+        obstacle_faces=sc.obstacle_faces,
+        face_weight=sc.face_weight,
+        face_area_m2=fc.area_m2,
+        view_count=readonly(fc.view_count.astype(np.int64)),
+        pose_count=readonly(fc.pose_count.astype(np.int64)),
+        never_visible=readonly(fc.never_visible.astype(np.int64)),
+        path_m=result.path_m,
         sorties=sorties,
-        takeoff_m=readonly(np.asarray(takeoff_m, dtype=np.float64)),
-        pose_path_index=readonly(pidx),
-        pose_position_m=ppos,
-        pose_direction=pdir,
-        pose_pitch_deg=readonly(pitch),
-        pose_yaw_north_deg=readonly(yaw_n),
-        pose_yaw_local_deg=readonly(yaw_l),
-        pose_face_indptr=readonly(indptr),
-        pose_face_indices=readonly(indices),
+        takeoff_m=result.takeoff_m,
+        pose_path_index=readonly(ps.path_index.astype(np.int64)),
+        pose_position_m=ps.position_m,
+        pose_direction=ps.direction,
+        pose_pitch_deg=ps.pitch_deg,
+        pose_yaw_north_deg=ps.yaw_north_deg,
+        pose_yaw_local_deg=ps.yaw_local_deg,
+        pose_face_indptr=ps.faces_indptr,
+        pose_face_indices=readonly(ps.faces.astype(np.int64)),
     )
 
 

@@ -60,9 +60,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _load_site(args: argparse.Namespace):  # type: ignore[no-untyped-def]
-    from ..errors import ConfigError
-    from ..settings import parse_value
-    from ..site import load_site, read_site_dict
+    from missionplan.errors import ConfigError
+    from missionplan.settings import parse_value
+    from missionplan.site import load_site, read_site_dict
 
     overrides: dict[str, Any] = {}
     for item in args.overrides:
@@ -103,10 +103,10 @@ def _stage_progress(quiet: bool):  # type: ignore[no-untyped-def]
 
 def run(args: argparse.Namespace) -> int:
     """Handle ``missionplan sweep``; returns the exit code (user errors are raised as PlannerError)."""
-    from .core import build_problem, execute, finish, open_sweep
-    from .design import load_design
-    from .errors import SweepError
-    from .executors import DaskExecutor, LocalPoolExecutor, SerialExecutor
+    from missionplan.sweep.core import build_problem, execute, finish, open_sweep
+    from missionplan.sweep.design import load_design
+    from missionplan.sweep.errors import SweepError
+    from missionplan.sweep.executors import DaskExecutor, LocalPoolExecutor, SerialExecutor
 
     t0 = time.perf_counter()
     if args.seeds is not None and args.seeds < 1:

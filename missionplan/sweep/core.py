@@ -27,15 +27,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .. import __version__
-from ..pipeline import Prepared, absolute_target, prepare
-from ..settings import to_table
-from ..site import SiteConfig
-from .design import Setting, SweepDesign, repetition_seeds, resolve_settings
-from .errors import SweepError
-from .executors import Executor
-from .results import FORMAT, ResultsFolder, now_iso, problem_fingerprint, site_fingerprint, summarise
-from .runs import RunTask, run_key
+from missionplan._version import __version__
+from missionplan.planning.pipeline import Prepared, absolute_target, prepare
+from missionplan.settings import to_table
+from missionplan.site import SiteConfig
+from missionplan.sweep.design import Setting, SweepDesign, repetition_seeds, resolve_settings
+from missionplan.sweep.errors import SweepError
+from missionplan.sweep.executors import Executor
+from missionplan.sweep.results import FORMAT, ResultsFolder, now_iso, problem_fingerprint, site_fingerprint, summarise
+from missionplan.sweep.runs import RunTask, run_key
 
 __all__ = ["Sweep", "open_sweep", "build_problem", "execute", "finish"]
 
@@ -186,8 +186,8 @@ def execute(sw: Sweep, executor: Executor, on_row: Callable[[dict[str, Any]], No
 
 def finish(sw: Sweep, *, figures: bool = True) -> list[Path]:
     """Step 4: tables (always), figures and page (unless ``figures=False``) from the folder's runs."""
-    from .figures import write_figures
-    from .page import write_page
+    from missionplan.sweep.figures import write_figures
+    from missionplan.sweep.page import write_page
 
     rows = sw.rows()
     summary = summarise(sw.settings, sw.seeds, sw.rows_by_setting(), sw.skipped)

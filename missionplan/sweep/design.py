@@ -50,11 +50,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, Mapping, Sequence
 
-from ..camera import CameraConfig, half_vertical_fov_deg
-from ..errors import ConfigError
-from ..ga.config import GAConfig
-from ..settings import from_table, to_table
-from ..site import CoverageConfig, SiteConfig
+from missionplan.visibility.camera import CameraConfig, half_vertical_fov_deg
+from missionplan.errors import ConfigError
+from missionplan.optimise.ga.config import GAConfig
+from missionplan.settings import from_table, to_table
+from missionplan.site import CoverageConfig, SiteConfig
 
 __all__ = [
     "Parameter",

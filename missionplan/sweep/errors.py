@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..errors import PlannerError
+from missionplan.errors import PlannerError
 
 __all__ = ["SweepError"]
 

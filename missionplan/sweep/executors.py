@@ -36,9 +36,9 @@ from collections import Counter
 from collections.abc import Iterator, Sequence
 from typing import Any, Protocol
 
-from ..problem import CoverageProblem
-from .errors import SweepError
-from .runs import RunTask, run_task
+from missionplan.visibility.problem import CoverageProblem
+from missionplan.sweep.errors import SweepError
+from missionplan.sweep.runs import RunTask, run_task
 
 __all__ = ["Executor", "SerialExecutor", "LocalPoolExecutor", "DaskExecutor", "CLUSTER_HINT"]
 

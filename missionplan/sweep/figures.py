@@ -21,9 +21,9 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..io import write_atomic
-from .design import PARAMETERS, Setting, SweepDesign, format_value
-from .results import parameter_groups
+from missionplan.io import write_atomic
+from missionplan.sweep.design import PARAMETERS, Setting, SweepDesign, format_value
+from missionplan.sweep.results import parameter_groups
 
 __all__ = ["write_figures", "plot_convergence", "plot_spread", "FIGURE_TITLES"]
 

@@ -13,10 +13,10 @@ import logging
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from ..io import write_text_atomic
-from .design import PARAMETERS, Setting, SweepDesign, format_value
-from .figures import figure_title
-from .results import summary_cells, SUMMARY_HEADER, parameter_groups
+from missionplan.io import write_text_atomic
+from missionplan.sweep.design import PARAMETERS, Setting, SweepDesign, format_value
+from missionplan.sweep.figures import figure_title
+from missionplan.sweep.results import summary_cells, SUMMARY_HEADER, parameter_groups
 
 __all__ = ["write_page", "render_page"]
 

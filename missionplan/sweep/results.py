@@ -37,11 +37,11 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from ..io import write_json_atomic, write_text_atomic
-from ..problem import CoverageProblem
-from ..site import SiteConfig
-from .design import PARAMETERS, Setting, SweepDesign, format_value
-from .errors import SweepError
+from missionplan.io import write_json_atomic, write_text_atomic
+from missionplan.visibility.problem import CoverageProblem
+from missionplan.site import SiteConfig
+from missionplan.sweep.design import PARAMETERS, Setting, SweepDesign, format_value
+from missionplan.sweep.errors import SweepError
 
 __all__ = [
     "FORMAT",

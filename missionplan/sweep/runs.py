@@ -38,7 +38,7 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
-from ..problem import CoverageProblem
+from missionplan.visibility.problem import CoverageProblem
 
 __all__ = ["RunTask", "run_task", "run_key", "generations_to_plateau", "comparable", "TIMING_KEYS"]
 
@@ -169,10 +169,10 @@ def run_task(problem: CoverageProblem, task: RunTask) -> dict[str, Any]:
         fields of :data:`TIMING_KEYS`, ``history`` (per generation: best length
         m, best coverage, best fitness, mean fitness) and ``path`` (node ids).
     """
-    from ..camera import CameraConfig
-    from ..ga.config import GAConfig
-    from ..ga.engine import GeneticPlanner
-    from ..poses import greedy_poses
+    from missionplan.visibility.camera import CameraConfig
+    from missionplan.optimise.ga.config import GAConfig
+    from missionplan.optimise.ga.engine import GeneticPlanner
+    from missionplan.poses.greedy import greedy_poses
 
     with _RUN_LOCK:
         wall0, cpu0 = time.perf_counter(), time.process_time()

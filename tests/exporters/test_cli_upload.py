@@ -11,15 +11,12 @@ from __future__ import annotations
 
 import json
 import socket
-import sys
 from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from e2e_util import FAST_PLAN_SETS, describe, run_cli, tiny_site  # noqa: E402
-from pymavlink_vehicle import PymavlinkVehicle  # noqa: E402
+from e2e_util import FAST_PLAN_SETS, describe, run_cli, tiny_site
+from pymavlink_vehicle import PymavlinkVehicle
 
 pytestmark = pytest.mark.network
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from paths import DATA
+
 import json
 import math
 import os
@@ -16,7 +18,7 @@ from exporters.qgc_plan import plan_text, to_plan_dict, write_plan, zones_to_fen
 from exporters.readers import read_mission_file
 from test_build import tiny_frame, tiny_plan
 
-GOLDEN = Path(__file__).resolve().parents[1] / "data" / "golden"
+GOLDEN = DATA / "golden"
 SAMPLES = Path("/work/shared/research/samples")
 REGEN = os.environ.get("MISSIONPLAN_REGEN_GOLDEN") == "1"
 

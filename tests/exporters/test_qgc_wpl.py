@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from paths import DATA
+
 import math
 import os
 from dataclasses import replace
@@ -17,7 +19,7 @@ from exporters.qgc_wpl import to_waypoints_text, write_waypoints
 from exporters.readers import read_mission_file
 from test_build import tiny_frame, tiny_plan
 
-GOLDEN = Path(__file__).resolve().parents[1] / "data" / "golden"
+GOLDEN = DATA / "golden"
 SAMPLES = Path("/work/shared/research/samples")
 REGEN = os.environ.get("MISSIONPLAN_REGEN_GOLDEN") == "1"
 

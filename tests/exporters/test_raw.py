@@ -372,11 +372,7 @@ def test_rounding_margin__bounds_the_storage_displacement_measured_with_pyproj()
 
 def test_ardupilot_normalised_row__matches_the_emulated_vehicle() -> None:
     """The normalisations compare_missions accepts are exactly what the independent pymavlink
-    vehicle (tests/exporters/pymavlink_vehicle.py, written from the SITL measurements) stores."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).parent))
+    vehicle (tests/support/pymavlink_vehicle.py, written from the SITL measurements) stores."""
     from pymavlink_vehicle import PymavlinkVehicle, StoredItem
 
     from exporters.raw import ardupilot_normalised_row

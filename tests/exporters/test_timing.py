@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from paths import DATA
+
 import math
 from pathlib import Path
 
@@ -14,7 +16,7 @@ from exporters.timing import (DEFAULT_TIME_MODEL, FlightTimeModel, estimated_fli
                               landing_time_s, leg_time_s, polyline_time_s, reachable_speed_m_s, sitl_residuals,
                               takeoff_time_s)
 
-SITL = Path(__file__).resolve().parents[1] / "data" / "sitl"
+SITL = DATA / "sitl"
 
 
 def test_leg_time__trapezoid_by_hand():

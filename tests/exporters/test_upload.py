@@ -31,8 +31,7 @@ from exporters.mavsdk_upload import (
 )
 from exporters.raw import RAW_FIELDS, compare_missions, to_raw_items
 
-sys.path.insert(0, str(Path(__file__).parent))
-from pymavlink_vehicle import PymavlinkVehicle  # noqa: E402
+from pymavlink_vehicle import PymavlinkVehicle
 
 HOME = HomePosition(lat_deg=-35.3632621, lon_deg=149.1652374, alt_amsl_m=584.09)
 LIVENESS_S = 25.0  # an upload call that has not returned by then is a hang

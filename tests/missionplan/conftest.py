@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 from missionplan._kernels import geometry as geo
-from missionplan.structure import Structure
+from missionplan.structure.structure import Structure
 
 
 def ground_plane(lo_xy: tuple[float, float], hi_xy: tuple[float, float], z: float = 0.0) -> trimesh.Trimesh:

@@ -33,7 +33,8 @@ def write_tiny_folder(out_dir: Path, poses: list[dict[str, Any]], *, weight: lis
     plan = {
         "format": "missionplan.plan", "format_version": 2, "site_name": "tiny", "seed": 1, "method": "ga",
         "interrupted": False, "settings": {}, "no_fly_zones": [],
-        "takeoff": {"local_m": [0.0, -1.0, 0.0]},
+        "anchor": {"lat_deg": 40.0718, "lon_deg": -88.2244, "alt_amsl_m": 230.0, "heading_deg": 90.0},
+        "takeoff": {"local_m": [0.0, -1.0, 0.0], "lat_deg": 40.0718, "lon_deg": -88.2244, "alt_amsl_m": 230.0},
         "path": {"nodes": list(range(len(path))), "local_m": path},
         "sorties": [{"index": 1, "of": 1, "path_start": 0, "path_end": len(path) - 1,
                      "outbound_local_m": [[0.0, -1.0, 0.0], path[0]], "return_local_m": [path[-1], [0.0, -1.0, 0.0]]}],

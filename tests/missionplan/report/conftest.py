@@ -1,29 +1,18 @@
-"""Fixtures of the report tests: synthetic planner output folders (tests/data/report_fixture.py)."""
+"""Fixtures of the report tests: synthetic planner output folders (tests/support/report_fixture.py)."""
 
 from __future__ import annotations
 
-import importlib.util
 import shutil
-import sys
 from pathlib import Path
 from types import ModuleType
 
 import pytest
-
-_FIXTURE_PATH = Path(__file__).resolve().parents[2] / "data" / "report_fixture.py"
+import report_fixture as _report_fixture
 
 
 def load_fixture_module() -> ModuleType:
-    """Import tests/data/report_fixture.py by path (tests/ is not a package)."""
-    name = "report_fixture"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, _FIXTURE_PATH)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    """tests/support/report_fixture.py."""
+    return _report_fixture
 
 
 @pytest.fixture(scope="session")

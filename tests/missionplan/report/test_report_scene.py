@@ -36,13 +36,13 @@ def test_load_output__reads_fixture(small_output_src: Path) -> None:
 
 
 def test_load_output__missing_plan(tmp_path: Path) -> None:
-    with pytest.raises(PlanFileError, match="plan.json not found"):
+    with pytest.raises(PlanFileError, match=r"plan\.json does not exist; run `missionplan plan"):
         load_output(tmp_path)
 
 
 def test_load_output__missing_scene(small_output: Path) -> None:
     (small_output / "scene.npz").unlink()
-    with pytest.raises(PlanFileError, match="scene.npz not found"):
+    with pytest.raises(PlanFileError, match=r"scene\.npz is missing or not a readable \.npz"):
         load_output(small_output)
 
 
@@ -54,7 +54,7 @@ def test_load_output__wrong_version(small_output: Path) -> None:
 
 def test_load_output__not_a_plan(small_output: Path) -> None:
     (small_output / "plan.json").write_text("{not json")
-    with pytest.raises(PlanFileError, match="not readable JSON"):
+    with pytest.raises(PlanFileError, match="is not a readable plan.json"):
         load_output(small_output)
 
 

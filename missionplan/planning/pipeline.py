@@ -1,0 +1,227 @@
+"""The one-call pipeline: site -> structure -> viewpoint space -> visibility -> path -> poses.
+
+Application layer (with :mod:`missionplan.site` and :mod:`missionplan.cli`).
+:func:`prepare` runs the geometry stages and returns the
+:class:`~missionplan.problem.CoverageProblem` every optimiser solves;
+:func:`check_report` summarises it; :func:`optimise` runs the chosen
+optimiser and the greedy poses; :mod:`missionplan.planfile` turns the result
+into plan.json.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import resource
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from missionplan.visibility.camera import half_vertical_fov_deg
+from missionplan.errors import InfeasiblePlanError
+from missionplan.space.grid import ViewpointSpace, build_viewpoint_space
+from missionplan.structure.model import LoadReport, load_structure
+from missionplan.visibility.problem import CoverageProblem
+from missionplan.site import SiteConfig
+from missionplan.structure.structure import Structure
+from missionplan.visibility.matrix import Visibility, compute_visibility
+
+__all__ = ["Prepared", "StageClock", "prepare", "check_report", "default_takeoff_m", "absolute_target",
+           "visibility_config", "prepare_structure_only"]
+
+log = logging.getLogger(__name__)
+
+Progress = Callable[[str, float], None]
+
+
+def _peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+@dataclass
+class StageClock:
+    """Wall time and peak resident memory after each stage."""
+
+    seconds: dict[str, float] = field(default_factory=dict)
+    peak_rss_mb: dict[str, float] = field(default_factory=dict)
+    _t0: float = field(default_factory=time.perf_counter)
+
+    def stage(self, name: str) -> "_Stage":
+        return _Stage(self, name)
+
+    @property
+    def total_s(self) -> float:
+        return float(sum(self.seconds.values()))
+
+
+class _Stage:
+    def __init__(self, clock: StageClock, name: str) -> None:
+        self.clock, self.name = clock, name
+
+    def __enter__(self) -> "_Stage":
+        self.t = time.perf_counter()
+        log.info("stage %s ...", self.name)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        dt = time.perf_counter() - self.t
+        self.clock.seconds[self.name] = self.clock.seconds.get(self.name, 0.0) + dt
+        self.clock.peak_rss_mb[self.name] = _peak_rss_mb()
+        if exc[0] is None:
+            log.info("stage %s done in %.2f s", self.name, dt)
+
+
+@dataclass(frozen=True, eq=False)
+class Prepared:
+    """Everything the geometry stages produced for one site."""
+
+    site: SiteConfig
+    structure: Structure
+    load_report: LoadReport
+    space: ViewpointSpace
+    visibility: Visibility
+    problem: CoverageProblem
+    takeoff_m: np.ndarray
+    clock: StageClock
+
+
+def default_takeoff_m(structure: Structure) -> np.ndarray:
+    """The default takeoff point: on the ground 6 m before the structure's start, centred across it."""
+    lo, hi = structure.target.bounds
+    return np.array([lo[0] - 6.0, 0.5 * (lo[1] + hi[1]), structure.ground_z_m])
+
+
+def absolute_target(site: SiteConfig, achievable: float) -> float:
+    """The absolute covered share the optimiser must reach (relative targets scale the achievable share)."""
+    if site.coverage.mode == "relative":
+        return float(site.coverage.target * achievable)
+    return float(site.coverage.target)
+
+
+def visibility_config(site: SiteConfig):  # type: ignore[no-untyped-def]
+    """The visibility settings with the camera's gimbal limits folded in."""
+    vis = site.visibility
+    names = {f.name for f in dataclasses.fields(vis)}
+    if {"pitch_min_deg", "pitch_max_deg"} <= names:
+        vis = dataclasses.replace(vis, pitch_min_deg=site.camera.pitch_min_deg, pitch_max_deg=site.camera.pitch_max_deg)
+    return vis
+
+
+def prepare(site: SiteConfig, progress: Progress | None = None, *, refuse_unreachable: bool = False) -> Prepared:
+    """Run loading, viewpoint space and visibility for ``site``.
+
+    Parameters
+    ----------
+    site : SiteConfig
+        The validated job.
+    progress : callable(stage, fraction), optional
+        Called as long stages advance.
+    refuse_unreachable : bool
+        Raise :class:`InfeasiblePlanError` when the coverage target exceeds the
+        achievable share (``plan`` does, before optimising; ``check`` only reports).
+    """
+    clock = StageClock()
+    with clock.stage("load"):
+        structure, load_report = load_structure(site.model, site.obstacles, site.focus_zones, site.base_dir)
+    takeoff = np.asarray(site.takeoff.position_m, float) if site.takeoff.position_m else default_takeoff_m(structure)
+    with clock.stage("grid"):
+        space = build_viewpoint_space(
+            structure, site.grid, site.no_fly_zones, takeoff, site.visibility.visible_distance_m, progress=progress
+        )
+    with clock.stage("visibility"):
+        vis = compute_visibility(
+            structure, space, visibility_config(site), site.no_fly_zones, progress=progress,
+            fov_half_vertical_deg=half_vertical_fov_deg(site.camera),
+            reorient_back_faces=site.model.orient_normals == "viewpoints",
+        )
+    if vis.reoriented_faces.size:
+        # the matrix already holds these faces' back views: flip them so that normals agree with it
+        structure = structure.with_flipped_faces(vis.reoriented_faces)
+    achievable = float(vis.achievable_coverage)
+    target = absolute_target(site, achievable)
+    if refuse_unreachable and target > achievable + 1e-12:
+        raise InfeasiblePlanError(
+            f"coverage.target = {site.coverage.target:.4f} cannot be reached: at most {achievable:.4f} of the "
+            f"target area ({achievable * 100:.2f}%) is visible from the free viewpoints. Lower coverage.target, "
+            f"use coverage.mode = \"relative\" (a share of what can be seen), or see `missionplan check` for why "
+            f"faces are unreachable."
+        )
+    problem = CoverageProblem(
+        points_m=space.points_m,
+        nbr_indptr=space.indptr,
+        nbr_indices=space.indices,
+        vis_indptr=vis.indptr,
+        vis_faces=vis.faces,
+        face_area_m2=structure.face_area_m2,
+        face_weight=structure.face_weight,
+        face_centroid_m=structure.face_centroid_m,
+        face_normal=structure.face_normal,
+        takeoff_node=int(space.takeoff_node),
+        coverage_target=min(max(target, 1e-9), 1.0),
+        segment_edges_m=structure.segment_edges_m,
+        top_z_m=structure.top_z_m,
+    )
+    return Prepared(site, structure, load_report, space, vis, problem, takeoff, clock)
+
+
+def _plain(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.floating):
+        return float(x)
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return x
+
+
+def check_report(prep: Prepared) -> dict[str, Any]:
+    """The `missionplan check` figures, as plain values (printed as a table and written as JSON)."""
+    s, sp, v = prep.structure, prep.space, prep.visibility
+    total = s.total_area_m2
+    by_reason = {k: float(a) for k, a in v.unreachable_area_m2_by_reason.items()}
+    never = float(s.face_area_m2[v.view_count == 0].sum())
+    achievable = float(v.achievable_coverage)
+    target = absolute_target(prep.site, achievable)
+    return {
+        "site_name": prep.site.name,
+        "faces": s.n_faces,
+        "area_m2": total,
+        "obstacle_faces": int(len(s.obstacles.faces)) if s.obstacles is not None else 0,
+        "grid_points": int(sp.stats.n_grid),
+        "free_viewpoints": int(sp.points_m.shape[0]),
+        "edges": int(sp.indices.shape[0] // 2),
+        "visible_pairs": int(v.faces.shape[0]),
+        "achievable_coverage": achievable,
+        "coverage_target": prep.site.coverage.target,
+        "coverage_mode": prep.site.coverage.mode,
+        "coverage_target_absolute": target,
+        "target_reachable": bool(target <= achievable + 1e-12),
+        "never_visible_area_m2": never,
+        "never_visible_faces": int((v.view_count == 0).sum()),
+        "unreachable_area_m2_by_reason": by_reason,
+        "grid_stats": _plain(sp.stats.to_dict()),
+        "visibility_stats": _plain(dict(v.stats)),
+        "visibility_backend": v.backend,
+        "back_side_faces": int(v.back_side_faces.size),
+        "back_side_area_m2": float(v.back_side_area_m2),
+        "achievable_if_reoriented": float(v.achievable_if_reoriented),
+        "reoriented_faces": int(v.reoriented_faces.size),
+        "reoriented_area_m2": float(v.reoriented_area_m2),
+        "orient_normals": prep.site.model.orient_normals,
+        "load": dataclasses.asdict(prep.load_report) if dataclasses.is_dataclass(prep.load_report) else dict(prep.load_report),
+        "takeoff_m": [float(x) for x in prep.takeoff_m],
+        "seconds": dict(prep.clock.seconds),
+        "peak_rss_mb": dict(prep.clock.peak_rss_mb),
+    }
+
+
+def prepare_structure_only(site: SiteConfig) -> Structure:
+    """Load the site's structure alone (for validating missions against it)."""
+    structure, _ = load_structure(site.model, site.obstacles, site.focus_zones, site.base_dir)
+    return structure

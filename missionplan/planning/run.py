@@ -1,0 +1,415 @@
+"""The planning run: the geometry stages, the optimiser, the poses and the sorties, to a :class:`Plan`.
+
+:func:`plan` is the whole job of ``missionplan plan`` below the command line;
+:func:`check` is ``missionplan check`` (the geometry stages and the predicted
+sorties). Progress is reported through an optional callback
+``progress(stage: str, fraction: float, info: Mapping | None = None)``
+(``info`` carries the optimiser's best length and coverage); a
+``should_stop()`` callable stops the optimiser early (Ctrl-C), and the plan is
+then the best found so far, marked ``interrupted``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from missionplan._version import __version__
+from missionplan.planning.result import Plan, Scene
+from missionplan.planning.planfile import FORMAT, FORMAT_VERSION, clean_for_json, polyline_length_m
+
+log = logging.getLogger(__name__)
+
+__all__ = ["plan", "check", "CheckReport", "SortiePrediction", "optimise", "build_plan", "predict_sorties",
+           "flown_direction_map", "OptimiserOutcome", "Progress", "frame_of"]
+
+#: ``progress(stage, fraction, info=None)``: ``fraction`` in [0, 1]; ``info`` optional figures of the stage.
+Progress = Callable[..., None]
+
+
+def _tick(progress: Progress | None, stage: str, fraction: float, info: Mapping[str, Any] | None = None) -> None:
+    if progress is not None:
+        if info is None:
+            progress(stage, float(fraction))
+        else:
+            progress(stage, float(fraction), info)
+
+
+@dataclass(frozen=True)
+class OptimiserOutcome:
+    """What any path optimiser hands to the plan, whichever method ran."""
+
+    method: str
+    path: np.ndarray
+    history: dict[str, list[Any]]
+    interrupted: bool = False
+    extras: dict[str, Any] = field(default_factory=dict)
+
+
+def frame_of(site):  # type: ignore[no-untyped-def]
+    """The site's georeferenced local frame (refuses an anchor off the globe)."""
+    from geo import GeoAnchor, LocalFrame
+
+    g = site.geo
+    return LocalFrame.from_anchor(GeoAnchor(lat_deg=g.lat_deg, lon_deg=g.lon_deg, alt_amsl_m=g.alt_amsl_m,
+                                            heading_deg=g.heading_deg))
+
+
+def checker_of(prep):  # type: ignore[no-untyped-def]
+    """The exact safety checker of a prepared site (its structure, zones and safety distance)."""
+    from missionplan.space.safety import SafetyChecker
+
+    return SafetyChecker.from_structure(prep.structure, prep.site.no_fly_zones, prep.site.grid.safety_distance_m)
+
+
+def optimise(prep, *, progress: Progress | None = None,  # type: ignore[no-untyped-def]
+             should_stop: Callable[[], bool] | None = None) -> OptimiserOutcome:
+    """Run the site's path optimiser on the prepared problem.
+
+    Parameters
+    ----------
+    prep : missionplan.planning.pipeline.Prepared
+    progress : callable, optional
+        Called as ``progress("optimise.ga", generation / generations, {"best_length_m": .., "best_coverage": ..})``
+        or ``progress("optimise.<step>", fraction, {"best_length_m": ..})``.
+    should_stop : callable, optional
+        Polled by the optimiser; True stops it with the best path so far.
+    """
+    site = prep.site
+    seeds = np.random.SeedSequence(site.seed).spawn(2)
+    rng = np.random.default_rng(seeds[0])
+    if site.optimizer.method == "ga":
+        from missionplan.optimise.ga.engine import GeneticPlanner
+
+        cfg = site.optimizer.ga
+
+        def cb(gen: int, best_length_m: float, best_coverage: float) -> None:
+            _tick(progress, "optimise.ga", (gen + 1) / max(cfg.generations, 1),
+                  {"generation": gen, "best_length_m": best_length_m, "best_coverage": best_coverage})
+
+        res = GeneticPlanner(cfg).run(prep.problem, rng, callback=cb, should_stop=should_stop)
+        hist = {k: [float(x) for x in np.asarray(v)] for k, v in res.history.items()}
+        hist.setdefault("generation", list(range(len(next(iter(hist.values()), [])))))
+        return OptimiserOutcome("ga", np.asarray(res.best_path, np.int32), hist, bool(res.interrupted),
+                                {"generations_run": int(res.generations_run)})
+    from missionplan.optimise.solver.engine import solve_cover_tour
+
+    def cb2(stage: str, fraction: float, best_length_m: float) -> None:
+        _tick(progress, f"optimise.{stage}", fraction, {"best_length_m": best_length_m})
+
+    res = solve_cover_tour(prep.problem, site.optimizer.cover_tour, rng, callback=cb2, should_stop=should_stop)
+    history = {"step": [str(s) for s, _ in res.history], "best_length_m": [float(x) for _, x in res.history]}
+    lb = res.lower_bound
+    lb_dict = dataclasses.asdict(lb) if dataclasses.is_dataclass(lb) else lb
+    extras = {"n_viewpoints_chosen": int(res.n_viewpoints), "lower_bound": clean_for_json(lb_dict),
+              "length_lower_bound_m": float(res.length_lower_bound_m),
+              "deterministic": bool(res.deterministic), "timings_s": clean_for_json(dict(res.timings_s)),
+              "limits_hit": [str(x) for x in getattr(res, "limits_hit", ())],
+              "move_evaluations": int(getattr(res, "move_evaluations", 0))}
+    return OptimiserOutcome("cover_tour", np.asarray(res.path, np.int32), history,
+                            bool(getattr(res, "interrupted", False)), extras)
+
+
+def flown_direction_map(frame, cfg):  # type: ignore[no-untyped-def]
+    """Local view direction -> the direction the firmware will fly (its stored gimbal angles), or None."""
+    from exporters.profiles import get_profile
+
+    prof = get_profile(cfg.firmware)
+
+    def flown(dirs: np.ndarray) -> np.ndarray:
+        yaw, pitch = frame.direction_to_yaw_pitch(dirs)
+        p2, y2 = prof.flown_pose_angles(pitch, yaw, cfg)
+        return frame.yaw_pitch_to_direction(np.asarray(y2, float), np.asarray(p2, float))
+
+    return flown
+
+
+def _sortie_entries(sp, frame, problem_path_len: int) -> list[dict[str, Any]]:  # type: ignore[no-untyped-def]
+    out = []
+    n = len(sp.sorties)
+    for k, s in enumerate(sp.sorties):
+        out.append({
+            "index": k + 1, "of": n, "path_start": s.path_start, "path_end": s.path_end,
+            "outbound_local_m": s.outbound_m, "return_local_m": s.return_m,
+            "outbound_wgs84": frame.to_wgs84(s.outbound_m), "return_wgs84": frame.to_wgs84(s.return_m),
+            "outbound_route_points": s.outbound_route_points, "return_route_points": s.return_route_points,
+            "outbound_waypoints": int(len(s.outbound_m) - 2), "return_waypoints": int(len(s.return_m) - 2),
+            "lengths_m": dict(s.lengths_m), "time_s": s.time_s, "battery_share": s.battery_share,
+            "items": s.items, "photos": s.photos,
+        })
+    return out
+
+
+def _plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float], checker,
+               progress: Progress | None = None) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+    """Everything docs/outputs.md lists, local frame and WGS84, with the sorties (the plan.json dict)."""
+    from missionplan.poses.coverage import coverage_by_points, coverage_by_poses
+    from missionplan.poses.greedy import greedy_poses
+    from missionplan.planning.sorties import plan_sorties
+    from missionplan.planning.transit import TransitPlanner, transit_height_note
+
+    site, problem, s = prep.site, prep.problem, prep.structure
+    mcfg = site.mission
+    path = np.asarray(outcome.path, np.int32)
+    t0 = time.perf_counter()
+    poses = greedy_poses(problem, path, site.camera, direction_map=flown_direction_map(frame, mcfg))
+    timings["poses"] = time.perf_counter() - t0
+    _tick(progress, "poses", 1.0)
+    pts = problem.points_m[path]
+    cov, view_count = coverage_by_points(problem, path)
+    cov_poses, pose_count = coverage_by_poses(problem, poses)
+    yaw_north, pitch_geo = frame.direction_to_yaw_pitch(np.asarray(poses.direction, float)) if len(poses.node) else (np.zeros(0), np.zeros(0))
+    wgs_path = frame.to_wgs84(pts) if len(pts) else np.zeros((0, 3))
+    wgs_poses = frame.to_wgs84(np.asarray(poses.position_m, float)) if len(poses.node) else np.zeros((0, 3))
+    pose_list = []
+    for k in range(len(poses.node)):
+        faces = poses.faces_of(k)
+        pose_list.append({
+            "path_index": int(poses.path_index[k]), "node": int(poses.node[k]),
+            "local_m": poses.position_m[k], "wgs84": wgs_poses[k],
+            "direction": poses.direction[k], "pitch_deg": float(poses.pitch_deg[k]),
+            "yaw_local_deg": float(poses.yaw_local_deg[k]), "yaw_north_deg": float(yaw_north[k]),
+            "faces": faces,
+        })
+    t0 = time.perf_counter()
+    planner = TransitPlanner(problem, prep.space, checker, prep.takeoff_m, mcfg.transit_height_m,
+                             zones=site.no_fly_zones)
+    core = {"takeoff": {"local_m": prep.takeoff_m}, "path": {"local_m": pts}, "poses": pose_list}
+    sp = plan_sorties(core, path, planner, frame, mcfg, checker=checker)
+    timings["sorties"] = time.perf_counter() - t0
+    _tick(progress, "sorties", 1.0)
+    for i, sortie in enumerate(sp.sorties):
+        for pose in pose_list:
+            if sortie.path_start <= pose["path_index"] <= sortie.path_end:
+                pose["sortie"] = i + 1
+    vis = prep.visibility
+    achievable = float(vis.achievable_coverage)
+    never = np.flatnonzero(vis.view_count == 0)
+    lengths = {"inspection": polyline_length_m(pts),
+               "inspected": float(sum(x.lengths_m["inspection"] for x in sp.sorties)),
+               "outbound": float(sum(x.lengths_m["outbound"] for x in sp.sorties)),
+               "return": float(sum(x.lengths_m["return"] for x in sp.sorties))}
+    lengths["total"] = lengths["inspected"] + lengths["outbound"] + lengths["return"]
+    takeoff_wgs = frame.to_wgs84(prep.takeoff_m[None, :])[0]
+    anchor = frame.anchor
+    notes = [n for n in (transit_height_note(planner),) if n]
+    target = float(problem.coverage_target)
+    short = []
+    if cov < target - 1e-12:
+        short.append(f"coverage {cov * 100:.2f} % by path points is below the target {target * 100:.2f} %")
+    elif cov_poses < target - 1e-12:
+        short.append(f"coverage {cov_poses * 100:.2f} % by the camera poses is below the target {target * 100:.2f} %")
+    plan = {
+        "format": FORMAT, "format_version": FORMAT_VERSION,
+        "package_version": __version__,
+        "site_name": site.name,
+        "site_file": str(site.source_path) if site.source_path else None,
+        "interrupted": bool(outcome.interrupted),
+        "complete": not short,
+        "incomplete_reason": ("; ".join(short) + (" (the optimiser was interrupted)" if outcome.interrupted else "")
+                              if short else None),
+        "seed": int(site.seed),
+        "method": outcome.method,
+        "settings": site.to_dict(),
+        "anchor": {"lat_deg": anchor.lat_deg, "lon_deg": anchor.lon_deg, "alt_amsl_m": anchor.alt_amsl_m,
+                   "heading_deg": anchor.heading_deg},
+        "takeoff": {"local_m": prep.takeoff_m, "lat_deg": takeoff_wgs[0], "lon_deg": takeoff_wgs[1],
+                    "alt_amsl_m": takeoff_wgs[2]},
+        "no_fly_zones": site.to_dict()["no_fly_zones"],
+        "path": {"nodes": path, "local_m": pts, "wgs84": wgs_path},
+        "sorties": _sortie_entries(sp, frame, len(path)),
+        "poses": pose_list,
+        "lengths_m": lengths,
+        "coverage": {
+            "target": site.coverage.target, "target_mode": site.coverage.mode,
+            "target_absolute": problem.coverage_target,
+            "achieved": cov, "achieved_by_poses": cov_poses, "achievable": achievable,
+            "total_area_m2": s.total_area_m2,
+            "never_visible_area_m2": float(s.face_area_m2[never].sum()),
+            "unreachable_area_m2_by_reason": dict(vis.unreachable_area_m2_by_reason),
+        },
+        "faces": {"count": s.n_faces, "area_m2": s.face_area_m2, "weight": s.face_weight,
+                  "view_count": view_count, "pose_count": pose_count, "never_visible": never},
+        "history": outcome.history,
+        "optimiser": outcome.extras,
+        "timings_s": dict(timings),
+        "summary": {"n_viewpoints": int(len(np.unique(path))), "n_path_points": int(len(path)),
+                    "n_poses": int(len(pose_list)), "n_sorties": len(sp.sorties),
+                    "estimated_flight_time_s": sp.total_time_s,
+                    "mission_items": int(sum(x.items for x in sp.sorties)),
+                    "battery_time_s": float(mcfg.battery_time_s), "battery_reserve": float(mcfg.battery_reserve),
+                    "sortie_time_limit_s": float(sp.time_limit_s), "sortie_item_limit": int(sp.item_limit),
+                    "notes": notes},
+    }
+    return clean_for_json(plan)
+
+
+def _scene_of(structure) -> Scene:  # type: ignore[no-untyped-def]
+    obst = structure.obstacles
+    return Scene(target_vertices_m=np.asarray(structure.target.vertices, float),
+                 target_faces=np.asarray(structure.target.faces, np.int32),
+                 obstacle_vertices_m=np.asarray(obst.vertices, float) if obst is not None else np.zeros((0, 3)),
+                 obstacle_faces=np.asarray(obst.faces, np.int32) if obst is not None else np.zeros((0, 3), np.int32),
+                 face_weight=np.asarray(structure.face_weight, np.int32))
+
+
+def build_plan(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float], *, checker=None,  # type: ignore[no-untyped-def]
+               progress: Progress | None = None) -> Plan:
+    """The :class:`Plan` of an optimiser's path: greedy poses (at the angles that will fly), sorties, coverage.
+
+    Parameters
+    ----------
+    prep : Prepared
+    outcome : OptimiserOutcome
+    frame : geo.LocalFrame
+    timings : dict
+        Seconds per stage so far (``poses`` and ``sorties`` are added).
+    checker : SafetyChecker, optional
+        Default: the prepared site's.
+    """
+    from exporters.validate import min_rtl_alt_m
+
+    checker = checker if checker is not None else checker_of(prep)
+    d = _plan_dict(prep, outcome, frame, timings, checker, progress)
+    d["summary"]["min_rtl_alt_m"] = float(min_rtl_alt_m(prep.structure.top_z_m, prep.takeoff_m))
+    scene = _scene_of(prep.structure)
+    d["scene_sha256"] = scene.digest()
+    return Plan.from_dict(clean_for_json(d), scene, base_dir=prep.site.base_dir)
+
+
+def plan(site, *, progress: Progress | None = None,  # type: ignore[no-untyped-def]
+         should_stop: Callable[[], bool] | None = None) -> Plan:
+    """Plan a site: structure, viewpoint space, visibility, optimiser, camera poses and sorties.
+
+    Parameters
+    ----------
+    site : SiteConfig
+        From :func:`missionplan.load_site`.
+    progress : callable, optional
+        ``progress(stage, fraction, info=None)`` as the stages advance (None: silent).
+    should_stop : callable, optional
+        Polled by the optimiser (e.g. a Ctrl-C flag): True stops it, and the plan is the
+        best found so far, ``interrupted`` (and usually not ``complete``).
+
+    Returns
+    -------
+    Plan
+        Typed and frozen; ``plan.save(folder)`` writes it, ``plan.missions()`` gives the
+        validated MAVLink missions, one per sortie.
+
+    Raises
+    ------
+    missionplan.errors.PlannerError
+        Any bad input (the same errors as the command line): unreadable model, a target above
+        the achievable coverage, a takeoff point inside the structure, a battery too small for
+        one pose...
+    """
+    from missionplan.planning.pipeline import prepare
+
+    t_all = time.perf_counter()
+    frame = frame_of(site)           # refuses an anchor off the globe before any work
+    prep = prepare(site, progress=progress, refuse_unreachable=True)
+    timings = dict(prep.clock.seconds)
+    t0 = time.perf_counter()
+    outcome = optimise(prep, progress=progress, should_stop=should_stop)
+    timings["optimise"] = time.perf_counter() - t0
+    result = build_plan(prep, outcome, frame, timings, progress=progress)
+    timings = dict(result.timings_s)
+    timings["total"] = time.perf_counter() - t_all
+    return dataclasses.replace(result, timings_s=timings)
+
+
+@dataclass(frozen=True)
+class SortiePrediction:
+    """What `check` predicts for the sorties, from a quick plain-greedy plan (the optimiser's is shorter)."""
+
+    sorties: int
+    flight_time_s: float
+    poses: int
+    mission_items: int
+    flown_length_m: float
+    sortie_time_limit_s: float
+    sortie_item_limit: int
+    basis: str = "a plain greedy cover + nearest-neighbour tour (the optimiser's plan is usually shorter)"
+
+
+def predict_sorties(prep, frame) -> SortiePrediction:  # type: ignore[no-untyped-def]
+    """Poses, time, items and sortie count of a quick plain-greedy plan of a prepared site.
+
+    The optimiser's path is usually shorter than the plain greedy tour (about
+    0.7 x on the built-in bridge), so the real plan needs as many sorties or fewer.
+    """
+    from missionplan.optimise.solver.engine import plain_greedy_tour
+
+    site = prep.site
+    rng = np.random.default_rng(np.random.SeedSequence(site.seed).spawn(2)[0])
+    res = plain_greedy_tour(prep.problem, rng)
+    outcome = OptimiserOutcome("plain_greedy", np.asarray(res.path, np.int32), {}, False, {})
+    p = build_plan(prep, outcome, frame, {})
+    sm = p.summary
+    return SortiePrediction(sorties=sm.n_sorties, flight_time_s=sm.estimated_flight_time_s, poses=sm.n_poses,
+                            mission_items=sm.mission_items, flown_length_m=p.lengths.total,
+                            sortie_time_limit_s=sm.sortie_time_limit_s, sortie_item_limit=sm.sortie_item_limit)
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """What `missionplan check` reports (geometry stages, and the predicted sorties when the target is reachable).
+
+    ``figures`` holds every figure of check.json (faces, area, grid points, free
+    viewpoints, edges, visible pairs, achievable coverage, target, unreachable
+    area by reason, back-side faces, timings, peak memory); the attributes are
+    the headline ones.
+    """
+
+    site_name: str
+    faces: int
+    area_m2: float
+    free_viewpoints: int
+    achievable_coverage: float
+    coverage_target_absolute: float
+    target_reachable: bool
+    predicted: SortiePrediction | None
+    figures: Mapping[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The check.json dict."""
+        d = dict(self.figures)
+        if self.predicted is not None:
+            d["predicted"] = dataclasses.asdict(self.predicted)
+        return clean_for_json(d)
+
+
+def check(site, *, progress: Progress | None = None, predict: bool = True) -> CheckReport:  # type: ignore[no-untyped-def]
+    """The geometry stages of a site and, when its target is reachable, the predicted sorties.
+
+    Parameters
+    ----------
+    site : SiteConfig
+    progress : callable, optional
+    predict : bool
+        Also predict the sorties from a quick plain-greedy plan (a few seconds on the built-in bridge).
+    """
+    import resource
+
+    from missionplan.planning.pipeline import check_report, prepare
+
+    prep = prepare(site, progress=progress)
+    rep = check_report(prep)
+    pred = None
+    if predict and rep["target_reachable"]:
+        t0 = time.perf_counter()
+        pred = predict_sorties(prep, frame_of(site))
+        rep["seconds"]["sortie prediction"] = time.perf_counter() - t0
+        rep["peak_rss_mb"]["sortie prediction"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return CheckReport(site_name=rep["site_name"], faces=int(rep["faces"]), area_m2=float(rep["area_m2"]),
+                       free_viewpoints=int(rep["free_viewpoints"]), achievable_coverage=float(rep["achievable_coverage"]),
+                       coverage_target_absolute=float(rep["coverage_target_absolute"]),
+                       target_reachable=bool(rep["target_reachable"]), predicted=pred, figures=rep)
+
+

@@ -1,0 +1,519 @@
+"""Viewpoint space: the free grid points and their safe 26-neighbour graph.
+
+DESIGN.md, "Grid" and "Graph", decided as follows:
+
+* Lattice: points ``origin_m + ijk * interval_m`` with ``origin_m`` the
+  target's bounding-box minimum minus the margin (the visible distance by
+  default), filling the box grown by the margin. Layers below
+  ``structure.ground_z_m + min_height_m`` are counted (``below_min_height``)
+  but never allocated.
+* A point is free when its exact distance to every target and obstacle
+  triangle is at least ``safety_distance_m`` plus :data:`PLANNING_MARGIN_M`
+  (``too_close`` otherwise), it is
+  inside no closed mesh (``inside``, see :class:`missionplan.spatial.SolidTester`)
+  and in no no-fly zone (``no_fly``). Rejections are counted in that order.
+* Edges join free points that differ by at most one interval on each axis
+  and whose straight segment keeps the safety distance (exact
+  segment-triangle distance) and meets no no-fly zone. The exact test is
+  skipped where both endpoint clearances are at least safety + half the
+  edge length: distance to a set is 1-Lipschitz, so every point of the
+  segment is then at least the safety distance away.
+* Takeoff: the vehicle climbs vertically from the ground point ``takeoff_m``
+  to the lowest grid layer at least the lift-off (safety distance plus margin)
+  above it, then flies straight to the
+  nearest free node whose leg is safe. Both legs are checked exactly
+  (safety distance, no-fly zones). The first ``safety_distance_m`` of the
+  climb is lift-off from the ground it stands on and is exempt from the
+  clearance check (not from the zone check); the rest of the climb is
+  checked. The space is then restricted to the connected component of that
+  node (``unreachable`` counts the rest) and renumbered.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.sparse.csgraph import connected_components
+
+from missionplan._kernels import geometry as _geo
+from missionplan.errors import ConfigError, GridError
+from missionplan.arrays import readonly
+from missionplan.space.spatial import SolidTester, build_triangle_hash
+from missionplan.structure.structure import Structure
+from missionplan.space.zones import Zone, points_in_zones, segments_hit_zones
+
+__all__ = ["GridConfig", "GridStats", "ViewpointSpace", "build_viewpoint_space", "NEIGHBOUR_OFFSETS",
+           "PLANNING_MARGIN_M", "SAFETY_FLOOR_M"]
+
+logger = logging.getLogger(__name__)
+
+#: The 13 "forward" offsets of the 26-neighbourhood (the other 13 are their negatives).
+NEIGHBOUR_OFFSETS = np.array(
+    [(di, dj, dk) for di in (-1, 0, 1) for dj in (-1, 0, 1) for dk in (-1, 0, 1)
+     if (di, dj, dk) > (0, 0, 0)], dtype=np.int64)
+
+Progress = Callable[[str, float], None]
+
+#: Extra clearance (m) every viewpoint, edge and climb keeps beyond ``grid.safety_distance_m``.
+#: Missions store positions as int32 1e-7 deg and ArduPilot truncates altitudes to whole
+#: centimetres, so a stored position can lie up to ``exporters.ROUNDING_MARGIN_M`` (2.5 cm,
+#: derived there) from the planned one. Planning with a larger margin lets the exporter check
+#: the positions as they will be stored against the plain safety distance, with no tolerance
+#: (exporters.validate); a test keeps this at least ``exporters.ROUNDING_MARGIN_M``.
+PLANNING_MARGIN_M = 0.03
+
+#: Smallest ``grid.safety_distance_m`` accepted, metres. The distance is measured from the vehicle's
+#: centre: a small 250-350 mm inspection quadcopter already reaches 0.2-0.25 m to its propeller tips,
+#: ArduCopter was up to 0.17 m from its waypoint at photo time in SITL without wind or GNSS noise (more
+#: in the field, and more between waypoints), and the paper plans with 0.5 m. Below 0.5 m a plan leaves
+#: no room for either, so it is refused rather than flown.
+SAFETY_FLOOR_M = 0.5
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class GridConfig:
+    """Settings of the viewpoint space (site-file table ``[grid]``).
+
+    Attributes
+    ----------
+    interval_m : float
+        Grid spacing, metres (0, 100].
+    safety_distance_m : float
+        Minimum distance of every viewpoint and edge to any mesh, metres
+        [:data:`SAFETY_FLOOR_M` = 0.5, 100].
+    min_height_m : float
+        Minimum flight height above ``structure.ground_z_m``, metres [0, 1000].
+    margin_m : float or None
+        Growth of the target's bounding box, metres [0, 1000]; None = the visible distance.
+    max_points : int
+        Refuse grids with more points than this (before allocating), [1, 2e9].
+    """
+
+    interval_m: float = 1.0
+    safety_distance_m: float = 0.5
+    min_height_m: float = 1.0
+    margin_m: float | None = None
+    max_points: int = 20_000_000
+
+    def __post_init__(self) -> None:
+        def chk(name: str, v: object, lo: float, hi: float, lo_open: bool) -> None:
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(float(v))
+            if ok:
+                fv = float(v)  # type: ignore[arg-type]
+                ok = (fv > lo if lo_open else fv >= lo) and fv <= hi
+            if not ok:
+                br = "(" if lo_open else "["
+                raise ConfigError(f"grid.{name} = {v!r} is out of range; allowed {br}{lo}, {hi}]")
+
+        chk("interval_m", self.interval_m, 0.0, 100.0, True)
+        chk("safety_distance_m", self.safety_distance_m, 0.0, 100.0, False)
+        if float(self.safety_distance_m) < SAFETY_FLOOR_M:
+            raise ConfigError(
+                f"grid.safety_distance_m = {self.safety_distance_m!r} is below the floor of {SAFETY_FLOOR_M} m: the "
+                f"distance is measured from the vehicle's centre, and propellers (0.2-0.25 m on a small quadcopter) "
+                f"plus the position error of the autopilot need at least that (the paper uses 0.5 m); set it to "
+                f"{SAFETY_FLOOR_M} or more")
+        chk("min_height_m", self.min_height_m, 0.0, 1000.0, False)
+        if self.margin_m is not None:
+            chk("margin_m", self.margin_m, 0.0, 1000.0, False)
+        if isinstance(self.max_points, bool) or not isinstance(self.max_points, int) or not 1 <= self.max_points <= 2_000_000_000:
+            raise ConfigError(f"grid.max_points = {self.max_points!r} is out of range; allowed integers [1, 2000000000]")
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class GridStats:
+    """Counts of the viewpoint-space build.
+
+    ``n_grid`` = every lattice point of the grown box (below the minimum height
+    too) = ``below_min_height + too_close + inside + no_fly + unreachable + n_free``.
+    """
+
+    n_grid: int
+    n_free_before_reachability: int
+    n_free: int
+    n_edges: int
+    rejected_too_close: int
+    rejected_inside: int
+    rejected_no_fly: int
+    rejected_below_min_height: int
+    rejected_unreachable: int
+    n_exact_edge_tests: int
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain dict (for plan.json / logs)."""
+        return {k: getattr(self, k) for k in self.__slots__}  # type: ignore[attr-defined]
+
+
+@dataclass(frozen=True, eq=False)
+class ViewpointSpace:
+    """Free viewpoints, their safe graph and the takeoff climb (read-only arrays).
+
+    Attributes
+    ----------
+    points_m : (n, 3) float64
+        Free, reachable viewpoints, local frame, metres (``origin_m + ijk * interval_m``).
+    ijk : (n, 3) int32
+        Lattice indices of the points.
+    indptr : (n + 1,) int64
+        CSR row pointers of the graph.
+    indices : (2e,) int32
+        Neighbour ids, sorted per row, symmetric, no self loops.
+    takeoff_node : int
+        Node reached first after the climb.
+    climb_m : (k, 3) float64
+        Checked polyline from the takeoff ground point to ``points_m[takeoff_node]``
+        (takeoff point, top of the vertical climb, node; repeated points dropped).
+    interval_m : float
+        Grid spacing, metres.
+    origin_m : (3,) float64
+        Lattice origin (ijk = 0), metres.
+    safety_distance_m : float
+        The user's safety distance, metres (every clearance test kept it plus
+        :data:`PLANNING_MARGIN_M`).
+    min_z_m : float
+        Lowest allowed viewpoint height (ground + minimum height), metres.
+    clearance_m : (n,) float64
+        Exact distance of each point to the meshes, capped at ``clearance_cap_m``.
+    clearance_cap_m : float
+        safety + margin + interval * sqrt(3) / 2.
+    nofly_points_m : (m, 3) float64
+        Grid points rejected only because they lie in a no-fly zone (clear of the
+        meshes, outside them, above the minimum height); for visibility's reasons.
+    stats : GridStats
+        Counts and timings.
+    """
+
+    points_m: NDArray[np.float64]
+    ijk: NDArray[np.int32]
+    indptr: NDArray[np.int64]
+    indices: NDArray[np.int32]
+    takeoff_node: int
+    climb_m: NDArray[np.float64]
+    interval_m: float
+    origin_m: NDArray[np.float64]
+    safety_distance_m: float
+    min_z_m: float
+    clearance_m: NDArray[np.float64]
+    clearance_cap_m: float
+    nofly_points_m: NDArray[np.float64]
+    stats: GridStats
+
+    @property
+    def n_nodes(self) -> int:
+        """Number of free viewpoints."""
+        return int(self.points_m.shape[0])
+
+    @property
+    def n_edges(self) -> int:
+        """Number of undirected edges."""
+        return int(self.indices.shape[0] // 2)
+
+    def neighbours(self, i: int) -> NDArray[np.int32]:
+        """Neighbour ids of node ``i`` (read-only view)."""
+        return self.indices[self.indptr[i]:self.indptr[i + 1]]
+
+    def edges(self) -> NDArray[np.int32]:
+        """(e, 2) int32 undirected edges (u < v)."""
+        rows = np.repeat(np.arange(self.n_nodes, dtype=np.int32), np.diff(self.indptr))
+        keep = rows < self.indices
+        return np.stack([rows[keep], self.indices[keep]], axis=1)
+
+
+def _progress(progress: Progress | None, stage: str, frac: float) -> None:
+    if progress is not None:
+        progress(stage, float(min(max(frac, 0.0), 1.0)))
+
+
+def build_viewpoint_space(
+    structure: Structure,
+    cfg: GridConfig,
+    zones: Sequence[Zone],
+    takeoff_m: NDArray[np.float64],
+    visible_distance_m: float,
+    progress: Progress | None = None,
+) -> ViewpointSpace:
+    """Build the viewpoint space (see the module notes for the exact rules).
+
+    Parameters
+    ----------
+    structure : Structure
+        Target and obstacle meshes (the ground is an obstacle).
+    cfg : GridConfig
+        Grid settings.
+    zones : sequence of BoxZone / PrismZone
+        No-fly zones (may be empty).
+    takeoff_m : (3,) float64
+        Takeoff ground point, local frame, metres.
+    visible_distance_m : float
+        Margin of the grid box when ``cfg.margin_m`` is None, metres.
+    progress : callable(stage: str, fraction: float), optional
+        Called with stage names ``"grid.clearance"``, ``"grid.edges"`` and fractions in [0, 1].
+
+    Returns
+    -------
+    ViewpointSpace
+
+    Raises
+    ------
+    GridError
+        Grid above ``cfg.max_points`` (raised before allocating), no layer above
+        the minimum height, takeoff inside the structure or a no-fly zone, no
+        safe climb, or no free point at all.
+    """
+    t_all = time.perf_counter()
+    seconds: dict[str, float] = {}
+    h = float(cfg.interval_m)
+    # every clearance test below keeps the rounding margin on top of the user's safety distance
+    safety = float(cfg.safety_distance_m) + PLANNING_MARGIN_M
+    margin = float(visible_distance_m if cfg.margin_m is None else cfg.margin_m)
+    if not math.isfinite(margin) or margin < 0:
+        raise ConfigError(f"visible_distance_m / grid.margin_m must be finite and >= 0, got {margin}")
+    takeoff = np.asarray(takeoff_m, np.float64).reshape(-1)
+    if takeoff.shape != (3,) or not np.all(np.isfinite(takeoff)):
+        raise GridError(f"takeoff point must be 3 finite numbers (x, y, z metres), got {takeoff_m!r}")
+
+    bounds = np.asarray(structure.target.bounds, np.float64)
+    lo = bounds[0] - margin
+    hi = bounds[1] + margin
+    dims = (np.floor((hi - lo) / h + 1e-9).astype(np.int64) + 1)
+    nx, ny, nz = (int(v) for v in dims)
+    min_z = float(structure.ground_z_m) + float(cfg.min_height_m)
+    k_first = max(0, int(math.ceil((min_z - lo[2]) / h - 1e-9)))
+    nz_above = max(0, nz - k_first)
+    n_grid = nx * ny * nz
+    n_alloc = nx * ny * nz_above
+    if n_alloc > cfg.max_points:
+        raise GridError(
+            f"the viewpoint grid would have {n_alloc:,} points ({nx} x {ny} x {nz_above} at "
+            f"grid.interval_m = {h} m over a {hi[0]-lo[0]:.1f} x {hi[1]-lo[1]:.1f} x {hi[2]-lo[2]:.1f} m box), "
+            f"above grid.max_points = {cfg.max_points:,}; raise grid.interval_m, lower grid.margin_m "
+            f"or raise grid.max_points")
+    # Refuse before allocating when the grid's working arrays would not fit in memory, whatever
+    # grid.max_points says (about 120 bytes per grid point across the clearance and graph stages).
+    est_bytes = 120 * n_alloc
+    try:
+        phys = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
+        phys = 0
+    if phys and est_bytes > 0.5 * phys:
+        raise GridError(
+            f"the viewpoint grid would have {n_alloc:,} points (about {est_bytes / 2**30:.1f} GiB of working memory, "
+            f"more than half of this machine's {phys / 2**30:.1f} GiB); raise grid.interval_m or lower grid.margin_m")
+    if nz_above == 0:
+        raise GridError(
+            f"no grid layer lies at or above the minimum flight height z = {min_z:.2f} m "
+            f"(grid top z = {lo[2] + (nz - 1) * h:.2f} m); lower grid.min_height_m or raise grid.margin_m")
+    below = nx * ny * k_first
+
+    # ---- lattice (only the layers above the minimum height) -----------------
+    t0 = time.perf_counter()
+    ii, jj, kk = np.meshgrid(np.arange(nx, dtype=np.int32), np.arange(ny, dtype=np.int32),
+                             np.arange(k_first, nz, dtype=np.int32), indexing="ij")
+    ijk_all = np.stack([ii.ravel(), jj.ravel(), kk.ravel()], axis=1)
+    del ii, jj, kk
+    pts_all = lo + ijk_all.astype(np.float64) * h
+
+    tris = np.ascontiguousarray(structure.all_triangles_m, dtype=np.float64)
+    cap = safety + h * math.sqrt(3.0) / 2.0
+    hb = np.stack([np.array([lo[0], lo[1], lo[2] + k_first * h]), hi]) + np.array([[-cap], [cap]])
+    thash = build_triangle_hash(tris, cell_m=h, radius_m=cap, bounds_m=hb)
+    spheres = _geo.triangle_spheres(tris)
+    clearance = np.empty(n_alloc, np.float64)
+    nchunk = max(1, min(32, n_alloc // 20_000))
+    bnd = np.linspace(0, n_alloc, nchunk + 1).astype(np.int64)
+    for c in range(nchunk):
+        s, e = bnd[c], bnd[c + 1]
+        clearance[s:e] = _geo.points_mesh_distance(pts_all[s:e], tris, spheres, *thash.kernel_args(), thash.radius_m, cap)
+        _progress(progress, "grid.clearance", (c + 1) / nchunk)
+    too_close = clearance < safety
+    seconds["clearance"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    solids = SolidTester([structure.target] + ([structure.obstacles] if structure.obstacles is not None else []))
+    clear_idx = np.flatnonzero(~too_close)
+    inside = np.zeros(n_alloc, bool)
+    if clear_idx.size:
+        inside[clear_idx] = solids.contains(pts_all[clear_idx])
+    seconds["inside"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    cand = ~too_close & ~inside
+    in_zone = np.zeros(n_alloc, bool)
+    if len(zones):
+        ci = np.flatnonzero(cand)
+        in_zone[ci] = points_in_zones(zones, pts_all[ci])
+    free = cand & ~in_zone
+    nofly_pts = pts_all[cand & in_zone]
+    seconds["zones"] = time.perf_counter() - t0
+
+    free_idx = np.flatnonzero(free)
+    n_free0 = int(free_idx.size)
+    if n_free0 == 0:
+        raise GridError(
+            f"no free viewpoint: of the {n_alloc:,} grid points above the minimum height, {int(too_close.sum()):,} are "
+            f"closer than the safety distance to a mesh, {int(inside.sum()):,} inside one and "
+            f"{int((cand & in_zone).sum()):,} in a no-fly zone; lower grid.safety_distance_m or grid.interval_m, "
+            f"raise grid.margin_m, or shrink the no-fly zones")
+    lattice = np.full(n_alloc, -1, np.int32)
+    lattice[free_idx] = np.arange(n_free0, dtype=np.int32)
+    fpts = pts_all[free_idx]
+    fijk = ijk_all[free_idx]
+    fclr = clearance[free_idx]
+
+    # ---- edges ---------------------------------------------------------------
+    t0 = time.perf_counter()
+    us: list[NDArray[np.int32]] = []
+    vs: list[NDArray[np.int32]] = []
+    n_exact = 0
+    loc = fijk.astype(np.int64) - np.array([0, 0, k_first])
+    for o_i, off in enumerate(NEIGHBOUR_OFFSETS):
+        nb = loc + off
+        ok = ((nb[:, 0] >= 0) & (nb[:, 0] < nx) & (nb[:, 1] >= 0) & (nb[:, 1] < ny)
+              & (nb[:, 2] >= 0) & (nb[:, 2] < nz_above))
+        u = np.flatnonzero(ok).astype(np.int32)
+        lin = (nb[u, 0] * ny + nb[u, 1]) * nz_above + nb[u, 2]
+        v = lattice[lin]
+        keep = v >= 0
+        u, v = u[keep], v[keep]
+        half = 0.5 * h * float(np.sqrt(np.sum(off * off)))
+        sure = np.minimum(fclr[u], fclr[v]) >= safety + half
+        test = np.flatnonzero(~sure)
+        good = sure.copy()
+        if test.size:
+            n_exact += int(test.size)
+            good[test] = _geo.segments_keep_clearance(fpts[u[test]], fpts[v[test]], tris, spheres, *thash.kernel_args(),
+                                                      thash.radius_m, safety)
+        if len(zones):
+            g = np.flatnonzero(good)
+            good[g] = ~segments_hit_zones(zones, fpts[u[g]], fpts[v[g]])
+        us.append(u[good])
+        vs.append(v[good])
+        _progress(progress, "grid.edges", (o_i + 1) / len(NEIGHBOUR_OFFSETS))
+    u = np.concatenate(us)
+    v = np.concatenate(vs)
+    graph = sp.coo_matrix((np.ones(2 * u.size, np.int8), (np.concatenate([u, v]), np.concatenate([v, u]))),
+                          shape=(n_free0, n_free0)).tocsr()
+    seconds["edges"] = time.perf_counter() - t0
+
+    # ---- takeoff ------------------------------------------------------------
+    t0 = time.perf_counter()
+    if bool(solids.contains(takeoff[None, :])[0]):
+        raise GridError(f"takeoff point {takeoff.tolist()} is inside the structure or an obstacle; "
+                        "move [takeoff] onto open ground")
+    if len(zones) and bool(points_in_zones(zones, takeoff[None, :])[0]):
+        raise GridError(f"takeoff point {takeoff.tolist()} is inside a no-fly zone; move [takeoff] out of it")
+    # the climb top: the lowest layer at least the lift-off (safety distance + margin) above the takeoff point
+    k_top = max(k_first, int(math.ceil((takeoff[2] + safety - lo[2]) / h - 1e-9)))
+    top = np.array([takeoff[0], takeoff[1], lo[2] + k_top * h])
+    lift = takeoff.copy()
+    lift[2] = min(takeoff[2] + safety, top[2])
+    climb_ok = bool(_geo.segments_keep_clearance(lift[None, :], top[None, :], tris, spheres, *thash.kernel_args(),
+                                                 thash.radius_m, safety)[0])
+    if climb_ok and lift[2] > takeoff[2]:
+        # The lift-off part (the first safety distance) is exempt from the GROUND only: every other
+        # triangle (a kerb, a wall, the structure) must keep the safety distance from it too.
+        gz = float(structure.ground_z_m)
+        on_ground = np.all(np.abs(tris[:, :, 2] - gz) <= 1e-9, axis=1)
+        reach = safety + float(np.linalg.norm(lift - takeoff))
+        lo_b = tris.min(axis=1)
+        hi_b = tris.max(axis=1)
+        near = (~on_ground & np.all(lo_b <= np.maximum(takeoff, lift) + reach, axis=1)
+                & np.all(hi_b >= np.minimum(takeoff, lift) - reach, axis=1))
+        if near.any():
+            cand = np.ascontiguousarray(tris[near])
+            k = cand.shape[0]
+            d = _geo.segment_triangle_distance(np.repeat(takeoff[None, :], k, axis=0),
+                                               np.repeat(lift[None, :], k, axis=0), cand)
+            if float(d.min()) < safety:
+                climb_ok = False
+    if climb_ok and len(zones):
+        climb_ok = not bool(segments_hit_zones(zones, takeoff[None, :], top[None, :])[0])
+    if not climb_ok:
+        d = float(_geo.segments_mesh_distance(lift[None, :], top[None, :], tris, spheres, *thash.kernel_args(),
+                                              thash.radius_m, np.inf)[0])
+        raise GridError(
+            f"no safe vertical climb from the takeoff point {takeoff.tolist()} to z = {top[2]:.2f} m "
+            f"(clearance {d:.2f} m, safety distance {cfg.safety_distance_m} m + {PLANNING_MARGIN_M} m rounding margin"
+            f"{', or it crosses a no-fly zone' if len(zones) else ''}); move [takeoff] into the open")
+    order = np.argsort(np.linalg.norm(fpts - top, axis=1), kind="stable")
+    node = -1
+    batch = 64
+    for s in range(0, order.size, batch):
+        cand_nodes = order[s:s + batch]
+        a = np.broadcast_to(top, (cand_nodes.size, 3)).copy()
+        b = fpts[cand_nodes]
+        ok = _geo.segments_keep_clearance(a, b, tris, spheres, *thash.kernel_args(), thash.radius_m, safety)
+        if len(zones):
+            ok &= ~segments_hit_zones(zones, a, b)
+        if ok.any():
+            node = int(cand_nodes[int(np.argmax(ok))])
+            break
+        if s >= 64 * batch:
+            break
+    if node < 0:
+        raise GridError(
+            f"no free viewpoint can be reached by a straight safe leg from the top of the climb at the takeoff point "
+            f"{top.tolist()}: every leg towards the nearest ones comes closer than the safety distance to a mesh"
+            f"{' or crosses a no-fly zone' if len(zones) else ''}; move the takeoff point ([takeoff] position_m) "
+            f"into the open{', away from the no-fly zones' if len(zones) else ''}, or lower grid.safety_distance_m")
+    climb = [takeoff, top, fpts[node]]
+    climb_pts = [climb[0]]
+    for p in climb[1:]:
+        if not np.array_equal(p, climb_pts[-1]):
+            climb_pts.append(p)
+    seconds["takeoff"] = time.perf_counter() - t0
+
+    # ---- reachability ---------------------------------------------------------
+    t0 = time.perf_counter()
+    _ncomp, labels = connected_components(graph, directed=False)
+    keep = labels == labels[node]
+    sub = graph[keep][:, keep].tocsr()
+    sub.sort_indices()
+    new_id = np.cumsum(keep) - 1
+    takeoff_node = int(new_id[node])
+    indptr = sub.indptr.astype(np.int64)
+    indices = sub.indices.astype(np.int32)
+    seconds["reachability"] = time.perf_counter() - t0
+    seconds["total"] = time.perf_counter() - t_all
+
+    n_free = int(keep.sum())
+    stats = GridStats(
+        n_grid=int(n_grid),
+        n_free_before_reachability=n_free0,
+        n_free=n_free,
+        n_edges=int(indices.size // 2),
+        rejected_too_close=int(too_close.sum()),
+        rejected_inside=int(inside.sum()),
+        rejected_no_fly=int((cand & in_zone).sum()),
+        rejected_below_min_height=int(below),
+        rejected_unreachable=n_free0 - n_free,
+        n_exact_edge_tests=n_exact,
+        seconds=seconds,
+    )
+    logger.info("viewpoint space: %d grid points, %d free (%d before reachability), %d edges in %.2f s",
+                n_grid, n_free, n_free0, stats.n_edges, seconds["total"])
+    return ViewpointSpace(
+        points_m=readonly(fpts[keep]),
+        ijk=readonly(fijk[keep].astype(np.int32)),
+        indptr=readonly(indptr),
+        indices=readonly(indices),
+        takeoff_node=takeoff_node,
+        climb_m=readonly(np.array(climb_pts, np.float64)),
+        interval_m=h,
+        origin_m=readonly(lo.astype(np.float64)),
+        safety_distance_m=float(cfg.safety_distance_m),
+        min_z_m=min_z,
+        clearance_m=readonly(fclr[keep]),
+        clearance_cap_m=float(cap),
+        nofly_points_m=readonly(nofly_pts.astype(np.float64)),
+        stats=stats,
+    )
