@@ -230,9 +230,7 @@ class SweepDesign:
         object.__setattr__(self, "baseline", tuple((parameter(k, where).name, v) for k, v in self.baseline))
         if isinstance(self.seeds, bool) or not isinstance(self.seeds, int) or self.seeds < 1:
             raise ConfigError(f"{where}: seeds = {self.seeds!r}; expected an integer >= 1")
-        if self.generations is not None and (isinstance(self.generations, bool) or not isinstance(self.generations, int)
-                                             or self.generations < 1):
-            raise ConfigError(f"{where}: generations = {self.generations!r}; expected an integer >= 1")
+        # generations is checked by GAConfig when the settings are resolved (its message names the key)
         tol = self.plateau_tolerance
         if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0.0 <= tol < 1.0:
             raise ConfigError(f"{where}: plateau_tolerance = {tol!r}; expected a number in [0, 1) (0.01 = 1 %)")
