@@ -36,7 +36,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="site file (TOML); omit for the built-in reference bridge")
     p.add_argument("--design", default="table2",
                    help="'table2' (the paper's Table 2, default) or a sweep TOML file (format: "
-                        "examples/sweep_ga_rates.toml)")
+                        "examples/sweeps/ga_rates.toml)")
     p.add_argument("--seeds", type=int, help="repetitions per setting (default: the design's, 10 for table2)")
     p.add_argument("--generations", type=int, help="GA generations of every setting (quick runs)")
     p.add_argument("--out", help="results folder (default: sweep_<design name> in the working directory)")

@@ -22,7 +22,7 @@ once. The field of view only changes the camera poses as long as the camera's
 pitch limits are the full [-90, 90] (the paper's), so FOV levels with narrower
 limits are refused too (their visibility matrices would differ).
 
-Sweep TOML format (see ``examples/sweep_ga_rates.toml``)::
+Sweep TOML format (see ``examples/sweeps/ga_rates.toml``)::
 
     name = "ga-rates"            # optional, default: the file name without .toml
     kind = "one_at_a_time"       # or "grid"
@@ -326,7 +326,7 @@ def load_design(spec: str) -> SweepDesign:
     if p.suffix == ".toml" or "/" in spec:
         raise ConfigError(f"--design {spec}: no such sweep file")
     raise ConfigError(f"--design {spec!r}: unknown design; give one of {', '.join(sorted(BUILTIN_DESIGNS))} "
-                      f"or the path of a sweep TOML file (format: examples/sweep_ga_rates.toml)")
+                      f"or the path of a sweep TOML file (format: examples/sweeps/ga_rates.toml)")
 
 
 @dataclass(frozen=True, eq=False)

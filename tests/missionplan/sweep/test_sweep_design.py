@@ -17,7 +17,7 @@ from missionplan.sweep.design import (
     resolve_settings,
 )
 
-EXAMPLE = Path(__file__).resolve().parents[3] / "examples" / "sweep_ga_rates.toml"
+EXAMPLE = Path(__file__).resolve().parents[3] / "examples" / "sweeps" / "ga_rates.toml"
 
 
 @pytest.fixture(scope="module")
