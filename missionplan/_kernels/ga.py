@@ -404,12 +404,17 @@ def hop_table_ref(indptr, indices, hops):
 # nodes and takes the parent's out (only nodes on one side touch their faces).
 # The float covered area is then not the sum in the from-scratch order, so the
 # directed decision ``covered < target`` is taken on the exact fixed-point
-# area instead; where that is closer to the target than the largest possible
-# rounding of the float sum (K crossings of at most 2^-52 of the total area
-# each, plus the fixed point's rounding) the row is redone from scratch with
-# the float sum. Every decision is therefore the one the from-scratch float
-# computation takes, and the results are bit for bit those of
-# :func:`mutate_population` followed by :func:`evaluate_population`.
+# area instead, unless that is within ``margin`` of the target, where the row
+# is redone from scratch with the float sum. The bound: the from-scratch float
+# sum makes at most f additions while the path is entered (one per face) plus
+# one per crossing of the mutation so far (counted in ``ist[1]``, with the
+# parent-to-child crossings on top, which only widens the margin); each
+# rounds by at most 2^-53 of a partial sum, itself a covered area <= the total
+# A. The fixed point is off by at most f/2 units of 2^-k <= 2^-59 A. The
+# margin (``ist[1]`` + 2 f + 4096) x 2^-51 A covers both with room for the
+# roundings of the comparison itself. Every decision is therefore the one the
+# from-scratch float computation takes, and the results are bit for bit those
+# of :func:`mutate_population` followed by :func:`evaluate_population`.
 
 _ONE = np.uint64(1)
 _DEBRUIJN_MAGIC = np.uint64(0x03F79D71B4CB0A89)

@@ -154,7 +154,8 @@ class MutationTables:
     Attributes
     ----------
     hop_indptr, hop_nodes, hop_parent :
-        :func:`hop_neighbourhoods` at the operator's reach.
+        :func:`hop_neighbourhoods` at the operator's reach (``hop_parent`` as
+        int16 when every row is shorter than 32,767 entries).
     blk_indptr, blk_word, blk_mask :
         :func:`face_words`.
     area_fix : (f,) int64
@@ -170,7 +171,7 @@ class MutationTables:
 
     hop_indptr: NDArray[np.int64]
     hop_nodes: NDArray[np.int32]
-    hop_parent: NDArray[np.int32]
+    hop_parent: NDArray[np.integer]
     blk_indptr: NDArray[np.int64]
     blk_word: NDArray[np.int64]
     blk_mask: NDArray[np.uint64]
@@ -185,7 +186,10 @@ class MutationTables:
         k = 60 - math.ceil(math.log2(total)) if total > 0 else 0
         area_fix = np.rint(np.ldexp(problem.face_area_m2, k)).astype(np.int64)
         area_fix[problem.face_weight <= 0] = 0
-        hop = hop_neighbourhoods(problem, hops, backend)
+        hop_indptr, hop_nodes, hop_parent = hop_neighbourhoods(problem, hops, backend)
+        if hop_parent.size == 0 or int(np.diff(hop_indptr).max(initial=0)) < 32767:
+            hop_parent = hop_parent.astype(np.int16)  # positions within a row (about 124 at 2 hops on a 26-grid)
+        hop = (hop_indptr, hop_nodes, hop_parent)
         blk = face_words(problem)
         return cls(*(readonly(a) for a in (*hop, *blk, area_fix)), fix_to_m2=math.ldexp(1.0, -k),
                    eps_m2=2.0 * total * 2.0**-52)
