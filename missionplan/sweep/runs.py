@@ -11,6 +11,10 @@ drawn from it exactly as ``missionplan plan`` draws it
 (``default_rng(SeedSequence(seed).spawn(2)[0])``), so ``missionplan plan --seed S``
 with a row's settings gives that row's path.
 
+Times: ``cpu_s`` (process CPU time, every thread of the worker) and ``wall_s`` cover the GA and the
+poses of this run alone; each worker process loads its numba kernels in an untimed warm-up before
+its first run.
+
 Generations to plateau (:func:`generations_to_plateau`): the first generation
 ``g`` (0 = the initial population) at which the best path so far already
 meets the coverage target and is within ``tol`` (1 % by default) of the run's
@@ -149,6 +153,33 @@ def _plain_list(a: NDArray[np.float64]) -> list[float | None]:
     return [float(x) if math.isfinite(x) else None for x in np.asarray(a, np.float64).tolist()]
 
 
+_WARM = False
+
+
+def _warm_up(problem: CoverageProblem, task: RunTask) -> None:
+    """Once per process, before the first timed run: a 1-generation GA of 4 paths and its poses.
+
+    A fresh worker loads (or compiles) the numba kernels at its first GA call; without this its
+    first run's CPU and wall times would include that, and the times of the settings a worker
+    happens to start with would not compare with the others. Results are unaffected (own rng).
+    """
+    global _WARM
+    if _WARM:
+        return
+    from ..camera import CameraConfig
+    from ..ga.config import GAConfig
+    from ..ga.engine import GeneticPlanner
+    from ..poses import greedy_poses
+
+    t0 = time.perf_counter()
+    cfg = GAConfig(**{**task.ga, "population": 4, "generations": 1, "tournament": 2, "elitism": 1})
+    prob = dataclasses.replace(problem, coverage_target=min(task.coverage_target, problem.achievable_coverage()))
+    res = GeneticPlanner(cfg).run(prob, np.random.default_rng(0))
+    greedy_poses(prob, res.best_path, CameraConfig(**task.camera))
+    _WARM = True
+    log.info("warm-up (kernels loaded) in %.1f s", time.perf_counter() - t0)
+
+
 def run_task(problem: CoverageProblem, task: RunTask) -> dict[str, Any]:
     """Run the GA of one (setting, seed) pair on ``problem`` and count its camera poses.
 
@@ -175,6 +206,7 @@ def run_task(problem: CoverageProblem, task: RunTask) -> dict[str, Any]:
     from ..poses import greedy_poses
 
     with _RUN_LOCK:
+        _warm_up(problem, task)
         wall0, cpu0 = time.perf_counter(), time.process_time()
         prob = problem
         if prob.coverage_target != task.coverage_target:
