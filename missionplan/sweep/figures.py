@@ -108,7 +108,10 @@ def plot_convergence(design: SweepDesign, settings: Sequence[Setting], rows: Row
                     if first <= gp < mean.size:
                         ax.plot([gp], [mean[gp]], "o", color=colour, ms=7, mec="black")
                 drawn += 1
-            ax.set_title(PARAMETERS[name].label)
+            title = PARAMETERS[name].label
+            if PARAMETERS[name].table == "camera":
+                title += "\n(changes only the poses: the curves coincide)"
+            ax.set_title(title)
             ax.set_xlabel("generation")
             ax.set_ylabel("best path length (m)")
             ax.grid(True, alpha=0.3)
