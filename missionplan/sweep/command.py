@@ -177,7 +177,8 @@ def run(args: argparse.Namespace) -> int:
         if executor is not None:
             executor.close()
     rows = sw.rows()
-    cpu = sum(float(r["cpu_s"]) for r in rows if r["key"] in {t.key for t in todo})
+    new_keys = {t.key for t in todo}
+    cpu = sum(float(r["cpu_s"]) for r in rows if r["key"] in new_keys)
     print((sw.folder.path / "summary.md").read_text(encoding="utf-8"))
     print(f"{len(rows)} runs in {sw.folder.path} ({new} new, {len(rows) - new} already there); "
           f"{time.perf_counter() - t0:.1f} s wall, {cpu:.1f} CPU-s in the new runs; "
