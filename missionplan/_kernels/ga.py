@@ -971,9 +971,12 @@ def mutate_evaluate_population(X, lens, parents, Xp, lens_p, need_p, unc_p, cfix
     return coverage, length, fitness, scratch_row.sum()
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def cover_states(X, lens, vis_indptr, vis_faces, face_weight, area_fix, need_dtype_like):
     """Face bookkeeping of every row, counted from scratch (what :func:`mutate_evaluate_population` starts from).
+
+    Serial: called once per run (the initial population), where a parallel
+    kernel would only cost compile time.
 
     Parameters
     ----------
@@ -1003,14 +1006,17 @@ def cover_states(X, lens, vis_indptr, vis_faces, face_weight, area_fix, need_dty
     unc_out = np.empty((m, (n_faces + 63) // 64), np.uint64)
     cfix_out = np.zeros(m, np.int64)
     face_area = np.zeros(n_faces, np.float64)
-    for r in prange(m):
-        mult = np.zeros(n_nodes, np.int32)
-        fst = np.zeros(1, np.float64)
-        ist = np.zeros(2, np.int64)
+    mult = np.zeros(n_nodes, np.int32)
+    fst = np.zeros(1, np.float64)
+    ist = np.zeros(2, np.int64)
+    for r in range(m):
+        ist[0] = 0
         _empty_cover(need_out[r], unc_out[r], face_weight)
         _enter_all(X[r], lens[r], mult, need_out[r], unc_out[r], fst, ist, vis_indptr, vis_faces, face_area,
                    area_fix)
         cfix_out[r] = ist[0]
+        for s in range(lens[r]):
+            mult[X[r, s]] = 0
     return need_out, unc_out, cfix_out
 
 
