@@ -404,12 +404,17 @@ def hop_table_ref(indptr, indices, hops):
 # nodes and takes the parent's out (only nodes on one side touch their faces).
 # The float covered area is then not the sum in the from-scratch order, so the
 # directed decision ``covered < target`` is taken on the exact fixed-point
-# area instead; where that is closer to the target than the largest possible
-# rounding of the float sum (K crossings of at most 2^-52 of the total area
-# each, plus the fixed point's rounding) the row is redone from scratch with
-# the float sum. Every decision is therefore the one the from-scratch float
-# computation takes, and the results are bit for bit those of
-# :func:`mutate_population` followed by :func:`evaluate_population`.
+# area instead, unless that is within ``margin`` of the target, where the row
+# is redone from scratch with the float sum. The bound: the from-scratch float
+# sum makes at most f additions while the path is entered (one per face) plus
+# one per crossing of the mutation so far (counted in ``ist[1]``, with the
+# parent-to-child crossings on top, which only widens the margin); each
+# rounds by at most 2^-53 of a partial sum, itself a covered area <= the total
+# A. The fixed point is off by at most f/2 units of 2^-k <= 2^-59 A. The
+# margin (``ist[1]`` + 2 f + 4096) x 2^-51 A covers both with room for the
+# roundings of the comparison itself. Every decision is therefore the one the
+# from-scratch float computation takes, and the results are bit for bit those
+# of :func:`mutate_population` followed by :func:`evaluate_population`.
 
 _ONE = np.uint64(1)
 _DEBRUIJN_MAGIC = np.uint64(0x03F79D71B4CB0A89)
@@ -966,9 +971,12 @@ def mutate_evaluate_population(X, lens, parents, Xp, lens_p, need_p, unc_p, cfix
     return coverage, length, fitness, scratch_row.sum()
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def cover_states(X, lens, vis_indptr, vis_faces, face_weight, area_fix, need_dtype_like):
     """Face bookkeeping of every row, counted from scratch (what :func:`mutate_evaluate_population` starts from).
+
+    Serial: called once per run (the initial population), where a parallel
+    kernel would only cost compile time.
 
     Parameters
     ----------
@@ -998,14 +1006,17 @@ def cover_states(X, lens, vis_indptr, vis_faces, face_weight, area_fix, need_dty
     unc_out = np.empty((m, (n_faces + 63) // 64), np.uint64)
     cfix_out = np.zeros(m, np.int64)
     face_area = np.zeros(n_faces, np.float64)
-    for r in prange(m):
-        mult = np.zeros(n_nodes, np.int32)
-        fst = np.zeros(1, np.float64)
-        ist = np.zeros(2, np.int64)
+    mult = np.zeros(n_nodes, np.int32)
+    fst = np.zeros(1, np.float64)
+    ist = np.zeros(2, np.int64)
+    for r in range(m):
+        ist[0] = 0
         _empty_cover(need_out[r], unc_out[r], face_weight)
         _enter_all(X[r], lens[r], mult, need_out[r], unc_out[r], fst, ist, vis_indptr, vis_faces, face_area,
                    area_fix)
         cfix_out[r] = ist[0]
+        for s in range(lens[r]):
+            mult[X[r, s]] = 0
     return need_out, unc_out, cfix_out
 
 

@@ -22,7 +22,7 @@ once. The field of view only changes the camera poses as long as the camera's
 pitch limits are the full [-90, 90] (the paper's), so FOV levels with narrower
 limits are refused too (their visibility matrices would differ).
 
-Sweep TOML format (see ``examples/sweep_ga_rates.toml``)::
+Sweep TOML format (see ``examples/sweeps/ga_rates.toml``)::
 
     name = "ga-rates"            # optional, default: the file name without .toml
     kind = "one_at_a_time"       # or "grid"
@@ -230,9 +230,7 @@ class SweepDesign:
         object.__setattr__(self, "baseline", tuple((parameter(k, where).name, v) for k, v in self.baseline))
         if isinstance(self.seeds, bool) or not isinstance(self.seeds, int) or self.seeds < 1:
             raise ConfigError(f"{where}: seeds = {self.seeds!r}; expected an integer >= 1")
-        if self.generations is not None and (isinstance(self.generations, bool) or not isinstance(self.generations, int)
-                                             or self.generations < 1):
-            raise ConfigError(f"{where}: generations = {self.generations!r}; expected an integer >= 1")
+        # generations is checked by GAConfig when the settings are resolved (its message names the key)
         tol = self.plateau_tolerance
         if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0.0 <= tol < 1.0:
             raise ConfigError(f"{where}: plateau_tolerance = {tol!r}; expected a number in [0, 1) (0.01 = 1 %)")
@@ -328,7 +326,7 @@ def load_design(spec: str) -> SweepDesign:
     if p.suffix == ".toml" or "/" in spec:
         raise ConfigError(f"--design {spec}: no such sweep file")
     raise ConfigError(f"--design {spec!r}: unknown design; give one of {', '.join(sorted(BUILTIN_DESIGNS))} "
-                      f"or the path of a sweep TOML file (format: examples/sweep_ga_rates.toml)")
+                      f"or the path of a sweep TOML file (format: examples/sweeps/ga_rates.toml)")
 
 
 @dataclass(frozen=True, eq=False)
