@@ -1,6 +1,6 @@
 """The site file: one TOML file describing a whole inspection job.
 
-This is part of the application layer (with :mod:`missionplan.pipeline` and
+This is part of the application layer (with :mod:`missionplan.planning.pipeline` and
 :mod:`missionplan.cli`): it composes the planning stages' configs with the
 mission-export config. Every key is documented in ``examples/bridge.toml`` and
 in the README table; unknown keys and out-of-range values are refused with the

@@ -2,11 +2,11 @@
 
 Everything here works on plain arrays: triangles ``tris (t, 3, 3) float64``
 (metres), and a uniform spatial hash given as the arrays of
-:class:`missionplan.spatial.SpatialHash` (``origin (3,) float64``,
+:class:`missionplan.space.spatial.SpatialHash (``origin (3,) float64``,
 ``cell_m float``, ``dims (3,) int64``, ``cell_start (nx*ny*nz + 1,) int64``,
 ``cell_items (m,) int32``, ``radius_m float``).
 
-Hash semantics (see :mod:`missionplan.spatial`): cell ``(i, j, k)`` with
+Hash semantics (see :mod:`missionplan.space.spatial`): cell ``(i, j, k)`` with
 ``0 <= i < nx`` covers ``origin + [i, i+1) * cell_m`` on x, except that the
 first and last cells on each axis extend to -inf / +inf. An item is listed
 in every cell its axis-aligned box, grown by ``radius_m``, touches. So any

@@ -1,7 +1,7 @@
 """Sorties: split the ordered inspection into flights that each fit one battery and the autopilot's memory.
 
 Every sortie takes off at the takeoff point, flies the shortest safe transit
-(:mod:`missionplan.transit`) to its first pose, inspects a contiguous share of
+(:mod:`missionplan.planning.transit`) to its first pose, inspects a contiguous share of
 the ordered path, returns by the shortest safe transit and lands. The split is
 chosen to minimise the total estimated flight time subject to, per sortie,
 

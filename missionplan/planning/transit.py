@@ -93,7 +93,7 @@ class TransitPlanner:
         Graph and node positions.
     space : ViewpointSpace
         For the checked lift-off climb (``climb_m``) and the takeoff node.
-    checker : missionplan.safety.SafetyChecker
+    checker : missionplan.space.safety.SafetyChecker
         Exact clearance and zone tests; its ``safety_distance_m`` is the user's.
     takeoff_m : (3,) float64
         Takeoff ground point, local metres.

@@ -1,7 +1,7 @@
 """The structure to inspect: target mesh, obstacle meshes and face weights.
 
-A :class:`Structure` is what :mod:`missionplan.model` (loading and cleaning
-real meshes) and :mod:`missionplan.bridge` (the built-in reference bridge)
+A :class:`Structure` is what :mod:`missionplan.structure.model` (loading and cleaning
+real meshes) and :mod:`missionplan.structure.bridge` (the built-in reference bridge)
 produce, and what the viewpoint space and the visibility read.
 """
 

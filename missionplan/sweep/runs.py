@@ -166,10 +166,10 @@ def _warm_up(problem: CoverageProblem, task: RunTask) -> None:
     global _WARM
     if _WARM:
         return
-    from ..camera import CameraConfig
-    from ..ga.config import GAConfig
-    from ..ga.engine import GeneticPlanner
-    from ..poses import greedy_poses
+    from missionplan.optimise.ga.config import GAConfig
+    from missionplan.optimise.ga.engine import GeneticPlanner
+    from missionplan.poses.greedy import greedy_poses
+    from missionplan.visibility.camera import CameraConfig
 
     t0 = time.perf_counter()
     cfg = GAConfig(**{**task.ga, "population": 4, "generations": 1, "tournament": 2, "elitism": 1})

@@ -1,8 +1,8 @@
 """The coverage problem every path optimiser solves, as plain read-only arrays.
 
 This is the contract between the geometry stages (viewpoint space, visibility)
-and the optimisers (the paper's GA in :mod:`missionplan.ga`, the
-cover-and-tour solver in :mod:`missionplan.solver`) and the greedy camera
+and the optimisers (the paper's GA in :mod:`missionplan.optimise.ga`, the
+cover-and-tour solver in :mod:`missionplan.optimise.solver`) and the greedy camera
 poses (:mod:`missionplan.poses`). None of those modules needs trimesh: they
 see a graph of free grid points and a sparse visibility matrix.
 

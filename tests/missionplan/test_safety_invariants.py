@@ -35,7 +35,7 @@ engine is used):
 * tolerance: none. Positions read back from mission.waypoints carry the file's
   quantisation (8 decimals of a degree, ~1.1 mm; altitude 1 um) and the
   vehicle stores them coarser still (1e-7 deg, whole centimetres); the planner
-  keeps a 3 cm margin (missionplan.grid.PLANNING_MARGIN_M) so that the flown
+  keeps a 3 cm margin (missionplan.space.grid.PLANNING_MARGIN_M) so that the flown
   positions keep the full safety distance.
 """
 
@@ -71,7 +71,7 @@ from e2e_util import (
     violations_points,
 )
 
-#: the smallest grid.safety_distance_m the planner accepts (missionplan.grid.SAFETY_FLOOR_M, a user-facing rule)
+#: the smallest grid.safety_distance_m the planner accepts (missionplan.space.grid.SAFETY_FLOOR_M, a user-facing rule)
 SAFETY_FLOOR_M = 0.5
 
 

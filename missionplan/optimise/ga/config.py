@@ -34,7 +34,7 @@ def _is_real(v: Any) -> bool:
 
 @dataclass(frozen=True, kw_only=True, slots=True)
 class GAConfig:
-    """Parameters of :class:`missionplan.ga.engine.GeneticPlanner`.
+    """Parameters of :class:`missionplan.optimise.ga.engine.GeneticPlanner`.
 
     Attributes
     ----------

@@ -416,7 +416,7 @@ class ChangeAddDeleteMutation(Mutation):
         """Mutate every row and evaluate the results (Eq. 1, Eq. 2) in the same pass.
 
         Bit for bit ``self(problem, X, lens, rng)`` followed by
-        :func:`missionplan.ga.fitness.evaluate` of its result (the same random
+        :func:`missionplan.optimise.ga.fitness.evaluate` of its result (the same random
         numbers are drawn). The mutation keeps the face view counts of the path
         it rewrites, so the new path's coverage needs no second count; and
         given ``parents``, a row's counts start from those of the parent it

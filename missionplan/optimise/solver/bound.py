@@ -8,13 +8,13 @@ on the open inspection path length. Which value we report:
 * ``"exact"`` - the integer program was solved to optimality: k* is the minimum;
 * ``"best_bound"`` - the integer program stopped early: ceil of HiGHS's dual bound;
 * ``"lp_bound"`` - no usable integer-program bound: ceil of the LP relaxation
-  optimum (solved by row generation, :func:`~missionplan.solver.cover.lp_bound_rowgen`);
+  optimum (solved by row generation, :func:`~missionplan.optimise.solver.cover.lp_bound_rowgen`);
 * ``"lp_partial"`` - the row generation was stopped by one of its limits
   (rounds, simplex iterations, or an opt-in wall-clock limit) before it
   reached the full LP optimum: ceil of the Lagrangian bound of the last duals,
   which relaxes the LP relaxation (still a valid bound, possibly weaker);
 * ``"counting"`` - no LP finished: the fewest viewpoints whose summed credits
-  could reach the target (:func:`~missionplan.solver.cover.counting_bound`);
+  could reach the target (:func:`~missionplan.optimise.solver.cover.counting_bound`);
 * ``"none"`` - the solve was stopped before any bound (k* = 1, the trivial bound).
 
 Whichever valid bounds were computed, the largest is reported.
@@ -88,7 +88,7 @@ def lower_bound(
     ilp : IlpCoverResult or None
         The integer program's outcome, when it was run.
     lp_max_rounds, lp_max_iterations : int
-        Work limits of the LP row generation (:func:`~missionplan.solver.cover.lp_bound_rowgen`),
+        Work limits of the LP row generation (:func:`~missionplan.optimise.solver.cover.lp_bound_rowgen`),
         run when the ILP gave no bound.
     lp_time_limit_s : float or None
         Its opt-in wall-clock limit, seconds; None for none.

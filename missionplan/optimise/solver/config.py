@@ -11,7 +11,7 @@ Wall-clock limits (``time_limit_s`` for the whole solve, ``ilp_time_limit_s``,
 ``lp_time_limit_s``, ``tour_time_limit_s`` per step) are opt-in: unset (None)
 by default, which means no clock is consulted. When one is set and stops or
 cuts a step, the result says ``deterministic=False``
-(:class:`~missionplan.solver.engine.CoverTourResult`), because where it stopped
+(:class:`~missionplan.optimise.solver.engine.CoverTourResult`), because where it stopped
 then depends on the machine's speed and load.
 """
 
@@ -50,7 +50,7 @@ def _check_int(name: str, value: int, lo: int) -> None:
 
 @dataclass(frozen=True, kw_only=True, slots=True)
 class CoverTourConfig:
-    """Settings of :func:`missionplan.solver.solve_cover_tour`.
+    """Settings of :func:`missionplan.optimise.solver.solve_cover_tour`.
 
     Attributes
     ----------

@@ -17,7 +17,7 @@ chosen nodes see it (Eq. 2 of the paper); a plan must cover at least
 
   stopped by a deterministic branch-and-bound node limit (and by a wall-clock
   limit only when the caller opts into one). Its dual bound is the set-cover
-  lower bound k* (see :mod:`missionplan.solver.bound`).
+  lower bound k* (see :mod:`missionplan.optimise.solver.bound`).
 
 HiGHS runs single-threaded (``threads = 1``, ``parallel = "off"``) with a fixed
 ``random_seed`` and no time limit unless one is asked for: its simplex and

@@ -2,7 +2,7 @@
 
 Consecutive viewpoints are joined by shortest safe graph paths, so in the
 result consecutive node ids are graph neighbours (the path contract of
-:mod:`missionplan.problem`).
+:mod:`missionplan.visibility.problem`).
 """
 
 from __future__ import annotations

@@ -17,8 +17,8 @@ compared as unordered pairs (a reversed stretch changes nothing inside it),
 and only nodes whose multiplicity crosses zero change the face counts. The
 cost is proportional to the faces seen by the changed connector nodes, not to
 the path. The result equals a full recomputation
-(:func:`~missionplan.solver.cover.view_counts` of
-:func:`~missionplan.solver.expand.expand_order`) exactly; the tests compare
+(:func:`~missionplan.optimise.solver.cover.view_counts` of
+:func:`~missionplan.optimise.solver.expand.expand_order`) exactly; the tests compare
 them on random edits.
 """
 

@@ -22,7 +22,7 @@ checked, plus insertion steps of repairs), the user's interruption
 (``should_stop``), and an opt-in deadline on an injected clock. Only the last
 depends on the machine; a search it stops says so (``stopped_by == "time"``).
 
-Feasibility tests are incremental (:class:`~missionplan.solver.incremental.IncrementalCoverage`):
+Feasibility tests are incremental (:class:`~missionplan.optimise.solver.incremental.IncrementalCoverage`):
 a trial order is judged by the nodes its changed connectors add or remove,
 which gives exactly the full recomputation's answer at a fraction of its cost.
 """

@@ -1,4 +1,4 @@
-"""Tests of missionplan.coverage: the independent reference evaluation."""
+"""Tests of missionplan.poses.coverage: the independent reference evaluation."""
 
 from __future__ import annotations
 

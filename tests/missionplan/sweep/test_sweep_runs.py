@@ -35,8 +35,8 @@ def test_run_key__stable_and_sensitive() -> None:
 
 
 def test_run_task__deterministic_and_reproduces_plan_seeding(make_sweep, tmp_path) -> None:
-    from missionplan.ga.engine import GeneticPlanner
-    from missionplan.ga.config import GAConfig
+    from missionplan.optimise.ga.engine import GeneticPlanner
+    from missionplan.optimise.ga.config import GAConfig
 
     sw = make_sweep(tmp_path / "s")
     task = sw.tasks[0]

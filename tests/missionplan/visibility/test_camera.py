@@ -1,4 +1,4 @@
-"""Tests of missionplan.camera: config checks, pitch/yaw, cone and rect view tests."""
+"""Tests of missionplan.visibility.camera: config checks, pitch/yaw, cone and rect view tests."""
 
 from __future__ import annotations
 
