@@ -6,7 +6,7 @@ Methods, all on the SAME prepared problem (grid, graph, visibility) of each site
 * ``cover_tour``: the cover-and-tour solver (site's [optimizer.cover_tour], seed = site seed);
 * ``plain_greedy``: greedy cover + nearest-neighbour / 2-opt tour (no ILP, no local search);
 * ``orbit`` / ``orbit+top``: a QGroundControl-Structure-Scan-like layered orbit
-  (:func:`missionplan.baselines.layered_orbit`) at a fixed standoff (visible
+  (:func:`missionplan.optimise.baselines.layered_orbit`) at a fixed standoff (visible
   distance - 1 m) and gimbal pitch 0, loops 1 m apart, a photo every metre; ``+top``
   adds a nadir lawn-mower layer over the footprint.
 

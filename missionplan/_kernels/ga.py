@@ -8,7 +8,7 @@ random numbers: the caller draws uniforms in ``[0, 1)`` with its
 run. ``prange`` runs only over independent rows (individuals); every float
 sum inside a row is sequential, so results do not depend on the thread count.
 
-Graph arguments are the CSR arrays of :class:`missionplan.visibility.problem.CoverageProblem:
+Graph arguments are the CSR arrays of :class:`missionplan.visibility.problem.CoverageProblem`:
 ``indptr`` (n + 1,) int64 and ``indices`` (e,) int32, rows sorted ascending.
 A *population* is a padded array ``X`` (m, w) int32 (pad value -1) with the
 used lengths ``lens`` (m,) int32.

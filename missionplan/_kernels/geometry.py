@@ -2,7 +2,7 @@
 
 Everything here works on plain arrays: triangles ``tris (t, 3, 3) float64``
 (metres), and a uniform spatial hash given as the arrays of
-:class:`missionplan.space.spatial.SpatialHash (``origin (3,) float64``,
+:class:`missionplan.space.spatial.SpatialHash` (``origin (3,) float64``,
 ``cell_m float``, ``dims (3,) int64``, ``cell_start (nx*ny*nz + 1,) int64``,
 ``cell_items (m,) int32``, ``radius_m float``).
 

@@ -22,7 +22,7 @@ Decisions
   deck that overhangs the piers. A user footprint smaller than the structure
   (what a real Structure Scan around the piers would do) can put points inside
   or too near the structure: every photo point is checked with the exact
-  :class:`~missionplan.space.safety.SafetyChecker (clearance to target AND obstacle
+  :class:`~missionplan.space.safety.SafetyChecker` (clearance to target AND obstacle
   triangles, inside a closed part, below the minimum height, inside a no-fly
   zone) and DROPPED when it fails; :attr:`OrbitPlan.dropped_by_reason` counts
   them. The remaining points are still joined in order; legs that then violate
@@ -43,7 +43,7 @@ Decisions
   which faces each position sees (distance <= visible distance, incidence <=
   max incidence, gimbal pitch range widened by the half vertical FOV, first ray
   hit, float64 confirmation near edges). A photo sees the visible faces whose
-  centroid is inside its field of view (:func:`missionplan.visibility.camera.in_view).
+  centroid is inside its field of view (:func:`missionplan.visibility.camera.in_view`).
   Coverage by points counts, per face, the DISTINCT positions that see it;
   coverage by poses the distinct positions whose photo sees it; a face is
   covered when the count reaches its weight; both are covered area over the

@@ -1,4 +1,4 @@
-"""Shortest safe paths on the viewpoint graph of a :class:`~missionplan.visibility.problem.CoverageProblem.
+"""Shortest safe paths on the viewpoint graph of a :class:`~missionplan.visibility.problem.CoverageProblem`.
 
 Edges are the graph's safe 26-neighbour edges, weighted by their Euclidean
 length in metres. Two engines answer the same question:

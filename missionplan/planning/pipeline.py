@@ -2,7 +2,7 @@
 
 Application layer (with :mod:`missionplan.site` and :mod:`missionplan.cli`).
 :func:`prepare` runs the geometry stages and returns the
-:class:`~missionplan.visibility.problem.CoverageProblem every optimiser solves;
+:class:`~missionplan.visibility.problem.CoverageProblem` every optimiser solves;
 :func:`check_report` summarises it; :func:`optimise` runs the chosen
 optimiser and the greedy poses; :mod:`missionplan.planning.planfile` turns the result
 into plan.json.

@@ -3,7 +3,7 @@
 Candidate poses are (path point ``i``, direction from ``p_i`` to the centroid
 ``c_j``) for every face ``j`` visible from ``i`` whose direction keeps within the
 gimbal pitch limits. A pose sees face ``k`` when ``k`` is visible from ``i`` and
-``c_k - p_i`` is inside the camera's field of view (:func:`missionplan.visibility.camera.in_view:
+``c_k - p_i`` is inside the camera's field of view (:func:`missionplan.visibility.camera.in_view`:
 the paper's cone, or a rectangle). The greedy repeatedly takes the candidate
 that sees the most still-unseen AREA (then the most still-unseen faces, so that
 zero-area faces are not forgotten; then the lowest path index, then the lowest

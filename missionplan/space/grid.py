@@ -10,7 +10,7 @@ DESIGN.md, "Grid" and "Graph", decided as follows:
 * A point is free when its exact distance to every target and obstacle
   triangle is at least ``safety_distance_m`` plus :data:`PLANNING_MARGIN_M`
   (``too_close`` otherwise), it is
-  inside no closed mesh (``inside``, see :class:`missionplan.space.spatial.SolidTester)
+  inside no closed mesh (``inside``, see :class:`missionplan.space.spatial.SolidTester`)
   and in no no-fly zone (``no_fly``). Rejections are counted in that order.
 * Edges join free points that differ by at most one interval on each axis
   and whose straight segment keeps the safety distance (exact

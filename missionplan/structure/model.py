@@ -25,7 +25,7 @@ Order of operations for a mesh file
    ``orient_normals = "viewpoints"``);
 7. with ``remesh_max_edge_m > 0``: ``remesh = "uniform"`` re-triangulates
    each planar facet with near-uniform triangles of that edge
-   (:func:`missionplan.structure.remesh.remesh_uniform; conforming, same area);
+   (:func:`missionplan.structure.remesh.remesh_uniform`; conforming, same area);
    ``remesh = "split"`` bisects longest edges until none exceeds it
    (:func:`refine_to_edge_length`; keeps slivers, leaves T-junctions);
 8. with ``ground = true``: drop the downward faces lying on the ground plane

@@ -13,7 +13,7 @@ The baseline is the site's own resolved values (the paper preset by default,
 see :mod:`missionplan.sweep.command`), with the design's ``[baseline]`` table
 and the ``--generations`` override on top. Every setting is built through the
 stage configs' own validation (:class:`~missionplan.optimise.ga.config.GAConfig`,
-:class:`~missionplan.site.CoverageConfig`, :class:`~missionplan.visibility.camera.CameraConfig),
+:class:`~missionplan.site.CoverageConfig`, :class:`~missionplan.visibility.camera.CameraConfig`),
 so an out-of-range level is refused with their message before anything runs.
 
 Parameters that change the coverage problem itself (grid, visibility, model,

@@ -87,6 +87,7 @@ BAD_VALUES: list[tuple[str, Any, str]] = [
     ("seed", -1, r"^seed: expected a non-negative integer"),
     ("seed", 1.5, r"^seed: expected a non-negative integer"),
     ("name", 3, r"^name: expected a string"),
+    ("preset", "papr", r"^preset: unknown preset 'papr'; known: paper"),
     ("model.segments", 0, r"model.segments = 0 is out of range; allowed an integer in \[1, 100\]"),
     ("model.max_extent_m", 0.5, r"model.max_extent_m = 0.5 is out of range"),
     ("model.units", "furlong", r"model.units: 'furlong' is not one of"),

@@ -19,15 +19,13 @@ from typing import Any
 
 import pytest
 
-
+from paths import EXAMPLES, ROOT
 
 from missionplan.cli import main as cli_main
 from missionplan.settings import to_table
 from missionplan.site import SiteConfig, load_site
 from missionplan.space.zones import BoxZone, PrismZone
 
-ROOT = Path(__file__).resolve().parents[1]
-EXAMPLES = ROOT / "examples"
 BRIDGE = EXAMPLES / "bridge.toml"
 README = ROOT / "README.md"
 START, END = "<!-- site-table:start -->", "<!-- site-table:end -->"

@@ -9,12 +9,10 @@ float64 visibility (:func:`e2e_util.brute_view_count`): distance <=
 visible_distance, incidence <= max_incidence, and the sight segment p -> c_j
 crossing no other triangle (Möller-Trumbore; a touch within 1e-9 of an edge
 in barycentric terms counts as blocked, DESIGN.md's conservative reading).
-With ``visibility.backend = "exact"`` the per-face view counts must agree
-exactly. With the default backend (embree, float32, re-deciding near-edge
-hits in float64) a sight line that grazes an edge of another face without
-embree reporting that face at all is counted visible by the planner and
-blocked here: the planner's view counts may then be higher on a few faces;
-coverage may differ by at most ``GRAZING_TOL`` (0.5 % of the area).
+Both visibility backends decide rule (3) by the same float64 test, pair for
+pair (the default embree backend only uses its float32 rays to find the
+candidate triangles, inside guard prisms that cannot miss one), so the
+per-face view counts must agree exactly with either backend.
 """
 
 from __future__ import annotations
@@ -51,7 +49,6 @@ from e2e_util import (
 
 #: the tiny site fits one battery: one sortie
 ONE_PLAN, ONE_WPL = "mission_sortie1of1.plan", "mission_sortie1of1.waypoints"
-GRAZING_TOL = 0.005
 
 PLAN_KEYS = {"format", "format_version", "package_version", "site_name", "site_file", "interrupted", "seed", "method",
              "settings", "anchor", "takeoff", "no_fly_zones", "path", "sorties", "poses", "lengths_m", "coverage",
@@ -344,11 +341,8 @@ def _recompute(out: Path) -> tuple[dict[str, Any], np.ndarray, float]:
 def test_plan__coverage_recomputed_independently(runs: dict[str, Run], key: str) -> None:
     plan, count, cov = _recompute(_ok(runs[key]))
     theirs = np.asarray(plan["faces"]["view_count"])
-    differ = np.flatnonzero(count != theirs)
-    assert abs(cov - plan["coverage"]["achieved"]) <= GRAZING_TOL, (cov, plan["coverage"]["achieved"], differ[:20])
-    # grazing lines can only make this conservative count lower, never higher
-    assert np.all(count <= theirs), np.flatnonzero(count > theirs)[:20]
-    assert differ.size <= 0.01 * len(theirs), f"{differ.size} faces differ"
+    np.testing.assert_array_equal(count, theirs, err_msg=f"faces {np.flatnonzero(count != theirs)[:20]} differ")
+    assert cov == pytest.approx(plan["coverage"]["achieved"], abs=1e-12)
     assert plan["coverage"]["achieved"] >= plan["coverage"]["target_absolute"] - 1e-12 or plan["method"] == "ga"
     assert plan["coverage"]["achieved"] <= plan["coverage"]["achievable"] + 1e-12
 
@@ -363,7 +357,7 @@ def test_plan__focus_zone_weights_and_coverage_recomputed(runs: dict[str, Run]) 
     plan, count, _ = _recompute(out)
     np.testing.assert_array_equal(plan["faces"]["weight"], np.where(inside, 2, 1))
     mine = coverage_from_counts(count, np.where(inside, 2, 1), area)
-    assert abs(mine - plan["coverage"]["achieved"]) <= GRAZING_TOL, (mine, plan["coverage"]["achieved"])
+    assert mine == pytest.approx(plan["coverage"]["achieved"], abs=1e-12)
     # Eq. 2 with the planner's own view counts: a cube face seen from one point only is not covered
     theirs = coverage_from_counts(np.asarray(plan["faces"]["view_count"]), np.where(inside, 2, 1), area)
     assert theirs == pytest.approx(plan["coverage"]["achieved"], abs=1e-12)

@@ -342,6 +342,9 @@ def _(d: Path) -> list[Any]:
 case("setting-safety-distance-below-floor", r"grid\.safety_distance_m = 0", r"floor of 0\.5 m", needs_site=True)(
     lambda d: ["plan", "site.toml", "--out", "out", "-q", "--no-report", *FAST_PLAN_SETS,
                "--set", "grid.safety_distance_m=0"])
+# the issue's own command: no site file, so the built-in bridge; refused before any work
+case("builtin-bridge-safety-distance-0", r"grid\.safety_distance_m = 0", r"floor of 0\.5 m")(
+    lambda d: ["plan", "--out", "out", "-q", "--set", "grid.safety_distance_m=0"])
 case("validate-safety-distance-0.01", r"grid\.safety_distance_m = 0\.01", r"floor", needs_plan=True)(
     lambda d: ["validate", "out/mission_sortie1of1.waypoints", "site.toml", "--set", "grid.safety_distance_m=0.01"])
 case("mission-split-removed", r"mission\.split", r"was removed", r"sorties", r"mission\.battery_time_s", needs_site=True)(
@@ -599,7 +602,7 @@ DEFAULT_CASES = {
     "mission-max-items-below-one-viewpoint", "export-folder-without-plan-json", "export-format-version-99",
     "export-waypoint-inside-structure-ardupilot", "export-waypoint-inside-structure-ardupilot-writes-nothing",
     "upload-no-vehicle", "upload-malformed-url-notaurl", "validate-waypoint-inside-structure",
-    "save-bridge-existing-file",
+    "save-bridge-existing-file", "builtin-bridge-safety-distance-0",
 }
 assert DEFAULT_CASES <= set(CASE_BY_NAME), sorted(DEFAULT_CASES - set(CASE_BY_NAME))
 

@@ -7,9 +7,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from paths import DATA
 
-TESTS_DIR = Path(__file__).resolve().parents[2]
-TINY_SITE = TESTS_DIR / "data" / "e2e" / "tiny" / "site.toml"
+TINY_SITE = DATA / "e2e" / "tiny" / "site.toml"
 
 #: 5 settings (baseline, ier=0.5, ier=1, fov=60, coverage=0.4) x 2 seeds, 10 generations: ~0.3 s a run
 TINY_DESIGN = """\

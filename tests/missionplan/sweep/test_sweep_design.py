@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import pytest
+
+from paths import EXAMPLES
 
 from missionplan.errors import ConfigError
 from missionplan.site import load_site
@@ -17,7 +18,7 @@ from missionplan.sweep.design import (
     resolve_settings,
 )
 
-EXAMPLE = Path(__file__).resolve().parents[3] / "examples" / "sweeps" / "ga_rates.toml"
+EXAMPLE = EXAMPLES / "sweeps" / "ga_rates.toml"
 
 
 @pytest.fixture(scope="module")
