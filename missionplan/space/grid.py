@@ -228,6 +228,16 @@ class ViewpointSpace:
         return np.stack([rows[keep], self.indices[keep]], axis=1)
 
 
+#: Peak working memory of :func:`build_viewpoint_space` per lattice point above the minimum
+#: height, bytes: the lattice, clearances and masks (about 60 B), and the graph (about 12.5
+#: undirected edges per free point: the per-offset pairs, the COO triplets, the CSR matrix and its
+#: reachable sub-graph). Measured on the built-in bridge (the stage's peak RSS minus the resident
+#: size before it, kernels compiled; tests/missionplan/space/test_grid.py): 1,025 B/point at
+#: interval 0.3 m (250k points), 1,061 B/point at 0.2 m (835k points), 1,077 B per added point
+#: between them; rounded up.
+GRID_BYTES_PER_POINT = 1_300
+
+
 def _progress(progress: Progress | None, stage: str, frac: float) -> None:
     if progress is not None:
         progress(stage, float(min(max(frac, 0.0), 1.0)))
@@ -298,8 +308,8 @@ def build_viewpoint_space(
             f"above grid.max_points = {cfg.max_points:,}; raise grid.interval_m, lower grid.margin_m "
             f"or raise grid.max_points")
     # Refuse before allocating when the grid's working arrays would not fit in memory, whatever
-    # grid.max_points says (about 120 bytes per grid point across the clearance and graph stages).
-    est_bytes = 120 * n_alloc
+    # grid.max_points says (GRID_BYTES_PER_POINT per lattice point above the minimum height).
+    est_bytes = GRID_BYTES_PER_POINT * n_alloc
     try:
         phys = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
     except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX

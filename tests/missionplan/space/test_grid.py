@@ -153,3 +153,39 @@ def test_build_viewpoint_space__random_boxes_keep_safety(rng: np.random.Generato
         e = vs.edges()
         de = geo._segments_mesh_distance_ref(vs.points_m[e[:, 0]], vs.points_m[e[:, 1]], s.all_triangles_m, np.inf)
         assert de.min() >= 0.4
+
+
+_GRID_PEAK_CHILD = r"""
+import json, resource, sys
+import numpy as np
+import missionplan
+from missionplan.planning.pipeline import default_takeoff_m
+from missionplan.space.grid import build_viewpoint_space
+from missionplan.structure.model import load_structure
+site = missionplan.load_site(None, {"grid.interval_m": float(sys.argv[1])})
+structure, _ = load_structure(site.model, site.obstacles, site.focus_zones, site.base_dir)
+takeoff = default_takeoff_m(structure)
+build_viewpoint_space(structure, site.grid, (), takeoff, 0.5)   # compiles the kernels on a small grid
+base_kb = int(open("/proc/self/statm").read().split()[1]) * resource.getpagesize() // 1024   # resident now
+space = build_viewpoint_space(structure, site.grid, site.no_fly_zones, takeoff, site.visibility.visible_distance_m)
+peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+st = space.stats
+print(json.dumps({"n_alloc": st.n_grid - st.rejected_below_min_height, "grown_bytes": (peak_kb - base_kb) * 1024}))
+"""
+
+
+@pytest.mark.slow
+def test_build_viewpoint_space__memory_estimate_bounds_the_measured_peak() -> None:
+    # the estimate that refuses too fine a grid must not be below what the stage really takes
+    import json
+    import subprocess
+    import sys
+
+    from missionplan.space.grid import GRID_BYTES_PER_POINT
+
+    proc = subprocess.run([sys.executable, "-c", _GRID_PEAK_CHILD, "0.3"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got["n_alloc"] > 200_000
+    per_point = got["grown_bytes"] / got["n_alloc"]
+    assert per_point <= GRID_BYTES_PER_POINT, f"{per_point:.0f} B per grid point measured"
