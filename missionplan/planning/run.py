@@ -157,6 +157,7 @@ def _plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]
     mcfg = site.mission
     path = np.asarray(outcome.path, np.int32)
     t0 = time.perf_counter()
+    _tick(progress, "poses", 0.0)
     poses = greedy_poses(problem, path, site.camera, direction_map=flown_direction_map(frame, mcfg))
     timings["poses"] = time.perf_counter() - t0
     _tick(progress, "poses", 1.0)
@@ -177,6 +178,7 @@ def _plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]
             "faces": faces,
         })
     t0 = time.perf_counter()
+    _tick(progress, "sorties", 0.0)
     planner = TransitPlanner(problem, prep.space, checker, prep.takeoff_m, mcfg.transit_height_m,
                              zones=site.no_fly_zones)
     core = {"takeoff": {"local_m": prep.takeoff_m}, "path": {"local_m": pts}, "poses": pose_list}
@@ -338,19 +340,25 @@ class SortiePrediction:
     basis: str = "a plain greedy cover + nearest-neighbour tour (the optimiser's plan is usually shorter)"
 
 
-def predict_sorties(prep, frame) -> SortiePrediction:  # type: ignore[no-untyped-def]
+def predict_sorties(prep, frame, progress: Progress | None = None) -> SortiePrediction:  # type: ignore[no-untyped-def]
     """Poses, time, items and sortie count of a quick plain-greedy plan of a prepared site.
 
     The optimiser's path is usually shorter than the plain greedy tour (about
     0.7 x on the built-in bridge), so the real plan needs as many sorties or fewer.
+    ``progress`` sees the stages ``prediction.tour``, ``prediction.poses`` and ``prediction.sorties``.
     """
     from missionplan.optimise.solver.engine import plain_greedy_tour
 
     site = prep.site
     rng = np.random.default_rng(np.random.SeedSequence(site.seed).spawn(2)[0])
+    def sub(stage: str, fraction: float, info: Mapping[str, Any] | None = None) -> None:
+        _tick(progress, f"prediction.{stage}", fraction, info)
+
+    sub("tour", 0.0)
     res = plain_greedy_tour(prep.problem, rng)
+    sub("tour", 1.0)
     outcome = OptimiserOutcome("plain_greedy", np.asarray(res.path, np.int32), {}, False, {})
-    p = build_plan(prep, outcome, frame, {})
+    p = build_plan(prep, outcome, frame, {}, progress=sub if progress is not None else None)
     sm = p.summary
     return SortiePrediction(sorties=sm.n_sorties, flight_time_s=sm.estimated_flight_time_s, poses=sm.n_poses,
                             mission_items=sm.mission_items, flown_length_m=p.lengths.total,
@@ -404,7 +412,7 @@ def check(site, *, progress: Progress | None = None, predict: bool = True) -> Ch
     pred = None
     if predict and rep["target_reachable"]:
         t0 = time.perf_counter()
-        pred = predict_sorties(prep, frame_of(site))
+        pred = predict_sorties(prep, frame_of(site), progress)
         rep["seconds"]["sortie prediction"] = time.perf_counter() - t0
         rep["peak_rss_mb"]["sortie prediction"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return CheckReport(site_name=rep["site_name"], faces=int(rep["faces"]), area_m2=float(rep["area_m2"]),
