@@ -23,6 +23,8 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from .compile import kernel
+
 __all__ = [
     "thread_count",
     "evaluate_population",
@@ -72,6 +74,14 @@ def thread_count(n: int | None) -> Iterator[None]:
 
 
 @njit(cache=True)
+def _copy_head(dst, src, n):
+    """``dst[:n] = src[:n]``, as a loop: an array-to-array slice assignment makes numba compile its
+    shape-mismatch error message (about 1.5 s per kernel on a cold cache)."""
+    for i in range(n):
+        dst[i] = src[i]
+
+
+@njit(cache=True)
 def _adj_or_eq(a, b, indptr, indices):
     """True when nodes ``a`` and ``b`` are equal or graph neighbours (binary search)."""
     if a == b:
@@ -107,7 +117,8 @@ def _choose(u: float, count: int) -> int:
 # --------------------------------------------------------------------------- fitness
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="i4[:,:] i4[:] f8[:,:] i8[:] i4[:] f8[:] i4[:] f8 f8 f8", stages=("ga",), parallel=0.0,
+        compile_s=1.5)
 def evaluate_population(X, lens, points, vis_indptr, vis_faces, face_area, face_weight,
                         total_area, target, alpha):
     """Coverage (Eq. 2), path length and fitness (Eq. 1) of every row of ``X``.
@@ -204,7 +215,7 @@ def evaluate_population_ref(X, lens, points, vis_indptr, vis_faces, face_area, f
 # --------------------------------------------------------------------------- random walks
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="i4[:] f8[:,:] i8[:] i4[:]", stages=("ga",), parallel=0.0, compile_s=0.6)
 def random_walks(starts, u, indptr, indices):
     """Random walks on the graph, one per start node.
 
@@ -304,7 +315,7 @@ def _bfs(root, hops, indptr, indices, stamp, queue, ppos):
     return qt
 
 
-@njit(cache=True)
+@kernel(sig="i8[:] i4[:] i8", stages=("ga",), compile_s=0.8)
 def hop_table(indptr, indices, hops):
     """Nodes within ``hops`` hops of every node, in breadth-first order.
 
@@ -428,15 +439,23 @@ del _i
 def _enter(v, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix):
     """Node ``v`` joins the path once more (its faces count when it is new)."""
     if mult[v] == 0:
+        # running sums in locals, stored once: numba cannot tell the compiler that the arrays do not
+        # alias, which would otherwise reload and store fst / ist at every face (same additions, same order)
+        area = fst[0]
+        fix = ist[0]
+        crossings = ist[1]
         for e in range(vis_indptr[v], vis_indptr[v + 1]):
             f = vis_faces[e]
             c = need[f] - 1
             need[f] = c
             if c == 0:
-                fst[0] += face_area[f]
-                ist[0] += area_fix[f]
-                ist[1] += 1
+                area += face_area[f]
+                fix += area_fix[f]
+                crossings += 1
                 unc[f >> 6] &= ~(_ONE << np.uint64(f & 63))
+        fst[0] = area
+        ist[0] = fix
+        ist[1] = crossings
     mult[v] += 1
 
 
@@ -445,15 +464,21 @@ def _leave(v, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_
     """One occurrence of node ``v`` leaves the path (its faces stop counting at the last one)."""
     mult[v] -= 1
     if mult[v] == 0:
+        area = fst[0]
+        fix = ist[0]
+        crossings = ist[1]
         for e in range(vis_indptr[v], vis_indptr[v + 1]):
             f = vis_faces[e]
             c = need[f]
             if c == 0:
-                fst[0] -= face_area[f]
-                ist[0] -= area_fix[f]
-                ist[1] += 1
+                area -= face_area[f]
+                fix -= area_fix[f]
+                crossings += 1
                 unc[f >> 6] |= _ONE << np.uint64(f & 63)
             need[f] = c + 1
+        fst[0] = area
+        ist[0] = fix
+        ist[1] = crossings
 
 
 @njit(cache=True)
@@ -750,7 +775,8 @@ def _covered_area(need, face_area):
     return covered
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="i4[:,:] i4[:] f4[:,:,:] f8 f8 f8 i8 i8[:] i4[:] i8[:] i4[:] i2[:] i8[:] i8[:] u8[:] i8[:] i4[:] f8[:] i4[:] f8",
+        parallel=0.0, compile_s=5.0)
 def mutate_population(X, lens, u, ger, c_change, c_add, cap, indptr, indices, hop_indptr, hop_nodes, hop_parent,
                       blk_indptr, blk_word, blk_mask, vis_indptr, vis_faces, face_area, face_weight, target_area):
     """Change / add / delete mutation of every row (see :func:`_mutate_one`), each counted from scratch.
@@ -808,7 +834,7 @@ def mutate_population(X, lens, u, ger, c_change, c_add, cap, indptr, indices, ho
             _enter_all(X[r], lens[r], mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
             n = _mutate_one(X[r], lens[r], u[r], ger, c_change, c_add, cap, indptr, indices, hop_indptr,
                             hop_nodes, hop_parent, blk_indptr, blk_word, blk_mask, vis_indptr, vis_faces,
-                            face_area, area_fix, target_area, 0.0, 0.0, True, Y[r], mult, need, unc, fst, ist,
+                            face_area, area_fix, target_area, 0.0, 0.0, bool(True), Y[r], mult, need, unc, fst, ist,
                             cand)
             lens_out[r] = n
             for s in range(n):
@@ -816,7 +842,100 @@ def mutate_population(X, lens, u, ger, c_change, c_add, cap, indptr, indices, ho
     return Y, lens_out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
+def _mutate_evaluate_rows(r0, r1, X, lens, parents, Xp, lens_p, need_p, unc_p, cfix_p, u, ger, c_change, c_add,
+                         indptr, indices, hop_indptr, hop_nodes, hop_parent, blk_indptr, blk_word, blk_mask,
+                         vis_indptr, vis_faces, face_area, face_weight, area_fix, fix_to_m2, eps_m2, target_area,
+                         points, total_area, target, alpha, Y, lens_y, need_y, unc_y, cfix_y, rows, nvis, deg,
+                         coverage, length, fitness, scratch_row):
+    """Rows ``r0 .. r1 - 1`` of :func:`mutate_evaluate_population`, with their own scratch (one block).
+
+    A jitted function of its own: the serial and the parallel version of the kernel both call it,
+    so it compiles once and is cached on its own (the drivers are small).
+    """
+    n_nodes = indptr.shape[0] - 1
+    cap = Y.shape[1]
+    mult = np.zeros(n_nodes, np.int32)
+    in_c = np.zeros(n_nodes, np.int32)
+    in_p = np.zeros(n_nodes, np.int32)
+    cand = np.empty(deg, np.int32)
+    fst = np.zeros(1, np.float64)
+    ist = np.zeros(2, np.int64)
+    tag = 0
+    for r in range(r0, r1):
+        scratch_row[r] = 0
+        o = rows[r]
+        out = Y[o]
+        need = need_y[o]
+        unc = unc_y[o]
+        L = lens[r]
+        base = -1
+        best_cost = np.int64(-1)
+        for k in range(parents.shape[1]):
+            p = parents[r, k]
+            if p >= 0:
+                tag += 1
+                cost = _switch_cost(X[r], L, Xp[p], lens_p[p], in_c, in_p, tag, nvis)
+                if base < 0 or cost < best_cost:
+                    base = p
+                    best_cost = cost
+        n = -1
+        if base >= 0:
+            _copy_head(need, need_p[base], need.shape[0])
+            _copy_head(unc, unc_p[base], unc.shape[0])
+            fst[0] = 0.0
+            ist[0] = cfix_p[base]
+            ist[1] = 0
+            P = Xp[base]
+            LP = lens_p[base]
+            for s in range(LP):
+                mult[P[s]] += 1
+            for s in range(L):  # enter first: nodes on both sides keep their faces untouched
+                v = X[r, s]
+                if mult[v] == 0:
+                    _enter(v, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
+                else:
+                    mult[v] += 1
+            for s in range(LP):
+                v = P[s]
+                if mult[v] == 1:
+                    _leave(v, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
+                else:
+                    mult[v] -= 1
+            n = _mutate_one(X[r], L, u[r], ger, c_change, c_add, cap, indptr, indices, hop_indptr, hop_nodes,
+                            hop_parent, blk_indptr, blk_word, blk_mask, vis_indptr, vis_faces, face_area,
+                            area_fix, target_area, fix_to_m2, eps_m2, bool(False), out, mult, need, unc, fst, ist,
+                            cand)
+            if n < 0:
+                mult[:] = 0
+        if n < 0:
+            # from scratch, deciding on the float sum in path order
+            scratch_row[r] = 1
+            _empty_cover(need, unc, face_weight)
+            fst[0] = 0.0
+            ist[0] = 0
+            ist[1] = 0
+            _enter_all(X[r], L, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
+            n = _mutate_one(X[r], L, u[r], ger, c_change, c_add, cap, indptr, indices, hop_indptr, hop_nodes,
+                            hop_parent, blk_indptr, blk_word, blk_mask, vis_indptr, vis_faces, face_area,
+                            area_fix, target_area, fix_to_m2, eps_m2, bool(True), out, mult, need, unc, fst, ist,
+                            cand)
+        out[n:] = -1
+        lens_y[o] = n
+        cfix_y[o] = ist[0]
+        s_m = _path_length(out, n, points)
+        cov = _covered_area(need, face_area) / total_area if total_area > 0.0 else 0.0
+        length[r] = s_m
+        coverage[r] = cov
+        fitness[r] = -s_m if cov >= target else -alpha / max(cov, 1e-12)
+        for s in range(n):
+            mult[out[s]] = 0
+
+
+@kernel(sig="i4[:,:] i4[:] i8[:,:] i4[:,:] i4[:] i2[:,:] u8[:,:] i8[:] f4[:,:,:] f8 f8 f8 "
+            "i8[:] i4[:] i8[:] i4[:] i2[:] i8[:] i8[:] u8[:] i8[:] i4[:] f8[:] i4[:] i8[:] f8 f8 f8 f8[:,:] f8 f8 f8 "
+            "i4[:,:] i4[:] i2[:,:] u8[:,:] i8[:] i8[:]",
+        stages=("ga",), parallel=0.0, writes=("Y", "lens_y", "need_y", "unc_y", "cfix_y"), compile_s=6.0)
 def mutate_evaluate_population(X, lens, parents, Xp, lens_p, need_p, unc_p, cfix_p, u, ger, c_change, c_add,
                                indptr, indices, hop_indptr, hop_nodes, hop_parent, blk_indptr, blk_word, blk_mask,
                                vis_indptr, vis_faces, face_area, face_weight, area_fix, fix_to_m2, eps_m2,
@@ -882,96 +1001,32 @@ def mutate_evaluate_population(X, lens, parents, Xp, lens_p, need_p, unc_p, cfix
         target for the fixed-point area; the twin reports every row).
     """
     m = X.shape[0]
-    cap = Y.shape[1]
     n_nodes = indptr.shape[0] - 1
-    coverage = np.zeros(m, np.float64)
-    length = np.zeros(m, np.float64)
-    fitness = np.zeros(m, np.float64)
-    scratch_row = np.zeros(m, np.int64)
+    # every row is written by its block; np.empty, not np.zeros, and the plain loop at the end keep the
+    # prange the only parallel loop of the parallel version (each one more compiles a kernel of its own)
+    coverage = np.empty(m, np.float64)
+    length = np.empty(m, np.float64)
+    fitness = np.empty(m, np.float64)
+    scratch_row = np.empty(m, np.int64)
     nvis = np.empty(n_nodes, np.int64)
     for v in range(n_nodes):
         nvis[v] = vis_indptr[v + 1] - vis_indptr[v]
     deg = _max_degree(indptr) + 1
     n_blocks = min(m, 16)
     for t in prange(n_blocks):
-        mult = np.zeros(n_nodes, np.int32)
-        in_c = np.zeros(n_nodes, np.int32)
-        in_p = np.zeros(n_nodes, np.int32)
-        cand = np.empty(deg, np.int32)
-        fst = np.zeros(1, np.float64)
-        ist = np.zeros(2, np.int64)
-        tag = 0
-        for r in range(t * m // n_blocks, (t + 1) * m // n_blocks):
-            o = rows[r]
-            out = Y[o]
-            need = need_y[o]
-            unc = unc_y[o]
-            L = lens[r]
-            base = -1
-            best_cost = np.int64(-1)
-            for k in range(parents.shape[1]):
-                p = parents[r, k]
-                if p >= 0:
-                    tag += 1
-                    cost = _switch_cost(X[r], L, Xp[p], lens_p[p], in_c, in_p, tag, nvis)
-                    if base < 0 or cost < best_cost:
-                        base = p
-                        best_cost = cost
-            n = -1
-            if base >= 0:
-                need[:] = need_p[base]
-                unc[:] = unc_p[base]
-                fst[0] = 0.0
-                ist[0] = cfix_p[base]
-                ist[1] = 0
-                P = Xp[base]
-                LP = lens_p[base]
-                for s in range(LP):
-                    mult[P[s]] += 1
-                for s in range(L):  # enter first: nodes on both sides keep their faces untouched
-                    v = X[r, s]
-                    if mult[v] == 0:
-                        _enter(v, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
-                    else:
-                        mult[v] += 1
-                for s in range(LP):
-                    v = P[s]
-                    if mult[v] == 1:
-                        _leave(v, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
-                    else:
-                        mult[v] -= 1
-                n = _mutate_one(X[r], L, u[r], ger, c_change, c_add, cap, indptr, indices, hop_indptr, hop_nodes,
-                                hop_parent, blk_indptr, blk_word, blk_mask, vis_indptr, vis_faces, face_area,
-                                area_fix, target_area, fix_to_m2, eps_m2, False, out, mult, need, unc, fst, ist,
-                                cand)
-                if n < 0:
-                    mult[:] = 0
-            if n < 0:
-                # from scratch, deciding on the float sum in path order
-                scratch_row[r] = 1
-                _empty_cover(need, unc, face_weight)
-                fst[0] = 0.0
-                ist[0] = 0
-                ist[1] = 0
-                _enter_all(X[r], L, mult, need, unc, fst, ist, vis_indptr, vis_faces, face_area, area_fix)
-                n = _mutate_one(X[r], L, u[r], ger, c_change, c_add, cap, indptr, indices, hop_indptr, hop_nodes,
-                                hop_parent, blk_indptr, blk_word, blk_mask, vis_indptr, vis_faces, face_area,
-                                area_fix, target_area, fix_to_m2, eps_m2, True, out, mult, need, unc, fst, ist,
-                                cand)
-            out[n:] = -1
-            lens_y[o] = n
-            cfix_y[o] = ist[0]
-            s_m = _path_length(out, n, points)
-            cov = _covered_area(need, face_area) / total_area if total_area > 0.0 else 0.0
-            length[r] = s_m
-            coverage[r] = cov
-            fitness[r] = -s_m if cov >= target else -alpha / max(cov, 1e-12)
-            for s in range(n):
-                mult[out[s]] = 0
-    return coverage, length, fitness, scratch_row.sum()
+        _mutate_evaluate_rows(t * m // n_blocks, (t + 1) * m // n_blocks, X, lens, parents, Xp, lens_p, need_p,
+                              unc_p, cfix_p, u, ger, c_change, c_add, indptr, indices, hop_indptr, hop_nodes,
+                              hop_parent, blk_indptr, blk_word, blk_mask, vis_indptr, vis_faces, face_area,
+                              face_weight, area_fix, fix_to_m2, eps_m2, target_area, points, total_area, target,
+                              alpha, Y, lens_y, need_y, unc_y, cfix_y, rows, nvis, deg, coverage, length,
+                              fitness, scratch_row)
+    n_scratch = 0
+    for r in range(m):
+        n_scratch += scratch_row[r]
+    return coverage, length, fitness, n_scratch
 
 
-@njit(cache=True)
+@kernel(sig="i4[:,:] i4[:] i8[:] i4[:] i4[:] i8[:] i2[:]", stages=("ga",), compile_s=1.0)
 def cover_states(X, lens, vis_indptr, vis_faces, face_weight, area_fix, need_dtype_like):
     """Face bookkeeping of every row, counted from scratch (what :func:`mutate_evaluate_population` starts from).
 
@@ -1340,7 +1395,7 @@ def _splice(A, i, B, j, LB, cap, out):
     return n
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="i4[:,:] i4[:] i8[:] i8[:] f8 i8[:] i4[:]", parallel=0.0, compile_s=1.5)
 def count_pairs(X, lens, ia, ib, max_offset, indptr, indices):
     """Neighbouring pairs between parents ``X[ia[c]]`` and ``X[ib[c]]``.
 
@@ -1379,7 +1434,8 @@ def count_pairs_ref(X, lens, ia, ib, max_offset, indptr, indices):
                      for a, b in zip(ia, ib)], np.int64)
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="i4[:,:] i4[:] i8[:] i8[:] f8[:,:] f8 f8 i8 i8[:] i4[:]", stages=("ga",), parallel=0.0,
+        compile_s=3.0)
 def crossover_population(X, lens, ia, ib, u, ger, max_offset, cap, indptr, indices):
     """Two children per parent couple ``(X[ia[c]], X[ib[c]])`` (one-point crossover, see above).
 
@@ -1430,8 +1486,8 @@ def crossover_population(X, lens, ia, ib, u, ger, max_offset, cap, indptr, indic
             if ci < 0:
                 la = min(LA, cap)
                 lb = min(LB, cap)
-                Y[c, :la] = A[:la]
-                Y[m + c, :lb] = B[:lb]
+                _copy_head(Y[c], A, la)
+                _copy_head(Y[m + c], B, lb)
                 lens_out[c] = la
                 lens_out[m + c] = lb
             else:
@@ -1482,7 +1538,7 @@ def crossover_population_ref(X, lens, ia, ib, u, ger, max_offset, cap, indptr, i
 # --------------------------------------------------------------------------- shortest path (A*)
 
 
-@njit(cache=True)
+@kernel(sig="i8 i8 f8[:,:] i8[:] i4[:]", stages=("ga", "graph"), compile_s=1.5)
 def astar_path(src, dst, points, indptr, indices):
     """Shortest path by A* with Euclidean edge lengths and the Euclidean heuristic.
 
@@ -1557,8 +1613,8 @@ def astar_path(src, dst, points, indptr, indices):
                     cap *= 2
                     nf = np.empty(cap, np.float64)
                     nn = np.empty(cap, np.int32)
-                    nf[:size] = hf[:size]
-                    nn[:size] = hn[:size]
+                    _copy_head(nf, hf, size)
+                    _copy_head(nn, hn, size)
                     hf = nf
                     hn = nn
                 pos = size

@@ -29,6 +29,8 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from .compile import kernel
+
 __all__ = [
     "point_triangle_distance",
     "segment_segment_distance",
@@ -57,13 +59,17 @@ INTERSECT_EPS = 1e-9
 
 _TINY = 1e-300
 
+#: A row-wise kernel switches to its parallel version once one serial call took this long (seconds);
+#: below it, two threads save less than the parallel version costs to compile (:mod:`.compile`).
+_PAR_S = 0.2
+
 
 # --------------------------------------------------------------------------
 # primitives (scalar, inlined)
 # --------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _clamp01(x: float) -> float:
     if x < 0.0:
         return 0.0
@@ -263,7 +269,7 @@ def _seg_tri_d2(px, py, pz, qx, qy, qz, ax, ay, az, bx, by, bz, cx, cy, cz):  # 
 # --------------------------------------------------------------------------
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="f8[:,:] f8[:,:,:]", stages=("visibility",), parallel=_PAR_S, compile_s=0.6)
 def point_triangle_distance(points, tris):  # noqa: ANN001, ANN201
     """Row-wise exact distance from ``points (n, 3)`` to ``tris (n, 3, 3)`` -> (n,) float64."""
     n = points.shape[0]
@@ -276,7 +282,7 @@ def point_triangle_distance(points, tris):  # noqa: ANN001, ANN201
     return out
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="f8[:,:] f8[:,:] f8[:,:] f8[:,:]", parallel=_PAR_S)
 def segment_segment_distance(p0, p1, q0, q1):  # noqa: ANN001, ANN201
     """Row-wise exact distance between segments p0p1 and q0q1, all (n, 3) -> (n,) float64."""
     n = p0.shape[0]
@@ -287,7 +293,7 @@ def segment_segment_distance(p0, p1, q0, q1):  # noqa: ANN001, ANN201
     return out
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="f8[:,:] f8[:,:] f8[:,:,:]", parallel=_PAR_S)
 def segment_triangle_distance(a, b, tris):  # noqa: ANN001, ANN201
     """Row-wise exact distance from segments a->b (n, 3) to ``tris (n, 3, 3)`` -> (n,) float64."""
     n = a.shape[0]
@@ -300,7 +306,7 @@ def segment_triangle_distance(a, b, tris):  # noqa: ANN001, ANN201
     return out
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="f8[:,:] f8[:,:] f8[:,:,:] f8", stages=("visibility",), parallel=_PAR_S, compile_s=0.8)
 def segment_triangle_intersect(a, b, tris, eps):  # noqa: ANN001, ANN201
     """Row-wise segment a->b vs triangle: (hit (n,) bool, t (n,) float64 [inf on miss], near_edge (n,) bool)."""
     n = a.shape[0]
@@ -323,7 +329,7 @@ def segment_triangle_intersect(a, b, tris, eps):  # noqa: ANN001, ANN201
 # --------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cell_of(x, o, cell, n):  # noqa: ANN001, ANN202
     i = int(math.floor((x - o) / cell))
     if i < 0:
@@ -333,7 +339,7 @@ def _cell_of(x, o, cell, n):  # noqa: ANN001, ANN202
     return i
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _gap_axis(lo_val, hi_val, lo_c, hi_c, o, cell, n):  # noqa: ANN001, ANN202
     """Distance from the query interval [lo_val, hi_val] to the outside of cells [lo_c, hi_c]."""
     g = math.inf
@@ -359,6 +365,10 @@ def _box_query_d2(qlo0, qlo1, qlo2, qhi0, qhi1, qhi2, shrink, px, py, pz, sx, sy
 
     Stops as soon as the answer is exact, or is known to be >= ``cap``
     (returns cap**2 then), or a distance below ``stop_below`` was found.
+
+    Callers pass ``is_seg`` as ``bool(True)`` / ``bool(False)``: a bare constant is typed as a
+    literal and numba would compile this function once per value (the same holds for the flag
+    arguments of ``_cand_row`` and the GA's ``_mutate_one``).
     """
     nx, ny, nz = dims[0], dims[1], dims[2]
     i0 = _cell_of(qlo0, origin[0], cell, nx)
@@ -434,10 +444,10 @@ def _seg_query_d2(px, py, pz, sx, sy, sz, tris, spheres, origin, cell, dims, cel
     if half < radius:
         # everything within `radius - half` of the segment is within `radius` of its midpoint
         mx, my, mz = 0.5 * (px + sx), 0.5 * (py + sy), 0.5 * (pz + sz)
-        return _box_query_d2(mx, my, mz, mx, my, mz, half, px, py, pz, sx, sy, sz, True,
+        return _box_query_d2(mx, my, mz, mx, my, mz, half, px, py, pz, sx, sy, sz, bool(True),
                              tris, spheres, origin, cell, dims, cell_start, cell_items, radius, cap, stop_below)
     return _box_query_d2(min(px, sx), min(py, sy), min(pz, sz), max(px, sx), max(py, sy), max(pz, sz), 0.0,
-                         px, py, pz, sx, sy, sz, True,
+                         px, py, pz, sx, sy, sz, bool(True),
                          tris, spheres, origin, cell, dims, cell_start, cell_items, radius, cap, stop_below)
 
 
@@ -455,7 +465,7 @@ def triangle_spheres(tris: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate([c, (r * (1 + 1e-12) + 1e-12)[:, None]], axis=1))
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="f8[:,:] f8[:,:,:] f8[:,:] f8[:] f8 i8[:] i8[:] i4[:] f8 f8", stages=("grid", "safety"), parallel=_PAR_S, compile_s=2.0)
 def points_mesh_distance(points, tris, spheres, origin, cell, dims, cell_start, cell_items, radius, cap):  # noqa: ANN001, ANN201
     """Exact min distance (n,) float64 from each point to the hashed triangles, capped at ``cap``.
 
@@ -466,13 +476,13 @@ def points_mesh_distance(points, tris, spheres, origin, cell, dims, cell_start, 
     out = np.empty(n, np.float64)
     for r in prange(n):
         px, py, pz = points[r, 0], points[r, 1], points[r, 2]
-        d2 = _box_query_d2(px, py, pz, px, py, pz, 0.0, px, py, pz, px, py, pz, False,
+        d2 = _box_query_d2(px, py, pz, px, py, pz, 0.0, px, py, pz, px, py, pz, bool(False),
                            tris, spheres, origin, cell, dims, cell_start, cell_items, radius, cap, -1.0)
         out[r] = min(math.sqrt(d2), cap)
     return out
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="f8[:,:] f8[:,:] f8[:,:,:] f8[:,:] f8[:] f8 i8[:] i8[:] i4[:] f8 f8", stages=("safety",), parallel=_PAR_S, compile_s=1.2)
 def segments_mesh_distance(a, b, tris, spheres, origin, cell, dims, cell_start, cell_items, radius, cap):  # noqa: ANN001, ANN201
     """Exact min distance (n,) float64 from each segment a->b to the hashed triangles, capped at ``cap``."""
     n = a.shape[0]
@@ -484,7 +494,7 @@ def segments_mesh_distance(a, b, tris, spheres, origin, cell, dims, cell_start, 
     return out
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="f8[:,:] f8[:,:] f8[:,:,:] f8[:,:] f8[:] f8 i8[:] i8[:] i4[:] f8 f8", stages=("grid",), parallel=_PAR_S, compile_s=2.0)
 def segments_keep_clearance(a, b, tris, spheres, origin, cell, dims, cell_start, cell_items, radius, clearance):  # noqa: ANN001, ANN201
     """(n,) bool: True where segment a->b stays at least ``clearance`` from every triangle."""
     n = a.shape[0]
@@ -581,7 +591,7 @@ def _walk_segment(px, py, pz, qx, qy, qz, skip, first, tris, origin, cell, dims,
     return best_tri, best_t, best_near
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _dda_axis(p, d, c, o, cell):  # noqa: ANN001, ANN202
     if d > 0.0:
         return 1, ((c + 1) * cell + o - p) / d, cell / d
@@ -590,7 +600,7 @@ def _dda_axis(p, d, c, o, cell):  # noqa: ANN001, ANN202
     return 0, math.inf, math.inf
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="f8[:,:] f8[:,:] i8[:] f8[:,:,:] f8[:] f8 i8[:] i8[:] i4[:] f8", parallel=_PAR_S)
 def segments_first_hit(a, b, skip, tris, origin, cell, dims, cell_start, cell_items, eps):  # noqa: ANN001, ANN201
     """First triangle hit along each segment a->b, ignoring triangle ``skip[r]`` (-1: none).
 
@@ -610,7 +620,7 @@ def segments_first_hit(a, b, skip, tris, origin, cell, dims, cell_start, cell_it
     return tri, tt, near
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="f8[:,:] f8[:,:] i8[:] f8[:,:,:] f8[:] f8 i8[:] i8[:] i4[:] f8", stages=("visibility", "safety"), parallel=_PAR_S, compile_s=1.8)
 def segments_blocked(a, b, skip, tris, origin, cell, dims, cell_start, cell_items, eps):  # noqa: ANN001, ANN201
     """(n,) bool: True where segment a->b hits or touches any triangle other than ``skip[r]``."""
     n = a.shape[0]
@@ -622,7 +632,7 @@ def segments_blocked(a, b, skip, tris, origin, cell, dims, cell_start, cell_item
     return out
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="f8[:,:] f8[:,:] i8[:] i4[:] f8[:,:,:] f8[:] f8 i8[:] i8[:] i4[:] f8", stages=("visibility-exact",), parallel=_PAR_S, compile_s=1.8)
 def pairs_blocked(points, targets, indptr, faces, tris, origin, cell, dims, cell_start, cell_items, eps):  # noqa: ANN001, ANN201
     """(nnz,) bool for a CSR of pairs: does points[i] -> targets[faces[q]] hit any triangle but faces[q]?
 
@@ -679,7 +689,7 @@ def _cand_row(px, py, pz, centroids, normals, origin, cell, dims, cell_start, ce
     return m
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="f8[:,:] f8[:,:] f8[:,:] f8[:] f8 i8[:] i8[:] i4[:] f8 f8 b1 f8 f8", stages=("visibility",), parallel=_PAR_S, compile_s=2.0)
 def visibility_candidates(points, centroids, normals, origin, cell, dims, cell_start, cell_items,
                           dist, cos_min, double_sided, sin_lo, sin_hi):  # noqa: ANN001, ANN201
     """Faces passing the distance, incidence and pitch rules from each point, as CSR.
@@ -697,7 +707,7 @@ def visibility_candidates(points, centroids, normals, origin, cell, dims, cell_s
     for r in prange(n):
         counts[r] = _cand_row(points[r, 0], points[r, 1], points[r, 2], centroids, normals, origin, cell,
                               dims, cell_start, cell_items, dist, cos_min, double_sided, sin_lo, sin_hi,
-                              dummy, False)
+                              dummy, bool(False))
     indptr = np.zeros(n + 1, np.int64)
     for r in range(n):
         indptr[r + 1] = indptr[r] + counts[r]
@@ -705,12 +715,12 @@ def visibility_candidates(points, centroids, normals, origin, cell, dims, cell_s
     for r in prange(n):
         row = faces[indptr[r]:indptr[r + 1]]
         _cand_row(points[r, 0], points[r, 1], points[r, 2], centroids, normals, origin, cell,
-                  dims, cell_start, cell_items, dist, cos_min, double_sided, sin_lo, sin_hi, row, True)
+                  dims, cell_start, cell_items, dist, cos_min, double_sided, sin_lo, sin_hi, row, bool(True))
         row.sort()
     return indptr, faces
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="f8[:,:] f8[:,:] f8[:,:] f8[:] f8 i8[:] i8[:] i4[:] f8 f8 b1 f8 f8", stages=("visibility",), parallel=_PAR_S, compile_s=1.0)
 def visibility_candidate_counts(points, centroids, normals, origin, cell, dims, cell_start, cell_items,
                                 dist, cos_min, double_sided, sin_lo, sin_hi):  # noqa: ANN001, ANN201
     """(n,) int64: the number of candidate faces of each point (the row lengths of :func:`visibility_candidates`).
@@ -724,11 +734,11 @@ def visibility_candidate_counts(points, centroids, normals, origin, cell, dims, 
     for r in prange(n):
         counts[r] = _cand_row(points[r, 0], points[r, 1], points[r, 2], centroids, normals, origin, cell,
                               dims, cell_start, cell_items, dist, cos_min, double_sided, sin_lo, sin_hi,
-                              dummy, False)
+                              dummy, bool(False))
     return counts
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="f8[:,:] f8[:,:] f8[:,:] i8[:] i4[:] b1 f8[:] f8 f8 f8 b1[:] b1[:]", stages=("visibility",), parallel=_PAR_S, compile_s=0.8)
 def guard_rays(points, targets, normals, indptr, faces, double_sided, shift, thick_m, tau_m, cos_cap,
                point_flag, face_flag):  # noqa: ANN001, ANN201
     """Rays of the guarded embree pass for a CSR of (point, target face) pairs.
@@ -817,14 +827,14 @@ def guard_rays(points, targets, normals, indptr, faces, double_sided, shift, thi
     return org, dirs, tfar, confirm
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _touches(px, py, pz, qx, qy, qz, tr, eps):  # noqa: ANN001, ANN202
     hit, _t, _ne = _seg_tri_intersect(px, py, pz, qx, qy, qz, tr[0, 0], tr[0, 1], tr[0, 2], tr[1, 0], tr[1, 1],
                                       tr[1, 2], tr[2, 0], tr[2, 1], tr[2, 2], eps)
     return hit
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="f8[:,:] f8[:,:] i8[:] i4[:] f8[:,:,:] i4[:] i4[:] i8 b1[:] f8 i8[:] i4[:] i8[:] i4[:]", stages=("visibility",), parallel=_PAR_S, compile_s=1.8)
 def guard_decide(points, targets, indptr, faces, tris, prim, piece_src, prims_per_piece, confirm, eps,
                  tail_ptr, tail_ids, head_ptr, head_ids):  # noqa: ANN001, ANN201
     """Decide the pairs of a guarded embree pass: blocked, clear, or to confirm in float64.
@@ -886,7 +896,7 @@ def guard_decide(points, targets, indptr, faces, tris, prim, piece_src, prims_pe
     return blocked, out
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="f8[:,:] i8[:] f8[:,:,:] f8[:] f8 i8[:] i8[:] i4[:] f8", parallel=_PAR_S)
 def triangles_within(points, skip, tris, origin, cell, dims, cell_start, cell_items, radius):  # noqa: ANN001, ANN201
     """(n,) bool: some triangle other than ``skip[r]`` lies within ``radius`` (exact, closed) of ``points[r]``.
 
@@ -914,7 +924,7 @@ def triangles_within(points, skip, tris, origin, cell, dims, cell_start, cell_it
     return out
 
 
-@njit(cache=True, parallel=True)
+@kernel(sig="f8[:,:] i8[:] f8[:,:,:] f8[:] f8 i8[:] i8[:] i4[:] f8", stages=("visibility",), parallel=_PAR_S, compile_s=1.4)
 def triangles_within_csr(points, skip, tris, origin, cell, dims, cell_start, cell_items, radius):  # noqa: ANN001, ANN201
     """For each point, the triangles other than ``skip[r]`` within ``radius`` (exact, closed), as CSR.
 
@@ -959,7 +969,7 @@ def triangles_within_csr(points, skip, tris, origin, cell, dims, cell_start, cel
     return indptr, ids
 
 
-@njit(cache=True)
+@kernel(sig="i8[:] i4[:] i8[:] i4[:]", compile_s=0.8)
 def merge_csr_rows(indptr_a, faces_a, indptr_b, faces_b):  # noqa: ANN001, ANN201
     """Row-wise union of two CSR matrices with sorted rows (same row count).
 
