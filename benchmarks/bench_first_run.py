@@ -75,7 +75,7 @@ class _Stages(logging.Handler):
         elif msg.startswith("stage ") and " done in " in msg and stages:
             stages[-1][2] = now
 
-lg = logging.getLogger("missionplan.pipeline")
+lg = logging.getLogger("missionplan.planning.pipeline")
 lg.setLevel(logging.INFO)
 lg.addHandler(_Stages())
 lg.propagate = False

@@ -158,6 +158,14 @@ class _Terminal:
             self._ga(fraction, info or {})
             return
         self.close_bar()
+        from missionplan.planning.pipeline import COMPILE_STAGE  # loaded by now: the stage that calls us
+
+        if stage == COMPILE_STAGE and stage not in self.last:
+            if self.line_open:
+                sys.stderr.write("\n")
+            sys.stderr.write("first run after install: compiling the numba kernels once "
+                             "(cached for later runs)\n")
+            self.line_open = False
         label, text = stage, ""
         if stage.startswith("optimise."):
             label = stage[len("optimise."):]

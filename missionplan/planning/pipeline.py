@@ -29,7 +29,8 @@ from missionplan.structure.structure import Structure
 from missionplan.visibility.matrix import Visibility, compute_visibility
 
 __all__ = ["Prepared", "StageClock", "prepare", "check_report", "default_takeoff_m", "absolute_target",
-           "visibility_config", "prepare_structure_only"]
+           "visibility_config", "prepare_structure_only",
+           "warm_stage_kernels", "COMPILE_STAGE"]
 
 log = logging.getLogger(__name__)
 
@@ -109,6 +110,28 @@ def visibility_config(site: SiteConfig):  # type: ignore[no-untyped-def]
     return vis
 
 
+#: The progress stage of :func:`warm_stage_kernels` (only seen on a cold numba cache).
+COMPILE_STAGE = "compiling numba kernels"
+
+
+def warm_stage_kernels(stages: list[str], progress: Progress | None = None) -> None:
+    """Compile (first run after install) or load the numba kernels of ``stages`` before they run.
+
+    On a warm cache this only loads them (milliseconds) and reports nothing. On a cold one it
+    logs the first-run notice and reports ``progress(COMPILE_STAGE, fraction)``, so that
+    the first run shows what it is doing instead of seeming to hang.
+    """
+    from missionplan._kernels.compile import warm_kernels
+
+    def tick(_label: str, fraction: float) -> None:
+        if progress is not None:
+            progress(COMPILE_STAGE, fraction)
+
+    report = warm_kernels(stages, progress=tick, notice=log.info)
+    if report.cold:
+        log.info("compiled %d numba kernels in %.1f s (cached for later runs)", len(report.compiled), report.seconds)
+
+
 def prepare(site: SiteConfig, progress: Progress | None = None, *, refuse_unreachable: bool = False) -> Prepared:
     """Run loading, viewpoint space and visibility for ``site``.
 
@@ -123,6 +146,8 @@ def prepare(site: SiteConfig, progress: Progress | None = None, *, refuse_unreac
         achievable share (``plan`` does, before optimising; ``check`` only reports).
     """
     clock = StageClock()
+    warm_stage_kernels(["grid", "visibility", "safety"]
+                       + (["visibility-exact"] if site.visibility.backend == "exact" else []), progress)
     with clock.stage("load"):
         structure, load_report = load_structure(site.model, site.obstacles, site.focus_zones, site.base_dir)
     takeoff = np.asarray(site.takeoff.position_m, float) if site.takeoff.position_m else default_takeoff_m(structure)

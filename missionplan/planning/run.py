@@ -86,7 +86,10 @@ def optimise(prep, *, progress: Progress | None = None,  # type: ignore[no-untyp
     if site.optimizer.method == "ga":
         from missionplan.optimise.ga.engine import GeneticPlanner
 
+        from missionplan.planning.pipeline import warm_stage_kernels
+
         cfg = site.optimizer.ga
+        warm_stage_kernels(["ga"], progress)
 
         def cb(gen: int, best_length_m: float, best_coverage: float) -> None:
             _tick(progress, "optimise.ga", (gen + 1) / max(cfg.generations, 1),
