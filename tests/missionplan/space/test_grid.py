@@ -183,7 +183,14 @@ def test_build_viewpoint_space__memory_estimate_bounds_the_measured_peak() -> No
 
     from missionplan.space.grid import GRID_BYTES_PER_POINT
 
-    proc = subprocess.run([sys.executable, "-c", _GRID_PEAK_CHILD, "0.3"], capture_output=True, text=True, timeout=600)
+    import os
+
+    # one numba thread: the kernels stay on their serial versions, warmed on the small grid; with two, a
+    # slow serial call switches a kernel to its parallel version, whose compilation (LLVM's memory) would
+    # then land inside the measured peak
+    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    proc = subprocess.run([sys.executable, "-c", _GRID_PEAK_CHILD, "0.3"], capture_output=True, text=True,
+                          timeout=600, env=env)
     assert proc.returncode == 0, proc.stderr
     got = json.loads(proc.stdout.strip().splitlines()[-1])
     assert got["n_alloc"] > 200_000
