@@ -80,22 +80,7 @@ def _modules() -> dict[str, Path]:
 
 def _imports(module: str, path: Path) -> set[str]:
     """Every module ``module`` imports (absolute names; imports inside functions too)."""
-    tree = ast.parse(path.read_text(encoding="utf-8"))
-    is_pkg = path.name == "__init__.py"
-    found = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            found |= {a.name for a in node.names}
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = module.split(".") if is_pkg else module.split(".")[:-1]
-                base = base[:len(base) - (node.level - 1)]
-                name = ".".join(base + ([node.module] if node.module else []))
-            else:
-                name = node.module or ""
-            found.add(name)
-            found |= {f"{name}.{a.name}" for a in node.names}
-    return found
+    return _imports_of_nodes(module, path, ast.parse(path.read_text(encoding="utf-8")))
 
 
 @pytest.fixture(scope="module")
@@ -194,7 +179,8 @@ def test_import_graph__no_cycle_between_modules_at_import_time(graph: dict[str, 
             visit(n, [])
 
 
-def _imports_of_nodes(module: str, path: Path, tree: ast.Module) -> set[str]:
+def _imports_of_nodes(module: str, path: Path, tree: ast.AST) -> set[str]:
+    """Every module the import statements in ``tree`` (of ``module``, at ``path``) name, as absolute names."""
     is_pkg = path.name == "__init__.py"
     found = set()
     for node in ast.walk(tree):
