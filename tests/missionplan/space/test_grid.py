@@ -156,7 +156,7 @@ def test_build_viewpoint_space__random_boxes_keep_safety(rng: np.random.Generato
 
 
 _GRID_PEAK_CHILD = r"""
-import json, resource, sys
+import gc, json, resource, sys
 import numpy as np
 import missionplan
 from missionplan.planning.pipeline import default_takeoff_m
@@ -165,10 +165,18 @@ from missionplan.structure.model import load_structure
 site = missionplan.load_site(None, {"grid.interval_m": float(sys.argv[1])})
 structure, _ = load_structure(site.model, site.obstacles, site.focus_zones, site.base_dir)
 takeoff = default_takeoff_m(structure)
-build_viewpoint_space(structure, site.grid, (), takeoff, 0.5)   # compiles the kernels on a small grid
-base_kb = int(open("/proc/self/statm").read().split()[1]) * resource.getpagesize() // 1024   # resident now
-space = build_viewpoint_space(structure, site.grid, site.no_fly_zones, takeoff, site.visibility.visible_distance_m)
-peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+args = (structure, site.grid, site.no_fly_zones, takeoff, site.visibility.visible_distance_m)
+build_viewpoint_space(*args)   # once first: every kernel it calls is compiled (or loaded) and every version chosen
+gc.collect()
+with open("/proc/self/clear_refs", "w") as f:   # reset the peak resident size (VmHWM) to the current one
+    f.write("5")
+def status_kb(key):
+    for line in open("/proc/self/status"):
+        if line.startswith(key + ":"):
+            return int(line.split()[1])
+base_kb = status_kb("VmRSS")
+space = build_viewpoint_space(*args)
+peak_kb = status_kb("VmHWM")
 st = space.stats
 print(json.dumps({"n_alloc": st.n_grid - st.rejected_below_min_height, "grown_bytes": (peak_kb - base_kb) * 1024}))
 """
@@ -183,14 +191,11 @@ def test_build_viewpoint_space__memory_estimate_bounds_the_measured_peak() -> No
 
     from missionplan.space.grid import GRID_BYTES_PER_POINT
 
-    import os
-
-    # one numba thread: the kernels stay on their serial versions, warmed on the small grid; with two, a
-    # slow serial call switches a kernel to its parallel version, whose compilation (LLVM's memory) would
-    # then land inside the measured peak
-    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    # the child builds the grid twice and measures the second build's peak above what it held before (the
+    # first one compiles or loads the kernels, whose memory must not count: on a cold numba cache it did,
+    # 1,664-2,601 B/point against 1,012-1,027 warm)
     proc = subprocess.run([sys.executable, "-c", _GRID_PEAK_CHILD, "0.3"], capture_output=True, text=True,
-                          timeout=600, env=env)
+                          timeout=600)
     assert proc.returncode == 0, proc.stderr
     got = json.loads(proc.stdout.strip().splitlines()[-1])
     assert got["n_alloc"] > 200_000
