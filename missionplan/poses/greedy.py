@@ -47,7 +47,7 @@ from typing import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from missionplan.visibility.camera import CameraConfig, _view_matrix, direction_pitch_yaw
+from missionplan.visibility.camera import CameraConfig, _view_matrix, _view_row_slots, direction_pitch_yaw
 from missionplan.errors import PlannerError
 from missionplan.arrays import readonly
 from missionplan.visibility.problem import CoverageProblem
@@ -240,7 +240,11 @@ class _Candidates:
                     self._cache[b0 + r] = row
                     self._cached += row.size
             return self._cache[c]
-        return np.flatnonzero(self.view_block(t, c, c + 1)[0]).astype(np.int64) + s0
+        # cache full: one row at a time, as the greedy asks (the kernel: NumPy's per-call overhead was
+        # most of a row's cost, 2.1 M rows on beamslab at a 10 m visible distance)
+        i = int(self.nodes[t])
+        return _view_row_slots(self.camera, self.cand_dir[c], self.problem.face_centroid_m, self.problem.points_m[i],
+                               self.problem.visible_faces(i), s0)
 
 
 def _build_candidates(problem: CoverageProblem, path: NDArray[np.int32], camera: CameraConfig,

@@ -270,6 +270,55 @@ def _view_matrix(
     )
 
 
+def _view_limits(camera: CameraConfig) -> tuple[bool, float, float]:
+    """(cone model?, first limit, second limit) in degrees, as :func:`_view_matrix` compares them."""
+    if camera.model == "cone":
+        return True, 0.5 * camera.fov_deg + ANGLE_TOL_DEG, 0.0
+    return False, 0.5 * camera.fov_h_deg + ANGLE_TOL_DEG, 0.5 * camera.fov_v_deg + ANGLE_TOL_DEG
+
+
+def _view_matrix_kernel(
+    camera: CameraConfig, dirs: NDArray[np.float64], vectors: NDArray[np.float64]
+) -> NDArray[np.bool_]:
+    """:func:`_view_matrix` computed by a numba kernel, bit for bit the same (fewer rows: less overhead).
+
+    The kernel saves NumPy's per-call overhead (most of the cost of a single row) and
+    costs a compilation on first use.
+    """
+    from missionplan._kernels.poses import view_matrix
+
+    cone, a, b = _view_limits(camera)
+    return view_matrix(np.asarray(dirs, np.float64), np.asarray(vectors, np.float64), cone, a, b,
+                       float(_VERTICAL_EPS))
+
+
+def _view_row_slots(camera: CameraConfig, axis: NDArray[np.float64], centroids_m: NDArray[np.float64],
+                    origin_m: NDArray[np.float64], faces: NDArray[np.int32], first_slot: int) -> NDArray[np.int64]:
+    """``flatnonzero(_view_matrix(camera, axis[None], centroids_m[faces] - origin_m)[0]) + first_slot``, by a kernel.
+
+    Parameters
+    ----------
+    axis : (3,) float64
+        Camera axis (non-zero).
+    centroids_m : (F, 3) float64
+    origin_m : (3,) float64
+        Camera position.
+    faces : (m,) int32
+        Faces tested, indices into ``centroids_m``.
+    first_slot : int
+        Added to the positions ``j`` of the faces in view.
+
+    Returns
+    -------
+    (k,) int64, ascending
+    """
+    from missionplan._kernels.poses import view_row_slots
+
+    cone, a, b = _view_limits(camera)
+    return view_row_slots(np.asarray(axis, np.float64), centroids_m, np.asarray(origin_m, np.float64),
+                          np.asarray(faces, np.int32), int(first_slot), cone, a, b, float(_VERTICAL_EPS))
+
+
 def in_view(camera: CameraConfig, pose_dir: object, vectors: object) -> NDArray[np.bool_]:
     """Which vectors from the camera lie inside its field of view.
 

@@ -378,6 +378,22 @@ def test_greedy_poses__deterministic(box: CoverageProblem) -> None:
     np.testing.assert_array_equal(a.faces, b.faces)
 
 
+@pytest.mark.parametrize("cam_name", list(CAMERAS))
+def test_greedy_poses__full_view_cache_gives_the_same_poses(box: CoverageProblem, cam_name: str,
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    # with no room in the view cache every row comes from the single-row kernel, not the NumPy blocks
+    import missionplan.poses.greedy as greedy
+
+    path = _box_path(box, 25, seed=3)
+    want = greedy_poses(box, path, CAMERAS[cam_name])
+    monkeypatch.setattr(greedy, "_VIEW_CACHE_ENTRIES", 0)
+    got = greedy_poses(box, path, CAMERAS[cam_name])
+    assert got.n_poses == want.n_poses > 0
+    for name in ("path_index", "node", "target_face", "direction", "pitch_deg", "yaw_local_deg", "faces_indptr",
+                 "faces", "not_seeable_faces"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+
+
 def test_greedy_poses__empty_path_and_blind_path() -> None:
     problem = _problem([[0, 0, 0], [1, 0, 0]], [[0], []], [[3, 0, 0]])
     empty = greedy_poses(problem, np.zeros(0, np.int32), CameraConfig())
