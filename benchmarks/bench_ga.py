@@ -44,6 +44,8 @@ from pathlib import Path
 
 import numpy as np
 
+from _baseline import export_revision  # sibling module (the benchmarks run as scripts)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -104,19 +106,6 @@ def worker(args: argparse.Namespace) -> None:
 
 
 # --------------------------------------------------------------------------- comparison with a baseline revision
-
-
-def export_revision(ref: str, out: Path) -> tuple[str, Path]:
-    """``git archive`` the ``missionplan`` package of ``ref`` into ``out/baseline-<sha>`` (kept for reuse)."""
-    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short=12", ref], check=True, capture_output=True,
-                         text=True).stdout.strip()
-    tree = out / f"baseline-{sha}"
-    if not (tree / "missionplan" / "__init__.py").exists():
-        tree.mkdir(parents=True, exist_ok=True)
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", sha, "missionplan"], check=True,
-                                 capture_output=True).stdout
-        subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
-    return sha, tree
 
 
 def run_worker(tree: Path | None, npz: Path, seed: int, cfg: dict, threads: str) -> dict:

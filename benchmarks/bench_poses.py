@@ -42,6 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
+from _baseline import export_revision  # sibling module (the benchmarks run as scripts)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 #: case -> (site file or None for the built-in bridge, overrides, path kind)
@@ -133,19 +135,6 @@ def worker(args: argparse.Namespace) -> None:
     wall, cpu = time.perf_counter() - t, time.process_time() - c
     print(json.dumps({"case": args.case, "cpu_seconds": cpu, "seconds": wall, "poses": poses.n_poses,
                       "digest": poses_digest(poses), "load": os.getloadavg()[0]}))
-
-
-def export_revision(ref: str, out: Path) -> tuple[str, Path]:
-    """``git archive`` the ``missionplan`` package of ``ref`` into ``out/baseline-<sha>`` (kept for reuse)."""
-    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short=12", ref], check=True, capture_output=True,
-                         text=True).stdout.strip()
-    tree = out / f"baseline-{sha}"
-    if not (tree / "missionplan" / "__init__.py").exists():
-        tree.mkdir(parents=True, exist_ok=True)
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", sha, "missionplan"], check=True,
-                                 capture_output=True).stdout
-        subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
-    return sha, tree
 
 
 def run_worker(tree: Path | None, case: str, case_dir: Path) -> dict:
