@@ -1,23 +1,9 @@
 import numpy as np
 import pytest
 
-from _ga_synthetic import random_continuous_paths, grid_graph
+from _ga_synthetic import random_continuous_paths
 from missionplan._kernels import ga as K
 from missionplan.optimise.ga import NeighbourPairCrossover, crossover_pair, is_continuous, pack_paths, unpack_paths
-from missionplan.visibility.problem import CoverageProblem
-
-
-@pytest.fixture(scope="module")
-def plane():
-    """3 x 3 grid, 8-connected; node id = 3 * x + y."""
-    pts, indptr, indices, _ = grid_graph((3, 3, 1))
-    n = len(pts)
-    return CoverageProblem(
-        points_m=pts, nbr_indptr=indptr, nbr_indices=indices, vis_indptr=np.zeros(n + 1, np.int64),
-        vis_faces=np.zeros(0, np.int32), face_area_m2=np.ones(1), face_weight=np.ones(1, np.int32),
-        face_centroid_m=np.zeros((1, 3)), face_normal=np.tile([0.0, 0, 1], (1, 1)), takeoff_node=0,
-        coverage_target=0.5, segment_edges_m=np.array([0.0, 2.0]), top_z_m=0.0,
-    )
 
 
 def _n_pairs(problem, a, b, max_offset=1.0):

@@ -11,19 +11,6 @@ C1, C2 = 1 / 3, 2 / 3
 SKIP, CHANGE, ADD, DELETE = (0.9, 0.0, 0.0), (0.0, 0.1, 0.0), (0.0, 0.5, 0.0), (0.0, 0.9, 0.0)
 
 
-@pytest.fixture(scope="module")
-def plane():
-    """3 x 3 grid, 8-connected; node id = 3 * x + y."""
-    pts, indptr, indices, _ = grid_graph((3, 3, 1))
-    n = len(pts)
-    return CoverageProblem(
-        points_m=pts, nbr_indptr=indptr, nbr_indices=indices, vis_indptr=np.zeros(n + 1, np.int64),
-        vis_faces=np.zeros(0, np.int32), face_area_m2=np.ones(1), face_weight=np.ones(1, np.int32),
-        face_centroid_m=np.zeros((1, 3)), face_normal=np.tile([0.0, 0, 1], (1, 1)), takeoff_node=0,
-        coverage_target=0.5, segment_edges_m=np.array([0.0, 2.0]), top_z_m=0.0,
-    )
-
-
 def _args(problem, target_share=None, hops=2):
     """Graph, hop table, face words, visibility and target area arguments of :func:`K.mutate_population`."""
     share = problem.coverage_target if target_share is None else target_share
