@@ -120,10 +120,10 @@ def _parse_poses(plan: Mapping[str, Any], n_path: int, cfg: MissionConfig) -> di
         last = pi
         if not (math.isfinite(pitch) and math.isfinite(yaw)):
             raise ExportError(f"pose {k} (path_index {pi}) has a non-finite pitch or yaw")
-        if not cfg.pitch_min_deg <= pitch <= cfg.pitch_max_deg:
+        if not cfg.pitch_allowed(pitch):
             raise ExportError(
-                f"pose {k} (path_index {pi}) has gimbal pitch {pitch:.2f} deg outside the gimbal range "
-                f"[{cfg.pitch_min_deg}, {cfg.pitch_max_deg}] (mission.pitch_min_deg / mission.pitch_max_deg)")
+                f"pose {k} (path_index {pi}) has gimbal pitch {pitch:.6g} deg outside the gimbal range "
+                f"{cfg.pitch_range_text()}")
         by_index.setdefault(pi, []).append((k, pose))
     return by_index
 

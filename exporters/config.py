@@ -19,9 +19,18 @@ import numbers
 from dataclasses import dataclass
 from typing import Literal
 
+import numpy as np
+
 from exporters.errors import ExportConfigError, ExportError
 
-__all__ = ["MissionConfig"]
+__all__ = ["MissionConfig", "PITCH_TOLERANCE_DEG", "PITCH_KEYS"]
+
+#: A gimbal pitch within this much of a limit counts as AT the limit, degrees: the angles of a
+#: pose pass through a unit vector and back (local frame -> earth frame), which moves a pitch
+#: chosen exactly at a limit by ~1e-13 deg; nothing a gimbal or a file can tell apart.
+PITCH_TOLERANCE_DEG = 1e-6
+#: where the user sets the gimbal's pitch range (the mission copies it from there)
+PITCH_KEYS = "camera.pitch_min_deg / camera.pitch_max_deg"
 
 Firmware = Literal["ardupilot", "px4"]
 Gimbal = Literal["tilt", "pan_tilt"]
@@ -99,9 +108,12 @@ class MissionConfig:
     min_height_m : float
         Lowest waypoint altitude above the takeoff point, [0, 500] m.
     pitch_min_deg, pitch_max_deg : float
-        Gimbal mechanical pitch range, degrees, within [-90, 90]; poses outside
-        are refused.  The default +90 top accepts every planned pose: set it to
-        your gimbal's real limit (and ArduPilot MNT1_PITCH_MAX to match).
+        Gimbal mechanical pitch range, degrees, within [-90, 90], copied from
+        ``camera.pitch_min_deg`` / ``camera.pitch_max_deg`` (the site file sets it
+        there once).  The range is inclusive (:meth:`pitch_allowed`): a pose at a
+        limit is flown there; poses outside are refused.  The default +90 top
+        accepts every planned pose: set it to your gimbal's real limit (and
+        ArduPilot MNT1_PITCH_MAX to match).
     alt_mode : {'relative', 'amsl'}
         Altitudes relative to home (frame 3, default) or AMSL (frame 0).
     camera_id : int
@@ -153,7 +165,8 @@ class MissionConfig:
         if self.hold_s is not None:
             self._check_range("hold_s", self.hold_s, 0.0, 120.0, False)
         if self.pitch_min_deg > self.pitch_max_deg:
-            raise _bad("pitch_min_deg", self.pitch_min_deg, f"<= mission.pitch_max_deg ({self.pitch_max_deg})")
+            raise ExportConfigError(f"the gimbal pitch range is empty: camera.pitch_min_deg = {self.pitch_min_deg!r} "
+                                    f"is above camera.pitch_max_deg = {self.pitch_max_deg!r}")
         if self.max_items is not None and (isinstance(self.max_items, bool) or not isinstance(self.max_items, int)
                                            or not 10 <= self.max_items <= 65534):
             raise _bad("max_items", self.max_items, "an integer in [10, 65534] or unset")
@@ -169,6 +182,33 @@ class MissionConfig:
             raise _bad(key, value, f"a number in {'(' if lo_open else '['}{lo}, {hi}]")
         if (value <= lo if lo_open else value < lo) or value > hi:
             raise _bad(key, value, f"{'(' if lo_open else '['}{lo}, {hi}]")
+
+    def pitch_allowed(self, pitch_deg: "float | np.ndarray") -> "bool | np.ndarray":
+        """The one gimbal-range rule: ``pitch_min_deg <= pitch <= pitch_max_deg``, inclusive.
+
+        A pitch within :data:`PITCH_TOLERANCE_DEG` outside a limit counts as at the
+        limit (the float noise of a direction's round trip through a vector).  Pose
+        choice (through the flown-angle map), the mission builder and the validator
+        all judge a pitch by this rule, so a pose chosen at a limit is never refused
+        later.
+
+        Parameters
+        ----------
+        pitch_deg : float or (n,) float64
+            Gimbal pitch, degrees, + up.
+
+        Returns
+        -------
+        bool or (n,) bool
+            False for NaN.
+        """
+        p = np.asarray(pitch_deg, dtype=np.float64)
+        ok = (p >= self.pitch_min_deg - PITCH_TOLERANCE_DEG) & (p <= self.pitch_max_deg + PITCH_TOLERANCE_DEG)
+        return bool(ok) if ok.ndim == 0 else ok
+
+    def pitch_range_text(self) -> str:
+        """``[lo, hi] deg (camera.pitch_min_deg / camera.pitch_max_deg)``, for messages."""
+        return f"[{self.pitch_min_deg:g}, {self.pitch_max_deg:g}] deg ({PITCH_KEYS})"
 
     @staticmethod
     def _turn_deg(heading_change_deg: float) -> float:

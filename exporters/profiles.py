@@ -48,7 +48,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pymavlink.dialects.v20 import common as mav
 
-from exporters.config import MissionConfig
+from exporters.config import PITCH_TOLERANCE_DEG, MissionConfig
 from exporters.errors import ExportError
 from exporters.mission import MissionItem
 
@@ -203,6 +203,9 @@ class FirmwareProfile:
           stored value equals the sent one; half a degree rounds up); a pitch is
           never rounded out of ``[cfg.pitch_min_deg, cfg.pitch_max_deg]``: where
           the nearest degree lies outside, the next whole degree inside is taken.
+        * The range is inclusive, by :meth:`MissionConfig.pitch_allowed` (a pitch
+          within :data:`~exporters.config.PITCH_TOLERANCE_DEG` outside a limit is
+          taken as the limit): the same rule as the builder's and the validator's.
           CONDITION_YAW gets the same whole-degree yaw (with a tilt-only gimbal
           the camera yaw is the vehicle heading, so both must agree).
         * PX4: float32 angles, flown as planned (the float32 rounding, < 1e-5 deg,
@@ -238,18 +241,16 @@ class FirmwareProfile:
         lo, hi = float(cfg.pitch_min_deg), float(cfg.pitch_max_deg)
         if not (np.all(np.isfinite(pitch)) and np.all(np.isfinite(yaw))):
             raise ExportError("gimbal pitch and yaw must be finite numbers of degrees, got NaN or infinity")
-        outside = (pitch < lo) | (pitch > hi)
+        outside = ~np.asarray(cfg.pitch_allowed(pitch), dtype=bool)
         if np.any(outside):
             bad = float(pitch[outside].flat[0])
-            raise ExportError(f"gimbal pitch {bad:g} deg is outside the gimbal range [{lo:g}, {hi:g}] "
-                              "(mission.pitch_min_deg / mission.pitch_max_deg, from camera.pitch_min_deg / "
-                              "camera.pitch_max_deg)")
+            raise ExportError(f"gimbal pitch {bad:.6g} deg is outside the gimbal range {cfg.pitch_range_text()}")
+        pitch = np.clip(pitch, lo, hi)                  # a pitch within the tolerance of a limit is at it
         if self.gimbal_whole_degrees:
-            inside_lo, inside_hi = math.ceil(lo), math.floor(hi)
+            inside_lo, inside_hi = math.ceil(lo - PITCH_TOLERANCE_DEG), math.floor(hi + PITCH_TOLERANCE_DEG)
             if inside_lo > inside_hi:
-                raise ExportError(f"the gimbal range [{lo:g}, {hi:g}] deg holds no whole degree, and {self.name} "
-                                  "stores gimbal angles as whole degrees: widen camera.pitch_min_deg / "
-                                  "camera.pitch_max_deg to include one")
+                raise ExportError(f"the gimbal range {cfg.pitch_range_text()} holds no whole degree, and "
+                                  f"{self.name} stores gimbal angles as whole degrees: widen it to include one")
             flown_pitch = np.clip(np.floor(pitch + 0.5), inside_lo, inside_hi)
             flown_yaw = np.mod(np.floor(yaw + 0.5), 360.0)
         else:

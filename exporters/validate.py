@@ -147,13 +147,13 @@ def validate_mission(mission: Mission, frame: LocalFrame, checker: Any, cfg: Mis
                                   "return leg and NAV_LAND instead"))
         if it.command == CMD.DO_GIMBAL_MANAGER_PITCHYAW and math.isfinite(it.param1):
             stored = float(math.trunc(float(np.float32(it.param1)))) if profile.gimbal_whole_degrees else it.param1
-            if not cfg.pitch_min_deg <= it.param1 <= cfg.pitch_max_deg:
-                problems.append((seq, f"gimbal pitch {it.param1:.2f} deg is outside the gimbal range "
-                                      f"[{cfg.pitch_min_deg}, {cfg.pitch_max_deg}]"))
-            elif not cfg.pitch_min_deg <= stored <= cfg.pitch_max_deg:
-                problems.append((seq, f"gimbal pitch {it.param1:.2f} deg is stored by {mission.firmware} as "
+            if not cfg.pitch_allowed(it.param1):
+                problems.append((seq, f"gimbal pitch {it.param1:.6g} deg is outside the gimbal range "
+                                      f"{cfg.pitch_range_text()}"))
+            elif not cfg.pitch_allowed(stored):
+                problems.append((seq, f"gimbal pitch {it.param1:.6g} deg is stored by {mission.firmware} as "
                                       f"{stored:g} deg (whole degrees, truncated toward zero), outside the gimbal "
-                                      f"range [{cfg.pitch_min_deg}, {cfg.pitch_max_deg}]: write a whole degree"))
+                                      f"range {cfg.pitch_range_text()}: write a whole degree"))
             if not -180.0 <= it.param2 <= 180.0:
                 problems.append((seq, f"gimbal yaw {it.param2} deg is outside [-180, 180]"))
         if it.command == CMD.CONDITION_YAW and math.isfinite(it.param1) and not 0.0 <= it.param1 <= 360.0:

@@ -30,7 +30,7 @@ from missionplan.visibility.matrix import Visibility, compute_visibility
 
 __all__ = ["Prepared", "StageClock", "prepare", "check_report", "default_takeoff_m", "absolute_target",
            "visibility_config", "prepare_structure_only",
-           "warm_stage_kernels", "COMPILE_STAGE"]
+           "warm_stage_kernels", "COMPILE_STAGE", "gimbal_limited"]
 
 log = logging.getLogger(__name__)
 
@@ -86,6 +86,10 @@ class Prepared:
     problem: CoverageProblem
     takeoff_m: np.ndarray
     clock: StageClock
+    #: the absolute target the site asks for, when the optimiser plans to less (see :func:`prepare`)
+    requested_target: float | None = None
+    #: why the plan is planned below the requested target (None: it is not)
+    shortfall_reason: str | None = None
 
 
 def default_takeoff_m(structure: Structure) -> np.ndarray:
@@ -144,6 +148,11 @@ def prepare(site: SiteConfig, progress: Progress | None = None, *, refuse_unreac
     refuse_unreachable : bool
         Raise :class:`InfeasiblePlanError` when the coverage target exceeds the
         achievable share (``plan`` does, before optimising; ``check`` only reports).
+        When the camera's gimbal pitch range is what limits the achievable share
+        (a range narrower than [-90, 90]), the problem is set to the achievable
+        share instead and :attr:`Prepared.shortfall_reason` says so: the plan is
+        then written as incomplete (exit 3), which is what a gimbal that cannot
+        look up at a deck gives.
     """
     clock = StageClock()
     warm_stage_kernels(["grid", "visibility", "safety"]
@@ -166,7 +175,18 @@ def prepare(site: SiteConfig, progress: Progress | None = None, *, refuse_unreac
         structure = structure.with_flipped_faces(vis.reoriented_faces)
     achievable = float(vis.achievable_coverage)
     target = absolute_target(site, achievable)
-    if refuse_unreachable and target > achievable + 1e-12:
+    requested, shortfall = None, None
+    if refuse_unreachable and target > achievable + 1e-12 and gimbal_limited(site.camera):
+        # the gimbal's range is the user's hardware, not a typo: plan what it can photograph and
+        # say what it cannot (an incomplete plan, exit 3) rather than refusing the site
+        cam = site.camera
+        requested, shortfall = target, (
+            f"the gimbal pitch range [{cam.pitch_min_deg:g}, {cam.pitch_max_deg:g}] deg (camera.pitch_min_deg / "
+            f"camera.pitch_max_deg) lets the camera see at most {achievable * 100:.2f} % of the target area; "
+            f"the plan covers what it can")
+        log.warning("%s", shortfall)
+        target = achievable
+    elif refuse_unreachable and target > achievable + 1e-12:
         raise InfeasiblePlanError(
             f"coverage.target = {site.coverage.target:.4f} cannot be reached: at most {achievable:.4f} of the "
             f"target area ({achievable * 100:.2f}%) is visible from the free viewpoints. Lower coverage.target, "
@@ -188,7 +208,12 @@ def prepare(site: SiteConfig, progress: Progress | None = None, *, refuse_unreac
         segment_edges_m=structure.segment_edges_m,
         top_z_m=structure.top_z_m,
     )
-    return Prepared(site, structure, load_report, space, vis, problem, takeoff, clock)
+    return Prepared(site, structure, load_report, space, vis, problem, takeoff, clock, requested, shortfall)
+
+
+def gimbal_limited(camera) -> bool:  # type: ignore[no-untyped-def]
+    """True when the camera's gimbal pitch range is narrower than [-90, 90] deg."""
+    return bool(camera.pitch_min_deg > -90.0 or camera.pitch_max_deg < 90.0)
 
 
 def _plain(x: Any) -> Any:

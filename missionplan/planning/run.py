@@ -132,6 +132,26 @@ def flown_direction_map(frame, cfg):  # type: ignore[no-untyped-def]
     return flown
 
 
+def flown_pose_angles(pitch_deg: np.ndarray, yaw_north_deg: np.ndarray, cfg) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
+    """(pitch, earth yaw) arrays the firmware of ``cfg`` flies for these planned angles (degrees)."""
+    from exporters.profiles import get_profile
+
+    p, y = get_profile(cfg.firmware).flown_pose_angles(np.asarray(pitch_deg, float), np.asarray(yaw_north_deg, float),
+                                                       cfg)
+    return np.atleast_1d(np.asarray(p, float)), np.atleast_1d(np.asarray(y, float))
+
+
+def _gimbal_shortfall_note(camera) -> str:  # type: ignore[no-untyped-def]
+    """Why a narrowed gimbal can leave faces seen from the path out of every pose."""
+    from missionplan.planning.pipeline import gimbal_limited
+
+    if not gimbal_limited(camera):
+        return ""
+    return (f": the gimbal pitch range [{camera.pitch_min_deg:g}, {camera.pitch_max_deg:g}] deg "
+            f"(camera.pitch_min_deg / camera.pitch_max_deg) keeps some faces that the path sees outside every "
+            f"pose clamped to it; widen the range or lower coverage.target")
+
+
 def _sortie_entries(sp, frame, problem_path_len: int) -> list[dict[str, Any]]:  # type: ignore[no-untyped-def]
     out = []
     n = len(sp.sorties)
@@ -168,6 +188,9 @@ def _plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]
     cov, view_count = coverage_by_points(problem, path)
     cov_poses, pose_count = coverage_by_poses(problem, poses)
     yaw_north, pitch_geo = frame.direction_to_yaw_pitch(np.asarray(poses.direction, float)) if len(poses.node) else (np.zeros(0), np.zeros(0))
+    # the angles that will fly, exactly (whole degrees on ArduPilot): the direction went through a
+    # vector and back, which moves a pose chosen at a gimbal limit by ~1e-13 deg
+    pitch_flown, yaw_north = flown_pose_angles(pitch_geo, yaw_north, mcfg)
     wgs_path = frame.to_wgs84(pts) if len(pts) else np.zeros((0, 3))
     wgs_poses = frame.to_wgs84(np.asarray(poses.position_m, float)) if len(poses.node) else np.zeros((0, 3))
     pose_list = []
@@ -176,7 +199,7 @@ def _plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]
         pose_list.append({
             "path_index": int(poses.path_index[k]), "node": int(poses.node[k]),
             "local_m": poses.position_m[k], "wgs84": wgs_poses[k],
-            "direction": poses.direction[k], "pitch_deg": float(poses.pitch_deg[k]),
+            "direction": poses.direction[k], "pitch_deg": float(pitch_flown[k]),
             "yaw_local_deg": float(poses.yaw_local_deg[k]), "yaw_north_deg": float(yaw_north[k]),
             "faces": faces,
         })
@@ -205,10 +228,15 @@ def _plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]
     notes = [n for n in (transit_height_note(planner),) if n]
     target = float(problem.coverage_target)
     short = []
-    if cov < target - 1e-12:
+    requested = getattr(prep, "requested_target", None)
+    if requested is not None and cov_poses < requested - 1e-12:
+        short.append(f"coverage {cov_poses * 100:.2f} % by the camera poses is below the target "
+                     f"{requested * 100:.2f} %: {prep.shortfall_reason}")
+    elif cov < target - 1e-12:
         short.append(f"coverage {cov * 100:.2f} % by path points is below the target {target * 100:.2f} %")
     elif cov_poses < target - 1e-12:
-        short.append(f"coverage {cov_poses * 100:.2f} % by the camera poses is below the target {target * 100:.2f} %")
+        short.append(f"coverage {cov_poses * 100:.2f} % by the camera poses is below the target {target * 100:.2f} %"
+                     + _gimbal_shortfall_note(site.camera))
     plan = {
         "format": FORMAT, "format_version": FORMAT_VERSION,
         "package_version": __version__,
@@ -232,7 +260,7 @@ def _plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]
         "lengths_m": lengths,
         "coverage": {
             "target": site.coverage.target, "target_mode": site.coverage.mode,
-            "target_absolute": problem.coverage_target,
+            "target_absolute": requested if requested is not None else problem.coverage_target,
             "achieved": cov, "achieved_by_poses": cov_poses, "achievable": achievable,
             "total_area_m2": s.total_area_m2,
             "never_visible_area_m2": float(s.face_area_m2[never].sum()),

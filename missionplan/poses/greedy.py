@@ -1,8 +1,7 @@
 """Greedy camera poses along a path (Algorithm 2 of the paper).
 
 Candidate poses are (path point ``i``, direction from ``p_i`` to the centroid
-``c_j``) for every face ``j`` visible from ``i`` whose direction keeps within the
-gimbal pitch limits. A pose sees face ``k`` when ``k`` is visible from ``i`` and
+``c_j``, clamped into the gimbal pitch limits) for every face ``j`` visible from ``i``. A pose sees face ``k`` when ``k`` is visible from ``i`` and
 ``c_k - p_i`` is inside the camera's field of view (:func:`missionplan.visibility.camera.in_view`:
 the paper's cone, or a rectangle). The greedy repeatedly takes the candidate
 that sees the most still-unseen AREA (then the most still-unseen faces, so that
@@ -26,8 +25,11 @@ Decisions (DESIGN.md leaves them open)
   coverage by points (Eq. 2).
 * Faces visible from the path but in no candidate's view (their directions
   and their neighbours' are all outside the pitch limits) are reported in
-  :attr:`Poses.not_seeable_faces`. Only directions towards face centroids are
-  candidates (as in the paper); a direction clamped to a pitch limit is not tried.
+  :attr:`Poses.not_seeable_faces`. Candidates are the directions towards face
+  centroids (as in the paper); a direction outside the gimbal's pitch range is
+  clamped to the nearest limit, yaw kept (:func:`clamp_to_pitch_range`): the
+  visibility stage counts faces up to half the vertical field of view beyond a
+  limit, and the clamped pose is the one that sees them.
 * The greedy is lazy (a heap of upper bounds, exact because gains only fall);
   it picks the same poses as the plain greedy :func:`_greedy_eager_ref`, which
   tests compare it with. Gains are summed with :func:`math.fsum` (correctly
@@ -52,7 +54,7 @@ from missionplan.errors import PlannerError
 from missionplan.arrays import readonly
 from missionplan.visibility.problem import CoverageProblem
 
-__all__ = ["Poses", "greedy_poses", "validate_path", "DirectionMap"]
+__all__ = ["Poses", "greedy_poses", "validate_path", "DirectionMap", "clamp_to_pitch_range"]
 
 #: ``(c, 3) unit directions -> (c, 3) directions`` actually flown (see :func:`greedy_poses`).
 DirectionMap = Callable[[NDArray[np.float64]], NDArray[np.float64]]
@@ -247,6 +249,39 @@ class _Candidates:
                                self.problem.visible_faces(i), s0)
 
 
+def clamp_to_pitch_range(vectors: NDArray[np.float64], pitch_min_deg: float, pitch_max_deg: float) -> NDArray[np.float64]:
+    """Unit directions of ``vectors`` with their pitch clamped into the gimbal range (yaw kept).
+
+    A face whose centroid lies above the gimbal's top (or below its bottom) is
+    aimed at with the gimbal at that limit, same yaw: the visibility stage counts
+    such faces up to half the vertical field of view beyond the limit
+    (:mod:`missionplan.visibility.matrix`), and this is the pose that sees them.
+
+    Parameters
+    ----------
+    vectors : (n, 3) float64
+        Non-zero direction vectors, local frame.
+    pitch_min_deg, pitch_max_deg : float
+        Gimbal range, degrees, + up, inclusive.
+
+    Returns
+    -------
+    (n, 3) float64
+        Unit vectors; those already within the range are ``vectors`` normalised.
+    """
+    v = np.asarray(vectors, np.float64).reshape(-1, 3)
+    if v.shape[0] == 0:
+        return np.zeros((0, 3))
+    unit = v / np.linalg.norm(v, axis=1)[:, None]
+    pitch_deg, yaw_deg = direction_pitch_yaw(v)
+    out = (pitch_deg < pitch_min_deg) | (pitch_deg > pitch_max_deg)
+    if np.any(out):
+        p = np.radians(np.clip(pitch_deg[out], pitch_min_deg, pitch_max_deg))
+        y = np.radians(yaw_deg[out])
+        unit[out] = np.column_stack([np.cos(p) * np.cos(y), np.cos(p) * np.sin(y), np.sin(p)])
+    return unit
+
+
 def _build_candidates(problem: CoverageProblem, path: NDArray[np.int32], camera: CameraConfig,
                       direction_map: DirectionMap | None = None) -> _Candidates:
     _, first = np.unique(path, return_index=True)
@@ -265,16 +300,13 @@ def _build_candidates(problem: CoverageProblem, path: NDArray[np.int32], camera:
             continue
         visible_from_path[faces] = True
         vec = problem.face_centroid_m[faces] - problem.points_m[i]
-        pitch_deg, _ = direction_pitch_yaw(vec)
-        allowed = (pitch_deg >= camera.pitch_min_deg) & (pitch_deg <= camera.pitch_max_deg)
-        dirs = vec[allowed]
-        dirs = dirs / np.linalg.norm(dirs, axis=1)[:, None]
+        dirs = clamp_to_pitch_range(vec, camera.pitch_min_deg, camera.pitch_max_deg)
         if direction_map is not None and dirs.shape[0]:
             dirs = np.asarray(direction_map(dirs), np.float64).reshape(-1, 3)
             dirs = dirs / np.linalg.norm(dirs, axis=1)[:, None]
         ncand[t + 1] = dirs.shape[0]
         cand_node_parts.append(np.full(dirs.shape[0], t, dtype=np.int64))
-        cand_face_parts.append(faces[allowed].astype(np.int32))
+        cand_face_parts.append(faces.astype(np.int32))
         cand_dir_parts.append(dirs)
 
     def cat(parts: list, dtype: type, shape: tuple[int, ...] = (0,)) -> np.ndarray:

@@ -224,8 +224,8 @@ def test_build__hold_and_settle_sized_from_heading_change():
 
 
 def test_build__pose_outside_gimbal_range_refused_naming_the_pose():
-    with pytest.raises(ExportError, match=r"pose 3 \(path_index 6\) has gimbal pitch 30\.96 deg outside the gimbal "
-                                          r"range \[-90\.0, 20\.0\]"):
+    with pytest.raises(ExportError, match=r"pose 3 \(path_index 6\) has gimbal pitch 30\.96\d* deg outside the gimbal "
+                                          r"range \[-90, 20\] deg \(camera\.pitch_min_deg / camera\.pitch_max_deg\)"):
         build_mission(tiny_plan(), tiny_frame(), MissionConfig(pitch_max_deg=20.0))
 
 
