@@ -509,13 +509,13 @@ class Plan:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], scene: Scene, *, base_dir: Path | None = None) -> "Plan":
-        """Build from a plan.json dict and its scene (checked against the digest when the dict has one).
+        """Build from a plan.json dict and its scene, checked against the dict's ``scene_sha256``.
 
         Raises
         ------
         PlanFileError
-            Wrong format or version, missing parts, settings this version refuses, or a scene that is not
-            the plan's.
+            Wrong format or version, missing parts, settings this version refuses, a scene that is not
+            the plan's, or no ``scene_sha256`` to tell (a missing digest counts as a mismatch).
         """
         from missionplan.site import SiteConfig
 
@@ -527,7 +527,14 @@ class Plan:
         for key in ("path", "poses", "sorties", "takeoff", "anchor", "settings", "faces", "coverage"):
             if key not in d:
                 raise PlanFileError(f"plan.json lacks the required part \"{key}\"; it may have been edited by hand")
-        if d.get("scene_sha256") is not None and d["scene_sha256"] != scene.digest():
+        # A plan.json without its digest cannot be checked against its scene.npz, so it is refused like one
+        # whose digest differs: otherwise deleting the key would switch the check off (issue 16, item 6).
+        digest = d.get("scene_sha256")
+        if not isinstance(digest, str) or not digest:
+            raise PlanFileError(f"plan.json has no scene digest (\"scene_sha256\": {digest!r}), so its scene.npz "
+                                "cannot be checked against the plan: it may have been edited by hand; re-run "
+                                "`missionplan plan`")
+        if digest != scene.digest():
             raise PlanFileError("scene.npz is not the scene plan.json was planned and checked against (its digest "
                                 "differs): the folder mixes two plans; re-run `missionplan plan`")
         site_file = d.get("site_file")

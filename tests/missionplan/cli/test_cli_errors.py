@@ -399,6 +399,35 @@ def _(d: Path) -> list[Any]:
     return ["export", "out", "--format", "all"]
 
 
+def _tamper_without_digest(command: list[str], digest: str) -> Callable[[Path], list[Any]]:
+    """The issue's tampered folder: the structure in scene.npz moved 100 m, a path point (and its poses) moved
+    into the block, and plan.json's scene digest deleted (``digest = "deleted"``) or set to null."""
+    def setup(d: Path) -> list[Any]:
+        with np.load(d / "out" / "scene.npz") as z:
+            arrays = {k: np.array(z[k]) for k in z.files}
+        arrays["target_vertices_m"][:, 0] += 100.0
+        np.savez_compressed(d / "out" / "scene.npz", **arrays)
+        k = len(load_plan(d / "out")["path"]["local_m"]) // 2
+        _move_path_point_inside(d / "out", k, (0.0, 0.0, 1.5))     # centre of the 4 x 2 x 3 m block
+        plan = load_plan(d / "out")
+        if digest == "deleted":
+            del plan["scene_sha256"]
+        else:
+            plan["scene_sha256"] = None
+        (d / "out" / "plan.json").write_text(json.dumps(plan))
+        return command
+
+    return setup
+
+
+# a plan.json without its scene digest cannot switch the scene check off: every reader refuses it
+for _cmd, _argv in [("export", ["export", "out", "--format", "all"]), ("upload", ["upload", "out", "--dry-run"]),
+                    ("view", ["view", "out", "-q"])]:
+    for _digest in ["deleted", "null"]:
+        case(f"{_cmd}-scene-digest-{_digest}-tampered-scene", r"scene_sha256", r"scene\.npz", r"cannot be checked",
+             needs_plan=True)(_tamper_without_digest(_argv, _digest))
+
+
 @case("export-incomplete-plan-refused", r"incomplete", r"--allow-incomplete", needs_plan=True)
 def _(d: Path) -> list[Any]:
     plan = load_plan(d / "out")
@@ -603,6 +632,8 @@ DEFAULT_CASES = {
     "export-waypoint-inside-structure-ardupilot", "export-waypoint-inside-structure-ardupilot-writes-nothing",
     "upload-no-vehicle", "upload-malformed-url-notaurl", "validate-waypoint-inside-structure",
     "save-bridge-existing-file", "builtin-bridge-safety-distance-0",
+    "export-scene-digest-deleted-tampered-scene", "upload-scene-digest-null-tampered-scene",
+    "view-scene-digest-deleted-tampered-scene",
 }
 assert DEFAULT_CASES <= set(CASE_BY_NAME), sorted(DEFAULT_CASES - set(CASE_BY_NAME))
 
