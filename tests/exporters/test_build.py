@@ -347,7 +347,7 @@ def test_config__bad_values_name_the_key():
         MissionConfig(firmware="inav")
     with pytest.raises(ExportConfigError, match=r"mission.cruise_speed_m_s = 0.0 is out of range: allowed \(0.0, 20.0\]"):
         MissionConfig(cruise_speed_m_s=0.0)
-    with pytest.raises(ExportConfigError, match=r"mission.pitch_min_deg = 10.0 .* <= mission.pitch_max_deg"):
+    with pytest.raises(ExportConfigError, match=r"camera.pitch_min_deg = 10.0 is above camera.pitch_max_deg = 0.0"):
         MissionConfig(pitch_min_deg=10.0, pitch_max_deg=0.0)
     with pytest.raises(ExportConfigError, match=r"mission.max_items = 5 "):
         MissionConfig(max_items=5)

@@ -78,8 +78,10 @@ def test_cli_upload__ardupilot_like_vehicle_reads_back_identical(planned: Path) 
     gimbals = [i for i in sent if i.command == 1000]
     plan = json.loads((planned / "out" / "plan.json").read_text())
     assert len(gimbals) == len(plan["poses"]) > 0
-    assert any(not float(p["pitch_deg"]).is_integer() for p in plan["poses"])   # planned with fractions ...
-    assert all(float(g.param1).is_integer() and float(g.param2).is_integer() for g in gimbals)  # ... written whole
+    # plan.json holds the angles that fly (whole degrees on ArduPilot), and the mission writes exactly those
+    assert all(float(g.param1).is_integer() and float(g.param2).is_integer() for g in gimbals)
+    assert [g.param1 for g in gimbals] == [p["pitch_deg"] for p in plan["poses"]]
+    assert [g.param2 % 360.0 for g in gimbals] == [p["yaw_north_deg"] for p in plan["poses"]]
     yaws = [i.param1 for i in sent if i.command == 115]
     assert yaws == [g.param2 % 360.0 for g in gimbals]           # the vehicle heading agrees with the gimbal yaw
 

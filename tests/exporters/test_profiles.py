@@ -53,7 +53,7 @@ def test_flown_pose_angles__never_rounds_a_pitch_out_of_the_gimbal_range():
     pitch, yaw = ARDUPILOT.flown_pose_angles(np.array([30.5, 30.4, -89.7, -89.4, 0.2]), np.zeros(5), cfg)
     np.testing.assert_array_equal(pitch, [30.0, 30.0, -89.0, -89.0, 0.0])    # 31 and -90 are outside
     assert pitch.dtype == np.float64 and yaw.shape == (5,)
-    with pytest.raises(ExportError, match=r"the gimbal range \[10.2, 10.8\] deg holds no whole degree"):
+    with pytest.raises(ExportError, match=r"the gimbal range \[10.2, 10.8\] deg \(camera.pitch_min_deg / camera.pitch_max_deg\) holds no whole degree"):
         ARDUPILOT.flown_pose_angles(10.5, 0.0, MissionConfig(pitch_min_deg=10.2, pitch_max_deg=10.8))
     with pytest.raises(ExportError, match=r"gimbal pitch 31 deg is outside the gimbal range \[-89.7, 30.5\]"):
         ARDUPILOT.flown_pose_angles([0.0, 31.0], 0.0, cfg)

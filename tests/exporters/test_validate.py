@@ -100,7 +100,7 @@ def test_validate__pitch_height_frame_and_range_problems():
     m = _mission()
     seq = next(i for i, it in enumerate(m) if it.command == 1000 and it.param1 > 20)
     assert m[seq].param1 == 31.0                                   # 30.96 written as a whole degree
-    assert any(i == seq and "gimbal pitch 31.00 deg is outside" in r
+    assert any(i == seq and "gimbal pitch 31 deg is outside" in r
                for i, r in _validate(m, pitch_max_deg=20.0).problems)
     low = _moved(m, 2, [-4.0, -4.4, 1.0])
     assert any(i == 2 and "below mission.min_height_m = 2.0" in r for i, r in _validate(low).problems)
@@ -235,8 +235,9 @@ def test_validate__gimbal_pitch_checked_as_ardupilot_stores_it():
     items[seq] = replace(items[seq], param1=-10.6)          # stored as -10 (toward zero)
     bad = m.with_items(items)
     problems = _validate(bad, pitch_min_deg=-90.0, pitch_max_deg=-10.5).problems
-    assert (seq, "gimbal pitch -10.60 deg is stored by ardupilot as -10 deg (whole degrees, truncated toward "
-                 "zero), outside the gimbal range [-90.0, -10.5]: write a whole degree") in problems
+    assert (seq, "gimbal pitch -10.6 deg is stored by ardupilot as -10 deg (whole degrees, truncated toward "
+                 "zero), outside the gimbal range [-90, -10.5] deg (camera.pitch_min_deg / camera.pitch_max_deg): "
+                 "write a whole degree") in problems
 
 
 def test_summary_notes__name_the_capacity_and_brd_sd_mission():
