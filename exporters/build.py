@@ -56,7 +56,8 @@ from exporters.profiles import CMD, FRAME, NAV_COMMANDS, FirmwareProfile, get_pr
 from geo import LocalFrame
 
 __all__ = ["build_mission", "build_missions", "inspection_profile", "InspectionProfile", "COLLINEAR_TOL_M",
-           "ENDPOINT_TOL_M", "TRANSIT_CORNER_HOLD_S"]
+           "ENDPOINT_TOL_M", "TRANSIT_CORNER_HOLD_S",
+           "ROI_DISTANCE_M", "ROI_MAX_ABS_PITCH_DEG"]
 
 log = logging.getLogger(__name__)
 
@@ -64,6 +65,13 @@ log = logging.getLogger(__name__)
 COLLINEAR_TOL_M = 1e-3
 #: plan polylines must start / end this close to the takeoff point and the path (m).
 ENDPOINT_TOL_M = 0.5
+#: ``pointing = 'approach'``: the ROI that points a pose lies this far along its direction, m. The camera
+#: direction error is the position error over this distance (0.1 m -> 0.03 deg); ArduPilot stores the ROI
+#: position in 1e-7 deg (about 1 cm).
+ROI_DISTANCE_M = 200.0
+#: a pose steeper than this (|pitch|, deg) cannot get its yaw from an ROI (the ROI is almost straight above or
+#: below: at 85 deg, 0.1 m of position error turns the yaw by 0.3 deg) and is flown with ``pointing = 'stop'``.
+ROI_MAX_ABS_PITCH_DEG = 85.0
 #: hold at every transit corner, s: a whole second (Copter stores holds as integer seconds),
 #: the shortest hold that makes ArduCopter stop there instead of cutting the corner.
 TRANSIT_CORNER_HOLD_S = 1.0
@@ -246,6 +254,33 @@ def _merge(points: list[_Pt], checker: Any | None) -> list[_Pt]:
     return kept
 
 
+def _shortcut(points: list[_Pt], checker: Any) -> list[_Pt]:
+    """Fly straight past pose-less inspection points where the direct leg is clear (``pointing = 'approach'``).
+
+    From each kept point the leg is stretched over the following pose-less path
+    points for as long as the straight leg to the point after them keeps the safety
+    distance and enters no zone (the checker's exact test, as for every leg).  A
+    pose-less point that stays is a corner the direct leg would cut too close, so
+    it gets a stop (:data:`TRANSIT_CORNER_HOLD_S`): ArduCopter's S-curve would
+    round it otherwise, and only the stop makes the flown corner the checked one.
+    """
+    if len(points) < 3:
+        return points
+    kept = [points[0]]
+    i = 0
+    while i < len(points) - 1:
+        j = i + 1
+        while (j + 1 < len(points) and points[j].mergeable and points[j].path_index >= 0
+               and _leg_ok(checker, kept[-1].p, points[j + 1].p)):
+            j += 1
+        q = points[j]
+        if q.mergeable and q.path_index >= 0 and j + 1 < len(points):
+            q = _Pt(q.p, q.label, q.poses, q.mergeable, q.path_index, max(q.hold_s, TRANSIT_CORNER_HOLD_S))
+        kept.append(q)
+        i = j
+    return kept
+
+
 def _on_segment(qs: list[NDArray[np.float64]], a: NDArray[np.float64], b: NDArray[np.float64]) -> bool:
     ab = b - a
     L2 = float(ab @ ab)
@@ -303,19 +338,47 @@ class _Emitter:
         items: list[MissionItem] = []
         inspect = [k for k, q in enumerate(flight) if q.path_index >= 0]
         first_vp, last_vp = (inspect[0], inspect[-1]) if inspect else (-1, -1)
+        approach = cfg.pointing == "approach" and prof.name == "ardupilot"
+        order = [(k, pk, pose) for k, q in enumerate(flight) for pk, pose in q.poses]
+        rois = [self._roi(flight[k].p, pose, f"viewpoint {flight[k].path_index} pose {pk}") if approach else None
+                for k, pk, pose in order]
+        j = 0                        # next pose in ``order``
+        roi_on = False               # an ROI is active (set, not yet cleared)
+        since_m = 0.0                # flown distance since the current pointing started
         for k, q in enumerate(flight):
             n0 = len(items)
-            heading = self._leg_heading(prev, q.p, heading)
+            leg_m = float(np.linalg.norm(q.p - prev))
+            heading_leg = self._leg_heading(prev, q.p, heading)
+            if j == 0 and order and order[0][0] == k and rois[0] is not None:
+                items.append(rois[0])          # the first pose: pointed on the leg into it (later ones: below)
+                roi_on, since_m = True, 0.0
+            since_m += leg_m
+            if not approach or not roi_on:
+                heading = heading_leg
             geo = self._geo(q.p)
             if not q.poses:
-                items.append(prof.waypoint(**geo, hold_s=q.hold_s, yaw_deg=heading or 0.0, label=q.label))
+                hold = q.hold_s
+                items.append(prof.waypoint(**geo, hold_s=hold, yaw_deg=heading or 0.0, label=q.label))
             for pose_k, pose in q.poses:
                 yaw = float(pose["yaw_north_deg"])
                 turn = 180.0 if heading is None else yaw - heading
-                items += prof.pose_items(**geo, pitch_deg=float(pose["pitch_deg"]), yaw_north_deg=yaw,
-                                         hold_s=cfg.hold_for_turn_s(turn), cfg=cfg,
-                                         label=f"viewpoint {q.path_index} pose {pose_k}", heading_change_deg=float(turn))
+                label = f"viewpoint {q.path_index} pose {pose_k}"
+                if rois[j] is not None:
+                    hold = cfg.approach_hold_s(turn, self._approach_s(since_m))
+                    items += prof.approach_pose_items(**geo, hold_s=hold, cfg=cfg, label=label)
+                else:
+                    items += prof.pose_items(**geo, pitch_deg=float(pose["pitch_deg"]), yaw_north_deg=yaw,
+                                             hold_s=cfg.hold_for_turn_s(turn), cfg=cfg, label=label,
+                                             heading_change_deg=float(turn))
                 heading = yaw
+                j += 1
+                since_m = 0.0
+                if approach and j < len(order) and rois[j] is not None:
+                    items.append(rois[j])      # point at the next pose as the vehicle leaves this one
+                    roi_on = True
+                elif roi_on:
+                    items.append(prof.roi_none(label=f"{label} ROI off"))
+                    roi_on = False
             if k == first_vp and speed_changes:
                 items.append(prof.change_speed(cfg.hover_speed_m_s,
                                                label=f"inspection speed {cfg.hover_speed_m_s:g} m/s"))
@@ -327,12 +390,30 @@ class _Emitter:
             prev = q.p
         return items, heading
 
+    def _roi(self, p: NDArray[np.float64], pose: Mapping[str, Any], label: str) -> MissionItem | None:
+        """The DO_SET_ROI_LOCATION that points the camera of ``pose`` from ``p``; None for a near-vertical pose."""
+        pitch, yaw = self.profile.flown_pose_angles(float(pose["pitch_deg"]), float(pose["yaw_north_deg"]), self.cfg)
+        if abs(pitch) > ROI_MAX_ABS_PITCH_DEG:
+            return None
+        d = self.frame.yaw_pitch_to_direction([yaw], [pitch])[0]
+        return self.profile.roi(**self._geo(np.asarray(p, np.float64) + ROI_DISTANCE_M * d),
+                                label=f"{label} point: ROI {ROI_DISTANCE_M:g} m along pitch {pitch:g} yaw {yaw:g}")
+
+    def _approach_s(self, distance_m: float) -> float:
+        """A lower bound of the seconds flown over ``distance_m`` at the inspection speed (one straight leg)."""
+        from exporters.timing import DEFAULT_TIME_MODEL, leg_time_s
+
+        m = DEFAULT_TIME_MODEL
+        return leg_time_s(distance_m, self.cfg.hover_speed_m_s, m.accel_m_s2, jerk_m_s3=m.jerk_m_s3)
+
     def items(self, flight: list[_Pt], sortie: _Sortie) -> list[MissionItem]:
         """Items of one complete flight; ``flight`` runs from the climb top to the descent top."""
         cfg, prof, plan = self.cfg, self.profile, self.plan
         flight = _dedupe(flight)
         if cfg.merge_collinear:
             flight = _merge(flight, self.checker)
+        if cfg.pointing == "approach" and self.checker is not None:
+            flight = _shortcut(flight, self.checker)
         climb_h = float(sortie.climb_top[2] - plan.takeoff[2])
         takeoff_geo = self._geo(plan.takeoff)
         first_heading = self._leg_heading(flight[0].p, flight[1].p, None) if len(flight) > 1 else None
@@ -485,6 +566,8 @@ def inspection_profile(plan: Mapping[str, Any], frame: LocalFrame, cfg: MissionC
     pts = _dedupe(plan_.inspection_points(0, len(plan_.path)))
     if cfg.merge_collinear:
         pts = _merge(pts, checker)
+    if cfg.pointing == "approach" and checker is not None:
+        pts = _shortcut(pts, checker)
     owners: list[int] = []
     body, _ = em.body(pts, plan_.path[0], None, owners, speed_changes=False)
     n = len(plan_.path)

@@ -35,6 +35,7 @@ PITCH_KEYS = "camera.pitch_min_deg / camera.pitch_max_deg"
 Firmware = Literal["ardupilot", "px4"]
 Gimbal = Literal["tilt", "pan_tilt"]
 AltMode = Literal["relative", "amsl"]
+Pointing = Literal["stop", "approach"]
 
 
 def _bad(key: str, value: object, allowed: str) -> ExportConfigError:
@@ -53,6 +54,16 @@ class MissionConfig:
     gimbal : {'tilt', 'pan_tilt'}
         Gimbal type.  Tilt-only is the common case; the per-pose sequence turns
         the vehicle for the yaw, so it works for both (ardupilot_sitl.md section 1).
+    pointing : {'stop', 'approach'}
+        When the camera is pointed at a pose (ArduPilot only).  ``'stop'``: after
+        the vehicle stops there (arrival, gimbal command, CONDITION_YAW, settle,
+        photo, hold: pattern P5, flown in SITL).  ``'approach'``: while it flies
+        there: a DO_SET_ROI_LOCATION far along the pose's direction is sent when
+        the vehicle leaves the previous pose, so the gimbal (and, for a tilt-only
+        gimbal, the heading) turns during the leg, and the stop is only the
+        settle and the photo (:meth:`approach_hold_s`); 3 items a pose instead
+        of 6.  Near-vertical poses (whose yaw an ROI cannot set) fall back to
+        ``'stop'``.
     cruise_speed_m_s : float
         Ground speed on the transit legs, (0, 20] m/s.
     hover_speed_m_s : float
@@ -122,6 +133,7 @@ class MissionConfig:
 
     firmware: Firmware = "ardupilot"
     gimbal: Gimbal = "tilt"
+    pointing: Pointing = "stop"
     cruise_speed_m_s: float = 3.0
     hover_speed_m_s: float = 2.0
     takeoff_alt_m: float | None = None
@@ -143,7 +155,7 @@ class MissionConfig:
 
     def __post_init__(self) -> None:
         for key, choices in (("firmware", ("ardupilot", "px4")), ("gimbal", ("tilt", "pan_tilt")),
-                             ("alt_mode", ("relative", "amsl"))):
+                             ("alt_mode", ("relative", "amsl")), ("pointing", ("stop", "approach"))):
             value = getattr(self, key)
             norm = value.lower() if isinstance(value, str) else value
             if norm not in choices:
@@ -164,6 +176,10 @@ class MissionConfig:
             self._check_range("takeoff_alt_m", self.takeoff_alt_m, 0.5, 500.0, False)
         if self.hold_s is not None:
             self._check_range("hold_s", self.hold_s, 0.0, 120.0, False)
+        if self.pointing == "approach" and self.firmware != "ardupilot":
+            raise ExportConfigError(f"mission.pointing = 'approach' is ArduPilot only (it relies on how ArduCopter "
+                                    f"runs DO_SET_ROI_LOCATION); with mission.firmware = {self.firmware!r} "
+                                    f"use mission.pointing = 'stop'")
         if self.pitch_min_deg > self.pitch_max_deg:
             raise ExportConfigError(f"the gimbal pitch range is empty: camera.pitch_min_deg = {self.pitch_min_deg!r} "
                                     f"is above camera.pitch_max_deg = {self.pitch_max_deg!r}")
@@ -297,3 +313,39 @@ class MissionConfig:
             return float(math.ceil(self.hold_s - 1e-9))
         turn = self._turn_deg(heading_change_deg)
         return float(math.ceil(0.5 + turn / self.yaw_rate_deg_s + self.settle_for_turn_s(turn) + 1.0 - 1e-9))
+
+    def approach_hold_s(self, heading_change_deg: float, approach_s: float) -> float:
+        """Hold at a pose flown with ``pointing = 'approach'`` (the ROI was set ``approach_s`` before arrival).
+
+        Rule: the pointing starts when the vehicle leaves the previous pose, so the
+        part of the turn that the approach leg does not absorb is waited out at the
+        pose, then the settle::
+
+            tilt-only:  max(settle, 0.5 + |dheading| / yaw_rate_deg_s + settle - approach_s)
+            pan-tilt:   settle_s (the gimbal pans while the vehicle flies)
+
+        with ``settle = settle_for_turn_s(dheading)``, rounded up to whole seconds
+        (Copter stores holds as integers) and never below 1 s: a waypoint without a
+        hold is flown through, and the photo must be taken at rest.  ``hold_s``, when
+        set, overrides the rule (at least 1 s).
+
+        Parameters
+        ----------
+        heading_change_deg : float
+            Vehicle turn from the heading at the previous pose to this pose's yaw, degrees.
+        approach_s : float
+            Estimated seconds from the previous pose's departure to the arrival here (>= 0).
+
+        Returns
+        -------
+        float
+            Whole seconds.
+        """
+        if self.hold_s is not None:
+            return float(max(1.0, math.ceil(self.hold_s - 1e-9)))
+        turn = self._turn_deg(heading_change_deg)
+        settle = self.settle_for_turn_s(turn)
+        need = settle
+        if self.gimbal == "tilt":
+            need = max(settle, 0.5 + turn / self.yaw_rate_deg_s + settle - max(0.0, float(approach_s)))
+        return float(max(1.0, math.ceil(need - 1e-9)))

@@ -177,6 +177,39 @@ class FirmwareProfile:
         return MissionItem(command=CMD.NAV_LAND, frame=frame, param4=p4, x_lat_deg=lat_deg,
                            y_lon_deg=lon_deg, z_alt_m=alt_m, label=label)
 
+    def roi(self, *, lat_deg: float, lon_deg: float, alt_m: float, frame: int, label: str) -> MissionItem:
+        """DO_SET_ROI_LOCATION (195): the gimbal (and, without a pan axis, the vehicle) looks at a location.
+
+        p1 = 0 (all gimbals).  ArduCopter keeps the ROI over later waypoints until
+        :meth:`roi_none`; with a pan servo only the gimbal turns, without one the
+        vehicle yaws to face it and the gimbal pitches (research/ardupilot_sitl.md
+        section 3, item 8).
+        """
+        return MissionItem(command=CMD.DO_SET_ROI_LOCATION, frame=frame, param1=0.0, x_lat_deg=lat_deg,
+                           y_lon_deg=lon_deg, z_alt_m=alt_m, label=label)
+
+    def roi_none(self, *, label: str = "ROI off") -> MissionItem:
+        """DO_SET_ROI_NONE (197): the heading and the gimbal return to their defaults."""
+        return MissionItem(command=CMD.DO_SET_ROI_NONE, frame=FRAME.MISSION, param1=0.0, label=label)
+
+    def approach_pose_items(self, *, lat_deg: float, lon_deg: float, alt_m: float, frame: int, hold_s: float,
+                            cfg: MissionConfig, label: str) -> list[MissionItem]:
+        """A pose pointed while approaching (``mission.pointing = 'approach'``): ``WP(hold) -> IMAGE_START_CAPTURE``.
+
+        The DO_SET_ROI_LOCATION that points the camera precedes these items (it is
+        sent when the vehicle leaves the previous pose); the hold (at least 1 s, so
+        the vehicle stops rather than flies through) covers the settle and what is
+        left of the turn, and the photo is taken when the hold ends, before the
+        vehicle moves off (research/ardupilot_sitl.md section 3, item 4).
+        """
+        hold = float(max(1.0, math.ceil(float(hold_s) - 1e-9)))
+        return [
+            self.waypoint(lat_deg=lat_deg, lon_deg=lon_deg, alt_m=alt_m, frame=frame, hold_s=hold,
+                          label=f"{label} arrive, hold {hold:g} s"),
+            MissionItem(command=CMD.IMAGE_START_CAPTURE, frame=FRAME.MISSION, param1=float(cfg.camera_id),
+                        param2=0.0, param3=1.0, param4=0.0, label=f"{label} photo"),
+        ]
+
     def change_speed(self, speed_m_s: float, *, label: str) -> MissionItem:
         """DO_CHANGE_SPEED: p1 1 (ground speed), p2 m/s, p3 -1 (throttle unchanged), frame 2."""
         return MissionItem(command=CMD.DO_CHANGE_SPEED, frame=FRAME.MISSION, param1=1.0,

@@ -324,11 +324,22 @@ def summary_notes(cfg: MissionConfig, *, max_pitch_deg: float | None = None, min
             f"MNT1_PITCH_MIN must be <= {math.floor(low)} (-90 for nadir shots)",
             "a mount must be configured (MNT1_TYPE) and a camera (CAM1_TYPE) such that IMAGE_START_CAPTURE "
             "(camera id 0 = all) triggers it; check with one test shot",
-            "WP_YAW_BEHAVIOR: the default (2) is fine; CONDITION_YAW sets each pose's heading",
+            ("WP_YAW_BEHAVIOR: any value (2, the default, is fine); a DO_SET_ROI_LOCATION sent when the vehicle "
+             "leaves a pose points the gimbal (and, tilt-only, the heading) at the next one during the leg "
+             "(mission.pointing = 'approach'); poses steeper than 85 deg use CONDITION_YAW at the stop"
+             if cfg.pointing == "approach" else
+             "WP_YAW_BEHAVIOR: the default (2) is fine; CONDITION_YAW sets each pose's heading"),
             "ATC_SLEW_YAW default (6000 cdeg/s) is assumed by the hold sizing "
             f"({cfg.yaw_rate_deg_s:g} deg/s, mission.yaw_rate_deg_s)",
         ]
-        if cfg.gimbal == "pan_tilt":
+        if cfg.pointing == "approach":
+            notes.append("the photo is triggered when the hold at the pose ends and the next pose's ROI follows "
+                         "at once: a camera that exposes later than its trigger (shutter lag) may see the gimbal "
+                         "already turning; the SITL servo camera exposes at the trigger")
+        if cfg.gimbal == "pan_tilt" and cfg.pointing == "approach":
+            notes.append("pan-tilt gimbal: the ROI pans the gimbal (MNT1_YAW_MIN/MAX must allow the full circle: "
+                         "-180 / 180); the vehicle heading follows WP_YAW_BEHAVIOR")
+        elif cfg.gimbal == "pan_tilt":
             notes.append("pan-tilt gimbal: MNT1_YAW_MIN/MAX may be limited; the vehicle turns to each pose anyway")
         else:
             notes.append("tilt-only gimbal: the camera yaw comes from the vehicle heading (CONDITION_YAW); the "

@@ -109,7 +109,9 @@ def mission_photos(mission: "Mission", frame) -> tuple[np.ndarray, np.ndarray, l
     A photo (IMAGE_START_CAPTURE) is taken at the last navigation position before
     it, looking along the last DO_GIMBAL_MANAGER_PITCHYAW before it (earth-frame
     yaw, pitch), with the angles as the firmware stores them (ArduPilot: whole
-    degrees, truncated toward zero).
+    degrees, truncated toward zero), or, when a DO_SET_ROI_LOCATION came later and
+    no DO_SET_ROI_NONE since, towards that location (stored position) from where
+    the photo is taken.
 
     Returns
     -------
@@ -124,18 +126,33 @@ def mission_photos(mission: "Mission", frame) -> tuple[np.ndarray, np.ndarray, l
     from exporters.raw import stored_position
 
     home = mission.home
+
+    def stored_local(it) -> np.ndarray:  # type: ignore[no-untyped-def]
+        lat, lon, alt = stored_position(it.x_lat_deg, it.y_lon_deg, it.z_alt_m, mission.firmware)
+        amsl = float(np.asarray(alt)) + (home.alt_amsl_m if it.frame == 3 else 0.0)
+        return frame.from_wgs84([[float(np.asarray(lat)), float(np.asarray(lon)), amsl]])[0]
+
     pos = None
     pitch = yaw = None
+    roi = None
     P, D, idx = [], [], []
     for k, it in enumerate(mission.items):
         if it.command in NAV_COMMANDS and it.command != CMD.NAV_TAKEOFF:
-            lat, lon, alt = stored_position(it.x_lat_deg, it.y_lon_deg, it.z_alt_m, mission.firmware)
-            amsl = float(np.asarray(alt)) + (home.alt_amsl_m if it.frame == 3 else 0.0)
-            pos = frame.from_wgs84([[float(np.asarray(lat)), float(np.asarray(lon)), amsl]])[0]
+            pos = stored_local(it)
         elif it.command == CMD.DO_GIMBAL_MANAGER_PITCHYAW:
             pitch, yaw = float(it.param1), float(it.param2)
             if mission.firmware == "ardupilot":            # int8 / int16 whole degrees, truncated toward zero
                 pitch, yaw = float(math.trunc(pitch)), float(math.trunc(yaw))
+            roi = None
+        elif it.command == CMD.DO_SET_ROI_LOCATION:
+            roi = stored_local(it)
+        elif it.command == CMD.DO_SET_ROI_NONE:
+            roi = None
+        elif it.command == CMD.IMAGE_START_CAPTURE and pos is not None and roi is not None:
+            d = roi - pos
+            P.append(pos)
+            D.append(d / np.linalg.norm(d))
+            idx.append(k)
         elif it.command == CMD.IMAGE_START_CAPTURE and pos is not None and pitch is not None:
             P.append(pos)
             D.append(frame.yaw_pitch_to_direction([yaw % 360.0], [pitch])[0])
