@@ -16,6 +16,12 @@ stage configs' own validation (:class:`~missionplan.optimise.ga.config.GAConfig`
 :class:`~missionplan.site.CoverageConfig`, :class:`~missionplan.visibility.camera.CameraConfig`),
 so an out-of-range level is refused with their message before anything runs.
 
+A design is sized before any setting is built: (settings x seeds) above
+``max_runs`` (default :data:`DEFAULT_MAX_RUNS`) is refused with the count and
+an estimate of its CPU time (:func:`check_size`), so a typo such as
+``seeds = 1000000`` or a 10-level grid over 6 parameters (a million settings)
+ends at once instead of filling memory for minutes.
+
 Parameters that change the coverage problem itself (grid, visibility, model,
 takeoff, zones, gimbal pitch limits) are refused: a sweep builds the problem
 once. The field of view only changes the camera poses as long as the camera's
@@ -27,6 +33,7 @@ Sweep TOML format (see ``examples/sweeps/ga_rates.toml``)::
     name = "ga-rates"            # optional, default: the file name without .toml
     kind = "one_at_a_time"       # or "grid"
     seeds = 10                   # repetitions per setting (--seeds overrides)
+    max_runs = 10000             # optional: refuse a design of more (settings x seeds) runs than this
     generations = 500            # optional: GA generations of every setting (--generations overrides)
     plateau_tolerance = 0.01     # optional: see missionplan.sweep.runs.generations_to_plateau
     description = "free text"    # optional
@@ -68,12 +75,29 @@ __all__ = [
     "resolve_settings",
     "repetition_seeds",
     "format_value",
+    "check_size",
+    "count_runs",
+    "estimated_cpu_s",
+    "DEFAULT_MAX_RUNS",
 ]
 
 log = logging.getLogger(__name__)
 
 DesignKind = Literal["one_at_a_time", "grid"]
 _KINDS = ("one_at_a_time", "grid")
+
+#: Most (settings x seeds) runs a design may have unless it sets ``max_runs``: Table 2 is 160,
+#: and at about 15 CPU-s a run (below) 10,000 runs are some 40 CPU-hours.
+DEFAULT_MAX_RUNS = 10_000
+#: Largest ``max_runs`` accepted.
+MAX_RUNS_LIMIT = 100_000_000
+
+#: CPU seconds of one sweep run, for the size estimate: a part paid once per run (the initial
+#: population and the camera poses, counted for every run) and a part per individual and generation.
+#: Measured with the paper preset on the built-in reference bridge (population 250: 8.8 CPU-s at 10
+#: generations, 9.2 at 40); larger models cost more, so the estimate is an order of magnitude.
+RUN_CPU_S_FIXED = 8.7
+RUN_CPU_S_PER_INDIVIDUAL_GENERATION = 5e-5
 
 
 @dataclass(frozen=True, slots=True)
@@ -192,6 +216,9 @@ class SweepDesign:
         Values under every setting, replacing the site's.
     seeds : int
         Repetitions per setting (>= 1).
+    max_runs : int
+        Most (settings x seeds) runs allowed, [1, 1e8]; a bigger design is refused
+        before its settings are built (:func:`check_size`).
     generations : int or None
         GA generations of every setting; None keeps the site's.
     plateau_tolerance : float
@@ -210,6 +237,7 @@ class SweepDesign:
     plateau_tolerance: float = 0.01
     description: str = ""
     source: str = "built-in"
+    max_runs: int = DEFAULT_MAX_RUNS
 
     def __post_init__(self) -> None:
         where = f"sweep design '{self.name}'"
@@ -230,6 +258,9 @@ class SweepDesign:
         object.__setattr__(self, "baseline", tuple((parameter(k, where).name, v) for k, v in self.baseline))
         if isinstance(self.seeds, bool) or not isinstance(self.seeds, int) or self.seeds < 1:
             raise ConfigError(f"{where}: seeds = {self.seeds!r}; expected an integer >= 1")
+        m = self.max_runs
+        if isinstance(m, bool) or not isinstance(m, int) or not 1 <= m <= MAX_RUNS_LIMIT:
+            raise ConfigError(f"{where}: max_runs = {m!r}; expected an integer in [1, {MAX_RUNS_LIMIT}]")
         # generations is checked by GAConfig when the settings are resolved (its message names the key)
         tol = self.plateau_tolerance
         if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0.0 <= tol < 1.0:
@@ -243,7 +274,8 @@ class SweepDesign:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, name: str, source: str) -> SweepDesign:
         """Build from a parsed sweep TOML (module notes); unknown keys raise :class:`ConfigError`."""
-        known = {"name", "kind", "seeds", "generations", "plateau_tolerance", "description", "baseline", "parameters"}
+        known = {"name", "kind", "seeds", "max_runs", "generations", "plateau_tolerance", "description", "baseline",
+                 "parameters"}
         unknown = sorted(set(data) - known)
         if unknown:
             raise ConfigError(f"sweep design {source}: unknown key(s) {', '.join(unknown)}; "
@@ -259,7 +291,7 @@ class SweepDesign:
             parameters=tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in _flatten(params).items()),
             baseline=tuple(_flatten(base).items()), seeds=data.get("seeds", 10), generations=data.get("generations"),
             plateau_tolerance=data.get("plateau_tolerance", 0.01), description=str(data.get("description", "")),
-            source=source)
+            source=source, max_runs=data.get("max_runs", DEFAULT_MAX_RUNS))
 
     @classmethod
     def from_toml(cls, path: Path | str) -> SweepDesign:
@@ -273,18 +305,21 @@ class SweepDesign:
             raise ConfigError(f"sweep design {p} is not valid TOML: {exc}") from None
         return cls.from_dict(data, name=p.stem, source=str(p))
 
-    def with_overrides(self, *, seeds: int | None = None, generations: int | None = None) -> SweepDesign:
-        """A copy with the command line's ``--seeds`` / ``--generations``."""
+    def with_overrides(self, *, seeds: int | None = None, generations: int | None = None,
+                       max_runs: int | None = None) -> SweepDesign:
+        """A copy with the command line's ``--seeds`` / ``--generations`` (and a ``max_runs``)."""
         if generations is not None and "generations" in self.parameter_names:
             raise ConfigError(f"--generations {generations}: design '{self.name}' varies generations itself")
         return dataclasses.replace(self, seeds=self.seeds if seeds is None else seeds,
-                                   generations=self.generations if generations is None else generations)
+                                   generations=self.generations if generations is None else generations,
+                                   max_runs=self.max_runs if max_runs is None else max_runs)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain values (stored in the results folder's sweep.json)."""
         return {"name": self.name, "kind": self.kind, "source": self.source, "description": self.description,
                 "parameters": {n: list(v) for n, v in self.parameters}, "baseline": dict(self.baseline),
-                "seeds": self.seeds, "generations": self.generations, "plateau_tolerance": self.plateau_tolerance}
+                "seeds": self.seeds, "max_runs": self.max_runs, "generations": self.generations,
+                "plateau_tolerance": self.plateau_tolerance}
 
 
 #: The paper's Table 2: one parameter at a time around the bold baseline (IER 0.75, GER 0.1,
@@ -395,6 +430,107 @@ def _value_of(p: Parameter, ga: GAConfig, cov: CoverageConfig, cam: CameraConfig
     return getattr(obj, p.field)
 
 
+def _distinct(levels: Sequence[Any]) -> list[Any]:
+    out: list[Any] = []
+    for v in levels:
+        if not any(v == w and isinstance(v, bool) == isinstance(w, bool) for w in out):
+            out.append(v)
+    return out
+
+
+def _counts(design: SweepDesign, base_values: Mapping[str, Any]) -> dict[str, list[Any]]:
+    """Each parameter's levels that add a setting: distinct, and (one at a time) not the baseline's value."""
+    out = {}
+    for name, levels in design.parameters:
+        d = _distinct(levels)
+        out[name] = [v for v in d if v != base_values[name]] if design.kind == "one_at_a_time" else d
+    return out
+
+
+def _mean_work(design: SweepDesign, levels: Mapping[str, list[Any]], pop: float, gens: float) -> float:
+    """Mean population x generations over the settings (each setting's GA work is about their product)."""
+    lp = [float(v) for v in levels.get("population", [])]
+    lg = [float(v) for v in levels.get("generations", [])]
+    if design.kind == "grid":
+        return (sum(lp) / len(lp) if lp else pop) * (sum(lg) / len(lg) if lg else gens)
+    others = 1 + sum(len(v) for k, v in levels.items() if k not in ("population", "generations"))
+    total = pop * gens * others + sum(lp) * gens + pop * sum(lg)
+    return total / (others + len(lp) + len(lg))
+
+
+def _sizing(design: SweepDesign, site: SiteConfig) -> tuple[dict[str, list[Any]], GAConfig, int]:
+    """(levels that add a setting per parameter, the baseline GA config, settings) without building settings."""
+    ga, cov, cam = _build(site, _base_changes(design), f"sweep design '{design.name}', baseline")
+    levels = _counts(design, {n: _value_of(PARAMETERS[n], ga, cov, cam) for n in design.parameter_names})
+    sizes = [len(v) for v in levels.values()]
+    return levels, ga, (1 + sum(sizes) if design.kind == "one_at_a_time" else math.prod(sizes))
+
+
+def count_runs(design: SweepDesign, site: SiteConfig) -> tuple[int, int]:
+    """(settings, settings x seeds) of ``design`` on ``site``, counted without building the settings.
+
+    Levels repeated within a parameter, and (one at a time) levels equal to the baseline's
+    value, add no setting, as in :func:`resolve_settings` (which may merge a few more: two
+    levels of different parameters that resolve to the same configs).
+
+    Raises
+    ------
+    ConfigError
+        A baseline value the stage configs refuse.
+    """
+    n = _sizing(design, site)[2]
+    return n, n * design.seeds
+
+
+def estimated_cpu_s(design: SweepDesign, site: SiteConfig) -> float:
+    """Rough CPU seconds of every run of ``design`` on ``site``: an order of magnitude (the constants
+    :data:`RUN_CPU_S_FIXED` and :data:`RUN_CPU_S_PER_INDIVIDUAL_GENERATION` are the built-in bridge's)."""
+    levels, ga, n = _sizing(design, site)
+    work = _mean_work(design, levels, float(ga.population), float(ga.generations))
+    return float(n * design.seeds) * (RUN_CPU_S_FIXED + RUN_CPU_S_PER_INDIVIDUAL_GENERATION * work)
+
+
+def _cpu_text(seconds: float) -> str:
+    if seconds >= 2 * 3600:
+        return f"{seconds / 3600:,.0f} CPU-hours"
+    return f"{seconds / 60:,.0f} CPU-minutes"
+
+
+def check_size(design: SweepDesign, site: SiteConfig) -> int:
+    """Refuse a design of more than ``design.max_runs`` runs, before any setting is built.
+
+    Returns
+    -------
+    int
+        The (settings x seeds) runs of the design (:func:`count_runs`).
+
+    Raises
+    ------
+    ConfigError
+        Too many runs: the message gives the count, the estimated CPU time and how to go on.
+    """
+    levels, _, n_settings = _sizing(design, site)
+    n = n_settings * design.seeds
+    if n <= design.max_runs:
+        return n
+    cpu = estimated_cpu_s(design, site)
+    joiner = " + " if design.kind == "one_at_a_time" else " x "
+    what = joiner.join(f"{len(v)} {k}" for k, v in levels.items())
+    what = f"the baseline + {what} levels" if design.kind == "one_at_a_time" else f"{what} levels"
+    raise ConfigError(
+        f"sweep design '{design.name}' has {n_settings:,} settings ({what}) x {design.seeds:,} seeds = {n:,} runs, "
+        f"above max_runs = {design.max_runs:,}: about {_cpu_text(cpu)} ({cpu / n:,.0f} CPU-s a run as on the "
+        f"built-in bridge; bigger models take longer). Use fewer levels or seeds (--seeds), or set max_runs = {n} "
+        f"in the sweep design file (format: examples/sweeps/ga_rates.toml) to run it anyway")
+
+
+def _base_changes(design: SweepDesign) -> dict[str, Any]:
+    base: dict[str, Any] = dict(design.baseline)
+    if design.generations is not None:
+        base["generations"] = design.generations
+    return base
+
+
 def resolve_settings(design: SweepDesign, site: SiteConfig) -> list[Setting]:
     """Every setting of ``design`` on ``site``, baseline first (one at a time) or in product order (grid).
 
@@ -412,13 +548,13 @@ def resolve_settings(design: SweepDesign, site: SiteConfig) -> list[Setting]:
     Raises
     ------
     ConfigError
-        A level or baseline value the stage configs refuse (their message), or a
+        More runs than ``design.max_runs`` (:func:`check_size`, before any setting is
+        built), a level or baseline value the stage configs refuse (their message), or a
         camera change that would alter the visibility matrix (see module notes).
     """
+    check_size(design, site)
     where = f"sweep design '{design.name}'"
-    base_changes: dict[str, Any] = dict(design.baseline)
-    if design.generations is not None:
-        base_changes["generations"] = design.generations
+    base_changes = _base_changes(design)
     b_ga, b_cov, b_cam = _build(site, base_changes, f"{where}, baseline")
     names = design.parameter_names
     base_values = {n: _value_of(PARAMETERS[n], b_ga, b_cov, b_cam) for n in names}

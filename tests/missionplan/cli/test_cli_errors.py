@@ -534,6 +534,26 @@ for _name, _content, _pats in [
     case(f"validate-unreadable-{_name}", *_pats, needs_site=True)(_mk6(_content))
 
 
+def _quick(run: Run, d: Path, line: str) -> None:
+    # refused before the geometry and before any setting is built (it once grew memory for minutes)
+    assert run.seconds < 60, f"took {run.seconds:.1f} s ({line})"
+
+
+case("sweep-a-million-seeds", r"x 1,000,000 seeds = 16,000,000 runs", r"max_runs = 10,000", r"CPU-hours",
+     extra=_quick)(lambda d: ["sweep", "--seeds", "1000000", "--out", "out/sw", "-q"])
+
+
+@case("sweep-grid-of-a-million-settings", r"1,000,000 settings", r"max_runs = 10,000", r"CPU-hours", extra=_quick)
+def _(d: Path) -> list[Any]:
+    levels = ", ".join(f"{0.1 * k:.1f}" for k in range(1, 11))
+    (d / "big.toml").write_text(
+        f'kind = "grid"\nseeds = 1\n[parameters]\nier = [{levels}]\nger = [{levels}]\nrule_based_share = [{levels}]\n'
+        f'tournament = [{", ".join(str(k) for k in range(2, 12))}]\n'
+        f'population = [{", ".join(str(k) for k in range(50, 550, 50))}]\n'
+        f'coverage = [{", ".join(f"{0.5 + 0.05 * k:.2f}" for k in range(10))}]\n')
+    return ["sweep", "--design", "big.toml", "--out", "out/sw", "-q"]
+
+
 @case("save-bridge-existing-file", r"--overwrite")
 def _(d: Path) -> list[Any]:
     (d / "out" / "b.obj").write_text("user data\n")
@@ -633,7 +653,7 @@ DEFAULT_CASES = {
     "upload-no-vehicle", "upload-malformed-url-notaurl", "validate-waypoint-inside-structure",
     "save-bridge-existing-file", "builtin-bridge-safety-distance-0",
     "export-scene-digest-deleted-tampered-scene", "upload-scene-digest-null-tampered-scene",
-    "view-scene-digest-deleted-tampered-scene",
+    "view-scene-digest-deleted-tampered-scene", "sweep-a-million-seeds", "sweep-grid-of-a-million-settings",
 }
 assert DEFAULT_CASES <= set(CASE_BY_NAME), sorted(DEFAULT_CASES - set(CASE_BY_NAME))
 

@@ -124,3 +124,59 @@ def test_fov_levels_with_narrow_gimbal_limits_refused() -> None:
     site = load_site(None, {"preset": "paper", "camera.pitch_max_deg": 20.0})
     with pytest.raises(ConfigError, match="field of view changes which faces the visibility stage counts"):
         resolve_settings(TABLE2, site)
+
+
+def test_count_runs__table2_counts_what_resolve_builds(paper_site) -> None:
+    from missionplan.sweep.design import count_runs
+
+    assert count_runs(TABLE2, paper_site) == (16, 160) == (len(resolve_settings(TABLE2, paper_site)), 16 * 10)
+    d = load_design(str(EXAMPLE))
+    assert count_runs(d, paper_site) == (12, 120)
+    grid = SweepDesign(name="g", kind="grid", parameters=(("ier", (0.5, 0.5, 1.0)), ("ger", (0.1, 0.2))), seeds=3)
+    assert count_runs(grid, paper_site) == (4, 12) == (len(resolve_settings(grid, paper_site)), 12)
+
+
+def test_design__a_million_settings_refused_before_any_is_built(paper_site, monkeypatch) -> None:
+    import time
+
+    import missionplan.sweep.design as design_mod
+
+    def no_build(*a, **k):  # the refusal must come before the first setting is built
+        raise AssertionError("a setting was built")
+
+    levels = tuple(round(0.1 * k, 1) for k in range(1, 11))
+    d = SweepDesign(name="huge", kind="grid", seeds=1, parameters=(
+        ("ier", levels), ("ger", levels), ("rule_based_share", levels), ("coverage", tuple(0.5 + v / 2 for v in levels)),
+        ("tournament", tuple(range(2, 12))), ("population", tuple(range(50, 550, 50)))))
+    monkeypatch.setattr(design_mod, "Setting", no_build)
+    t0 = time.monotonic()
+    with pytest.raises(ConfigError, match=r"'huge' has 1,000,000 settings \(10 ier x 10 ger .* levels\) x 1 seeds = "
+                                          r"1,000,000 runs, above max_runs = 10,000: about [\d,]+ CPU-hours"):
+        resolve_settings(d, paper_site)
+    assert time.monotonic() - t0 < 5
+
+
+def test_design__a_million_seeds_refused_with_the_count_and_cpu_time(paper_site) -> None:
+    from missionplan.sweep.design import estimated_cpu_s
+
+    d = TABLE2.with_overrides(seeds=1_000_000)
+    with pytest.raises(ConfigError, match=r"16 settings \(the baseline \+ 2 ier \+ 3 ger .*\) x 1,000,000 seeds = "
+                                          r"16,000,000 runs, above max_runs = 10,000: about [\d,]+ CPU-hours .*"
+                                          r"set max_runs = 16000000"):
+        resolve_settings(d, paper_site)
+    # the estimate: 8.7 s of fixed cost per run plus 5e-5 s per individual and generation (the paper's 250 x 500)
+    per_run = estimated_cpu_s(TABLE2, paper_site) / 160
+    assert 12 < per_run < 18
+
+
+def test_design__max_runs_key_raises_the_limit_and_is_checked(tmp_path, paper_site) -> None:
+    p = tmp_path / "d.toml"
+    p.write_text("kind = 'grid'\nseeds = 2\nmax_runs = 11\n[parameters]\nier = [0.5, 0.75, 1.0]\nger = [0.1, 0.2]\n")
+    with pytest.raises(ConfigError, match=r"= 12 runs, above max_runs = 11"):
+        resolve_settings(load_design(str(p)), paper_site)
+    assert len(resolve_settings(load_design(str(p)).with_overrides(max_runs=12), paper_site)) == 6
+    assert load_design(str(p)).to_dict()["max_runs"] == 11
+    for bad in ("0", "1.5", "true", "1000000000"):
+        p.write_text(f"max_runs = {bad}\n[parameters]\nier = [0.5]\n")
+        with pytest.raises(ConfigError, match=r"max_runs = .*expected an integer in \[1, 100000000\]"):
+            load_design(str(p))
