@@ -173,6 +173,7 @@ def _plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]
     """Everything docs/outputs.md lists, local frame and WGS84, with the sorties (the plan.json dict)."""
     from missionplan.poses.coverage import coverage_by_points, coverage_by_poses
     from missionplan.poses.greedy import greedy_poses
+    from missionplan.poses.order import order_poses_by_turn
     from missionplan.planning.sorties import plan_sorties
     from missionplan.planning.transit import TransitPlanner, transit_height_note
 
@@ -182,6 +183,7 @@ def _plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]
     t0 = time.perf_counter()
     _tick(progress, "poses", 0.0)
     poses = greedy_poses(problem, path, site.camera, direction_map=flown_direction_map(frame, mcfg))
+    poses = order_poses_by_turn(poses)          # the same photos; the vehicle turns least at each stop
     timings["poses"] = time.perf_counter() - t0
     _tick(progress, "poses", 1.0)
     pts = problem.points_m[path]
