@@ -318,16 +318,17 @@ class MissionConfig:
         """Hold at a pose flown with ``pointing = 'approach'`` (the ROI was set ``approach_s`` before arrival).
 
         Rule: the pointing starts when the vehicle leaves the previous pose, so the
-        part of the turn that the approach leg does not absorb is waited out at the
-        pose, then the settle::
+        turn and the settle after it (:meth:`settle_for_turn_s` less ``settle_s``)
+        run during the approach leg; what the leg does not absorb is waited out at
+        the pose, on top of the settle of the vehicle at the stop::
 
-            tilt-only:  max(settle, 0.5 + |dheading| / yaw_rate_deg_s + settle - approach_s)
+            tilt-only:  settle_s + max(0, 0.5 + |dheading| / yaw_rate_deg_s
+                                          + (settle_for_turn_s(dheading) - settle_s) - approach_s)
             pan-tilt:   settle_s (the gimbal pans while the vehicle flies)
 
-        with ``settle = settle_for_turn_s(dheading)``, rounded up to whole seconds
-        (Copter stores holds as integers) and never below 1 s: a waypoint without a
-        hold is flown through, and the photo must be taken at rest.  ``hold_s``, when
-        set, overrides the rule (at least 1 s).
+        rounded up to whole seconds (Copter stores holds as integers) and never
+        below 1 s: a waypoint without a hold is flown through, and the photo must
+        be taken at rest.  ``hold_s``, when set, overrides the rule (at least 1 s).
 
         Parameters
         ----------
@@ -344,8 +345,8 @@ class MissionConfig:
         if self.hold_s is not None:
             return float(max(1.0, math.ceil(self.hold_s - 1e-9)))
         turn = self._turn_deg(heading_change_deg)
-        settle = self.settle_for_turn_s(turn)
-        need = settle
-        if self.gimbal == "tilt":
-            need = max(settle, 0.5 + turn / self.yaw_rate_deg_s + settle - max(0.0, float(approach_s)))
+        need = float(self.settle_s)
+        if self.gimbal == "tilt" and turn > 0.0:
+            turning = 0.5 + turn / self.yaw_rate_deg_s + (self.settle_for_turn_s(turn) - self.settle_s)
+            need += max(0.0, turning - max(0.0, float(approach_s)))
         return float(max(1.0, math.ceil(need - 1e-9)))

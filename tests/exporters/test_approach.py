@@ -33,14 +33,16 @@ def _photo_chains(m):  # type: ignore[no-untyped-def]
 
 
 def test_approach_hold__hand_worked_values() -> None:
-    # tilt-only: settle after a 90 deg turn = 1.5 + 1.0 * 90 / 60 = 3.0 s; the turn needs 0.5 + 1.5 s,
-    # of which the 1 s approach absorbs 1 s: max(3.0, 0.5 + 1.5 + 3.0 - 1.0) = 4.0
+    # tilt-only, a 90 deg turn: it takes 0.5 + 90 / 60 = 2.0 s and its extra settle 1.0 * 90 / 60 = 1.5 s; a 1 s
+    # approach absorbs 1 s of those 3.5 s: 1.5 + 2.5 = 4.0 s
     assert APPROACH.approach_hold_s(90.0, 1.0) == 4.0
-    # a long approach absorbs the whole turn: only the settle is left, 3.0 -> 3 s
-    assert APPROACH.approach_hold_s(90.0, 30.0) == 3.0
-    # no turn: settle 1.5 -> 2 whole seconds; -270 deg is the same 90 deg turn as +90
+    # a long approach absorbs the whole turn: only the settle at the stop is left, 1.5 -> 2 whole seconds
+    assert APPROACH.approach_hold_s(90.0, 30.0) == 2.0
+    # no turn: settle 1.5 -> 2; -270 deg is the same 90 deg turn as +90; a 180 deg turn at the same viewpoint:
+    # 1.5 + 0.5 + 3.0 + 3.0 = 8.0
     assert APPROACH.approach_hold_s(0.0, 0.0) == 2.0
     assert APPROACH.approach_hold_s(-270.0, 1.0) == 4.0
+    assert APPROACH.approach_hold_s(180.0, 0.0) == 8.0
     # pan-tilt: the gimbal pans during the leg, whatever the turn
     pan = MissionConfig(pointing="approach", gimbal="pan_tilt")
     assert pan.approach_hold_s(180.0, 0.0) == 2.0
