@@ -254,7 +254,38 @@ def validate_mission(mission: Mission, frame: LocalFrame, checker: Any, cfg: Mis
             problems.append((seq, f"the leg to {items[seq][1].label or f'mission item {seq}'} enters a no-fly zone"))
     if np.asarray(checker.points_in_zones(takeoff[None]), dtype=bool)[0]:
         problems.append((nav[0][0], "the takeoff point is inside a no-fly zone"))
+    problems += _roi_pitch_problems(mission, frame, items, cfg)
     return _report(problems)
+
+
+def _roi_pitch_problems(mission: Mission, frame: LocalFrame, items: list[tuple[int, MissionItem]],
+                        cfg: MissionConfig) -> list[tuple[int, str]]:
+    """A photo taken under an ROI looks from the stored waypoint to the stored ROI: that pitch must be in range."""
+    rows = [(seq, it) for seq, it in items if (it.command in NAV_COMMANDS or it.command == CMD.DO_SET_ROI_LOCATION)
+            and it.frame != FRAME.MISSION and all(math.isfinite(v) for v in (it.x_lat_deg, it.y_lon_deg, it.z_alt_m))
+            and abs(it.x_lat_deg) <= 90.0]
+    if not any(it.command == CMD.DO_SET_ROI_LOCATION for _, it in rows):
+        return []
+    local = dict(zip((seq for seq, _ in rows), _position_local(mission, frame, rows)))
+    out: list[tuple[int, str]] = []
+    pos = roi = None
+    for seq, it in items:
+        if it.command in NAV_COMMANDS and it.command != CMD.NAV_TAKEOFF and seq in local:
+            pos = local[seq]
+        elif it.command == CMD.DO_SET_ROI_LOCATION:
+            roi = (seq, local.get(seq))
+        elif it.command in (CMD.DO_SET_ROI_NONE, CMD.DO_GIMBAL_MANAGER_PITCHYAW):
+            roi = None
+        elif it.command == CMD.IMAGE_START_CAPTURE and roi is not None and pos is not None and roi[1] is not None:
+            d = roi[1] - pos
+            if float(np.linalg.norm(d)) < 1.0:
+                out.append((roi[0], "the ROI lies within 1 m of the photo position: its direction is undefined"))
+                continue
+            _, pitch = frame.direction_to_yaw_pitch(d[None])
+            if not cfg.pitch_allowed(float(pitch[0])):
+                out.append((roi[0], f"the ROI makes the camera look at pitch {float(pitch[0]):.6g} deg from the photo "
+                                    f"position (item {seq}), outside the gimbal range {cfg.pitch_range_text()}"))
+    return out
 
 
 def _metres(value: float, safety: float) -> str:

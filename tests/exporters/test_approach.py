@@ -144,3 +144,16 @@ def test_approach__same_poses_as_stop_when_every_pose_is_near_vertical() -> None
     appr = build_mission(plan, frame, APPROACH)
     assert [it.command for it in appr] == [it.command for it in stop]
     assert CMD.DO_SET_ROI_LOCATION not in [it.command for it in appr]
+
+
+def test_approach__validator_refuses_an_roi_that_points_outside_the_gimbal_range() -> None:
+    plan, frame = tiny_plan(), tiny_frame()
+    m = build_mission(plan, frame, APPROACH, checker=BoxChecker())
+    assert validate_mission(m, frame, BoxChecker(), APPROACH, [-5, -5, 0]).ok
+    # pose 3 looks up at 31 deg: with the gimbal limited to 20 deg the same ROI is refused, naming the keys
+    narrow = MissionConfig(pointing="approach", pitch_max_deg=20.0)
+    rep = validate_mission(m, frame, BoxChecker(), narrow, [-5, -5, 0])
+    rois = [i for i, it in enumerate(m) if it.command == CMD.DO_SET_ROI_LOCATION]
+    bad = [(i, r) for i, r in rep.problems if "the ROI makes the camera look at pitch" in r]
+    assert len(bad) == 1 and bad[0][0] == rois[3]
+    assert "31" in bad[0][1] and "camera.pitch_max_deg" in bad[0][1]
