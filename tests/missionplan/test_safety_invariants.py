@@ -119,8 +119,13 @@ def check_output_folder(out: Path, truth: Truth) -> list[str]:
         bad.append(f"{len(files)} mission_sortieKofN.waypoints files for {len(sorties)} sorties")
         return bad
     pose_pts = sorted({q["path_index"] for q in plan["poses"]})
+    shortcut = plan.get("settings", {}).get("mission", {}).get("pointing") == "approach"
     for wp, so in zip(files, sorties):
         share = path[so["path_start"]:so["path_end"] + 1]
+        if shortcut:
+            # pointing 'approach' flies straight past pose-less path points where the leg is clear (issue 15):
+            # the flight passes through every pose-bearing point; its legs are checked above like any other
+            share = path[[i for i in pose_pts if so["path_start"] <= i <= so["path_end"]]]
         # the flight passes through every point of its share (merged points lie on the merged legs)
         bad += [f"{wp.name}: {m}" for m in check_flown_mission(wp, plan, truth, path_m=share)]
     flown = [i for i in pose_pts for so in sorties if so["path_start"] <= i <= so["path_end"]]
@@ -267,9 +272,15 @@ DEFAULT_SEEDS = [(101, "cover_tour"), (102, "cover_tour"), (103, "cover_tour"), 
 SLOW_SEEDS = [(s, "cover_tour") for s in range(201, 211)] + [(211, "ga"), (212, "ga"), (213, "ga")]
 
 
-def _plan_args(method: str) -> list[str]:
+def _pointing(seed: int) -> str:
+    """Even seeds fly ``mission.pointing = 'approach'`` (ROI pointing, pose-less points shortcut), odd ones 'stop'."""
+    return "approach" if seed % 2 == 0 else "stop"
+
+
+def _plan_args(method: str, seed: int) -> list[str]:
     sets = list(GA_SETS) if method == "ga" else list(FAST_PLAN_SETS)
-    return ["plan", "site.toml", "--out", "out", "-q", "--no-report", *sets]
+    return ["plan", "site.toml", "--out", "out", "-q", "--no-report", *sets,
+            "--set", f"mission.pointing={_pointing(seed)}"]
 
 
 @pytest.fixture(scope="module")
@@ -287,14 +298,15 @@ def random_runs(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPat
             d = tmp_path_factory.mktemp(f"random{seed}")
             sc.write(d)
             scenes[seed] = sc
-            pool.submit(str(seed), _plan_args(method), cwd=d)
+            pool.submit(str(seed), _plan_args(method, seed), cwd=d)
         return {seed: (sc, pool.get(str(seed))) for seed, sc in scenes.items()}
     finally:
         pool.close()
 
 
-@pytest.mark.parametrize("seed", [pytest.param(s, id=f"{s}-{m}") for s, m in DEFAULT_SEEDS]
-                         + [pytest.param(s, id=f"{s}-{m}", marks=pytest.mark.slow) for s, m in SLOW_SEEDS])
+@pytest.mark.parametrize("seed", [pytest.param(s, id=f"{s}-{m}-{_pointing(s)}") for s, m in DEFAULT_SEEDS]
+                         + [pytest.param(s, id=f"{s}-{m}-{_pointing(s)}", marks=pytest.mark.slow)
+                            for s, m in SLOW_SEEDS])
 def test_safety__random_structure(seed: int, random_runs: dict[int, Any]) -> None:
     scene, run = random_runs[seed]
     assert run.proc.returncode == 0, f"plan failed on random scene {seed}" + describe(run.proc)
