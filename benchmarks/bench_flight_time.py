@@ -1,0 +1,106 @@
+"""Flight time of the same plan flown with each pointing pattern and gimbal type (issue 15).
+
+Run::
+
+    /work/venv/bin/python benchmarks/bench_flight_time.py [--sites bridge beamslab] [--json FILE]
+
+For each site it prepares and optimises ONCE (default settings, the site's seed), then builds the
+poses, sorties and missions for every combination of ``mission.pointing`` (stop, approach) and
+``mission.gimbal`` (tilt, pan_tilt) from that same path, and prints per combination: estimated
+time, sorties, flown length, mission items, stops (waypoints with a hold: poses and held corners),
+the mean hold a pose, and the time split between holds and legs (``exporters.timing.item_times_s``). The baseline
+is the first row (stop, tilt: the default); the ratio column is time / baseline time. beamslab
+takes several minutes to optimise on two cores.
+
+Coverage by poses is the same in every row (the poses do not depend on the pattern): it is printed
+once per site.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SITES = {"bridge": None, "beamslab": ROOT / "examples" / "beamslab.toml", "truss": ROOT / "examples" / "truss.toml"}
+COMBOS = [("stop", "tilt"), ("approach", "tilt"), ("stop", "pan_tilt"), ("approach", "pan_tilt")]
+
+
+def _breakdown(plan) -> dict:  # type: ignore[no-untyped-def]
+    from exporters.profiles import CMD
+    from exporters.timing import item_times_s
+
+    cfg = plan.site.mission
+    hold = legs = 0.0
+    stops = photos = 0
+    for m in plan.missions():
+        t = item_times_s(m, cfg)
+        for it, s in zip(m.items, t):
+            if it.command == CMD.NAV_WAYPOINT:
+                h = float(it.param1)
+                hold += h
+                legs += float(s) - h
+                stops += h > 0                     # every waypoint with a hold is a stop (poses, held corners)
+            elif it.command in (CMD.NAV_TAKEOFF, CMD.NAV_LAND):
+                legs += float(s)
+            photos += it.command == CMD.IMAGE_START_CAPTURE
+    return {"hold_s": hold, "legs_s": legs, "photos": photos, "stops": stops}
+
+
+def run_site(name: str) -> list[dict]:
+    import missionplan
+    from missionplan.planning.pipeline import prepare
+    from missionplan.planning.run import build_plan, frame_of, optimise
+
+    site = missionplan.load_site(SITES[name])
+    t0 = time.perf_counter()
+    prep = prepare(site)
+    outcome = optimise(prep)
+    t_opt = time.perf_counter() - t0
+    frame = frame_of(site)
+    rows = []
+    for pointing, gimbal in COMBOS:
+        mcfg = dataclasses.replace(site.mission, pointing=pointing, gimbal=gimbal)
+        site2 = dataclasses.replace(site, mission=mcfg)
+        prep2 = dataclasses.replace(prep, site=site2)
+        t1 = time.perf_counter()
+        plan = build_plan(prep2, outcome, frame, {})
+        sm, L = plan.summary, plan.lengths
+        b = _breakdown(plan)
+        rows.append({"site": name, "pointing": pointing, "gimbal": gimbal, "minutes": sm.estimated_flight_time_s / 60,
+                     "sorties": sm.n_sorties, "flown_m": L.total, "inspection_m": L.inspection,
+                     "items": sm.mission_items, "poses": sm.n_poses, "stops": b["stops"], "hold_s": b["hold_s"], "legs_s": b["legs_s"],
+                     "coverage_by_poses": plan.coverage.achieved_by_poses, "build_s": time.perf_counter() - t1,
+                     "optimise_s": t_opt})
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sites", nargs="+", default=["bridge"], choices=sorted(SITES))
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args(argv)
+    every = []
+    for name in args.sites:
+        rows = run_site(name)
+        every += rows
+        base = rows[0]["minutes"]
+        print(f"\n== {name}: optimised once in {rows[0]['optimise_s']:.0f} s; coverage by poses "
+              f"{rows[0]['coverage_by_poses'] * 100:.2f} %, {rows[0]['poses']} poses, inspection path "
+              f"{rows[0]['inspection_m']:.1f} m")
+        print("   pointing  gimbal     min  ratio  sorties  flown m  items  stops  hold/pose s  holds min  legs min")
+        for r in rows:
+            print(f"   {r['pointing']:<9} {r['gimbal']:<8} {r['minutes']:5.1f}  {r['minutes'] / base:5.2f}  "
+                  f"{r['sorties']:7d}  {r['flown_m']:7.1f}  {r['items']:5d}  {r['stops']:5d}  {r['hold_s'] / max(r['poses'], 1):11.2f}  "
+                  f"{r['hold_s'] / 60:9.1f}  {r['legs_s'] / 60:8.1f}")
+    if args.json:
+        args.json.write_text(json.dumps(every, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
