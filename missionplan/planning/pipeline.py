@@ -30,7 +30,7 @@ from missionplan.visibility.matrix import Visibility, compute_visibility
 
 __all__ = ["Prepared", "StageClock", "prepare", "check_report", "default_takeoff_m", "absolute_target",
            "visibility_config", "prepare_structure_only",
-           "warm_stage_kernels", "COMPILE_STAGE", "gimbal_limited"]
+           "warm_stage_kernels", "COMPILE_STAGE", "gimbal_limited", "refuse_unaffordable_grid"]
 
 log = logging.getLogger(__name__)
 
@@ -161,6 +161,7 @@ def prepare(site: SiteConfig, progress: Progress | None = None, *, refuse_unreac
         structure, load_report = load_structure(site.model, site.obstacles, site.focus_zones, site.base_dir)
     takeoff = np.asarray(site.takeoff.position_m, float) if site.takeoff.position_m else default_takeoff_m(structure)
     with clock.stage("grid"):
+        refuse_unaffordable_grid(site, structure)
         space = build_viewpoint_space(
             structure, site.grid, site.no_fly_zones, takeoff, site.visibility.visible_distance_m, progress=progress
         )
@@ -209,6 +210,42 @@ def prepare(site: SiteConfig, progress: Progress | None = None, *, refuse_unreac
         top_z_m=structure.top_z_m,
     )
     return Prepared(site, structure, load_report, space, vis, problem, takeoff, clock, requested, shortfall)
+
+
+def refuse_unaffordable_grid(site: SiteConfig, structure: Structure) -> None:
+    """Refuse, before the viewpoint grid is allocated, a grid that the run could not carry.
+
+    Two estimates, each against its stage's budget: the grid's own working memory
+    (:func:`missionplan.space.grid.refuse_oversized_grid`, ``grid.memory_budget_mb``) and the
+    visibility matrix its viewpoints would need, forecast from a sample of the lattice
+    (:func:`missionplan.visibility.forecast.refuse_unaffordable_visibility`,
+    ``visibility.memory_budget_mb``), so that a grid too fine for the visibility stage is
+    refused before the grid stage has spent its memory and time.
+
+    Raises
+    ------
+    GridError
+        The grid alone is too big (points or memory).
+    ConfigError
+        The visibility matrix of this grid would not fit (the stage's message, as a forecast).
+    """
+    from missionplan.space.grid import grid_lattice, refuse_oversized_grid, sample_free_points
+    from missionplan.visibility.forecast import refuse_unaffordable_visibility
+
+    vd = site.visibility.visible_distance_m
+    lat = grid_lattice(structure, site.grid, vd)
+    refuse_oversized_grid(lat, site.grid)
+    if lat.n_alloc == 0:
+        return                          # the grid build says why (no layer above the minimum height)
+
+    def sample() -> tuple[np.ndarray, float, int]:
+        s = sample_free_points(structure, site.grid, site.no_fly_zones, vd)
+        return s.points_m, s.n_free_estimate, s.n_sampled
+
+    low = lat.origin_m + np.array([0.0, 0.0, lat.k_first * lat.interval_m])
+    refuse_unaffordable_visibility(structure, visibility_config(site), n_lattice_points=lat.n_alloc,
+                                   interval_m=lat.interval_m, sample=sample, box_m=(low, lat.top_m),
+                                   fov_half_vertical_deg=half_vertical_fov_deg(site.camera))
 
 
 def gimbal_limited(camera) -> bool:  # type: ignore[no-untyped-def]

@@ -51,7 +51,8 @@ from missionplan.structure.structure import Structure
 from missionplan.space.zones import Zone, points_in_zones, segments_hit_zones
 
 __all__ = ["GridConfig", "GridStats", "ViewpointSpace", "build_viewpoint_space", "NEIGHBOUR_OFFSETS",
-           "PLANNING_MARGIN_M", "SAFETY_FLOOR_M"]
+           "PLANNING_MARGIN_M", "SAFETY_FLOOR_M", "Lattice", "LatticeSample", "grid_lattice", "refuse_oversized_grid",
+           "memory_budget_bytes", "sample_free_points", "GRID_BYTES_PER_POINT"]
 
 logger = logging.getLogger(__name__)
 
@@ -95,6 +96,11 @@ class GridConfig:
         Growth of the target's bounding box, metres [0, 1000]; None = the visible distance.
     max_points : int
         Refuse grids with more points than this (before allocating), [1, 2e9].
+    memory_budget_mb : float
+        Most working memory the grid build may take, MiB, [0, 1e8]; 0 (default) means
+        half of this machine's physical memory. A grid whose estimate
+        (:data:`GRID_BYTES_PER_POINT` per lattice point) is larger is refused before
+        anything is allocated, with the estimate.
     """
 
     interval_m: float = 1.0
@@ -102,6 +108,7 @@ class GridConfig:
     min_height_m: float = 1.0
     margin_m: float | None = None
     max_points: int = 20_000_000
+    memory_budget_mb: float = 0.0
 
     def __post_init__(self) -> None:
         def chk(name: str, v: object, lo: float, hi: float, lo_open: bool) -> None:
@@ -126,6 +133,7 @@ class GridConfig:
             chk("margin_m", self.margin_m, 0.0, 1000.0, False)
         if isinstance(self.max_points, bool) or not isinstance(self.max_points, int) or not 1 <= self.max_points <= 2_000_000_000:
             raise ConfigError(f"grid.max_points = {self.max_points!r} is out of range; allowed integers [1, 2000000000]")
+        chk("memory_budget_mb", self.memory_budget_mb, 0.0, 1e8, False)
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -238,6 +246,197 @@ class ViewpointSpace:
 GRID_BYTES_PER_POINT = 1_300
 
 
+def _physical_memory_bytes() -> int:
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
+        return 0
+
+
+def memory_budget_bytes(cfg: GridConfig) -> int:
+    """The grid build's memory budget in bytes: ``memory_budget_mb`` MiB, or half the physical memory when 0
+    (as :func:`missionplan.visibility.matrix.memory_budget_bytes` for its stage)."""
+    if cfg.memory_budget_mb > 0:
+        return int(cfg.memory_budget_mb * 2 ** 20)
+    phys = _physical_memory_bytes()
+    return int(0.5 * phys) if phys else 8 * 2 ** 30
+
+
+@dataclass(frozen=True, slots=True)
+class Lattice:
+    """The lattice of a viewpoint grid, sized before anything is allocated.
+
+    Attributes
+    ----------
+    origin_m : (3,) float64
+        Lattice point ijk = 0 (the grown box's minimum), metres.
+    top_m : (3,) float64
+        The grown box's maximum, metres.
+    interval_m : float
+    dims : (nx, ny, nz)
+        Points per axis of the whole box.
+    k_first : int
+        First layer at or above the minimum height (the layers below are counted, never allocated).
+    min_z_m : float
+        Lowest allowed viewpoint height, metres.
+    """
+
+    origin_m: NDArray[np.float64]
+    top_m: NDArray[np.float64]
+    interval_m: float
+    dims: tuple[int, int, int]
+    k_first: int
+    min_z_m: float
+
+    @property
+    def nz_above(self) -> int:
+        """Layers at or above the minimum height."""
+        return max(0, self.dims[2] - self.k_first)
+
+    @property
+    def n_grid(self) -> int:
+        """Every lattice point of the box."""
+        return self.dims[0] * self.dims[1] * self.dims[2]
+
+    @property
+    def n_alloc(self) -> int:
+        """Lattice points at or above the minimum height (the ones the build allocates)."""
+        return self.dims[0] * self.dims[1] * self.nz_above
+
+    def describe(self) -> str:
+        """``378 x 191 x 92 at grid.interval_m = 0.1 m over a 37.7 x 19.0 x 15.1 m box``."""
+        ext = self.top_m - self.origin_m
+        return (f"{self.dims[0]} x {self.dims[1]} x {self.nz_above} at grid.interval_m = {self.interval_m} m over a "
+                f"{ext[0]:.1f} x {ext[1]:.1f} x {ext[2]:.1f} m box")
+
+
+def grid_lattice(structure: Structure, cfg: GridConfig, visible_distance_m: float) -> Lattice:
+    """Size the lattice of :func:`build_viewpoint_space` (module notes) without allocating it.
+
+    Raises
+    ------
+    ConfigError
+        A margin that is not finite and >= 0.
+    """
+    h = float(cfg.interval_m)
+    margin = float(visible_distance_m if cfg.margin_m is None else cfg.margin_m)
+    if not math.isfinite(margin) or margin < 0:
+        raise ConfigError(f"visible_distance_m / grid.margin_m must be finite and >= 0, got {margin}")
+    bounds = np.asarray(structure.target.bounds, np.float64)
+    lo = bounds[0] - margin
+    hi = bounds[1] + margin
+    dims = (np.floor((hi - lo) / h + 1e-9).astype(np.int64) + 1)
+    min_z = float(structure.ground_z_m) + float(cfg.min_height_m)
+    k_first = max(0, int(math.ceil((min_z - lo[2]) / h - 1e-9)))
+    return Lattice(origin_m=lo, top_m=hi, interval_m=h, dims=(int(dims[0]), int(dims[1]), int(dims[2])),
+                   k_first=k_first, min_z_m=min_z)
+
+
+def refuse_oversized_grid(lattice: Lattice, cfg: GridConfig) -> None:
+    """Refuse, before anything is allocated, a grid above ``cfg.max_points`` or whose working memory
+    (:data:`GRID_BYTES_PER_POINT` per allocated lattice point) exceeds ``grid.memory_budget_mb``.
+
+    Raises
+    ------
+    GridError
+        The message gives the point count or the memory estimate and the settings that lower it.
+    """
+    n_alloc = lattice.n_alloc
+    if n_alloc > cfg.max_points:
+        raise GridError(
+            f"the viewpoint grid would have {n_alloc:,} points ({lattice.describe()}), "
+            f"above grid.max_points = {cfg.max_points:,}; raise grid.interval_m, lower grid.margin_m "
+            f"or raise grid.max_points")
+    need = GRID_BYTES_PER_POINT * n_alloc
+    budget = memory_budget_bytes(cfg)
+    if need > budget:
+        mib = 2 ** 20
+        default = " (the default: half of this machine's physical memory)" if cfg.memory_budget_mb == 0 else ""
+        raise GridError(
+            f"the viewpoint grid would need about {need / mib:,.0f} MiB of working memory ({n_alloc:,} points, "
+            f"{lattice.describe()}, x {GRID_BYTES_PER_POINT:,} B); grid.memory_budget_mb allows {budget / mib:,.0f} "
+            f"MiB{default}. Raise grid.interval_m, lower grid.margin_m, or raise grid.memory_budget_mb")
+
+
+#: Additive recurrence of Roberts' R3 sequence (1/phi3, 1/phi3**2, 1/phi3**3, phi3 the plastic constant's
+#: 3-D analogue): evenly spread sample points of a box, with no alignment to the lattice's axes or layers.
+_R3_STEP = np.array([1.0 / 1.2207440846057596 ** k for k in (1, 2, 3)])
+
+
+@dataclass(frozen=True, eq=False)
+class LatticeSample:
+    """Free points of an evenly spread sample of a lattice (the grid's own rules, nothing else allocated).
+
+    Attributes
+    ----------
+    lattice : Lattice
+    n_sampled : int
+        Lattice points tested (all of them when the lattice is small).
+    points_m : (m, 3) float64
+        The tested points that are free (clear of every mesh by the safety distance plus the
+        margin, inside none, in no no-fly zone), metres.
+    """
+
+    lattice: Lattice
+    n_sampled: int
+    points_m: NDArray[np.float64]
+
+    @property
+    def free_share(self) -> float:
+        """Share of the tested points that are free."""
+        return self.points_m.shape[0] / self.n_sampled if self.n_sampled else 0.0
+
+    @property
+    def n_free_estimate(self) -> float:
+        """Free points the whole lattice is expected to have (before the reachability cut)."""
+        return self.free_share * self.lattice.n_alloc
+
+
+def sample_free_points(structure: Structure, cfg: GridConfig, zones: Sequence[Zone], visible_distance_m: float,
+                       k: int = 2048) -> LatticeSample:
+    """Test ``k`` evenly spread lattice points by the grid's rules, without allocating the grid.
+
+    The sample is deterministic (Roberts' R3 sequence over the allocated layers); it sizes
+    what a grid implies for the later stages (the visibility forecast) before the grid is built.
+
+    Raises
+    ------
+    GridError
+        The grid itself is refused (:func:`refuse_oversized_grid`).
+    """
+    lat = grid_lattice(structure, cfg, visible_distance_m)
+    refuse_oversized_grid(lat, cfg)
+    h = lat.interval_m
+    nx, ny, nz = lat.dims[0], lat.dims[1], lat.nz_above
+    if lat.n_alloc == 0:
+        return LatticeSample(lat, 0, np.zeros((0, 3), np.float64))
+    if lat.n_alloc <= k:
+        lin = np.arange(lat.n_alloc, dtype=np.int64)
+    else:
+        u = np.mod(0.5 + np.arange(1, k + 1, dtype=np.float64)[:, None] * _R3_STEP, 1.0)
+        ijk = np.minimum((u * np.array([nx, ny, nz])).astype(np.int64), np.array([nx - 1, ny - 1, nz - 1]))
+        lin = np.unique((ijk[:, 0] * ny + ijk[:, 1]) * nz + ijk[:, 2])
+    ijk = np.stack([lin // (ny * nz), (lin // nz) % ny, lin % nz + lat.k_first], axis=1)
+    pts = lat.origin_m + ijk.astype(np.float64) * h
+    safety = float(cfg.safety_distance_m) + PLANNING_MARGIN_M
+    cap = safety + h * math.sqrt(3.0) / 2.0
+    tris = np.ascontiguousarray(structure.all_triangles_m, dtype=np.float64)
+    # coarse cells: the sample is sparse, and any cell size gives the same exact distances
+    hb = np.stack([pts.min(axis=0), pts.max(axis=0)]) + np.array([[-cap], [cap]])
+    thash = build_triangle_hash(tris, cell_m=max(h, 4.0 * cap), radius_m=cap, bounds_m=hb)
+    clearance = _geo.points_mesh_distance(np.ascontiguousarray(pts), tris, _geo.triangle_spheres(tris),
+                                          *thash.kernel_args(), thash.radius_m, cap)
+    free = clearance >= safety
+    if free.any():
+        solids = SolidTester([structure.target] + ([structure.obstacles] if structure.obstacles is not None else []))
+        idx = np.flatnonzero(free)
+        free[idx] = ~solids.contains(pts[idx])
+    if len(zones) and free.any():
+        idx = np.flatnonzero(free)
+        free[idx] = ~points_in_zones(zones, pts[idx])
+    return LatticeSample(lat, int(lin.size), readonly(np.ascontiguousarray(pts[free])))
+
+
 def _progress(progress: Progress | None, stage: str, frac: float) -> None:
     if progress is not None:
         progress(stage, float(min(max(frac, 0.0), 1.0)))
@@ -275,7 +474,8 @@ def build_viewpoint_space(
     Raises
     ------
     GridError
-        Grid above ``cfg.max_points`` (raised before allocating), no layer above
+        Grid above ``cfg.max_points`` or ``cfg.memory_budget_mb`` (raised before
+        allocating: :func:`refuse_oversized_grid`), no layer above
         the minimum height, takeoff inside the structure or a no-fly zone, no
         safe climb, or no free point at all.
     """
@@ -284,40 +484,21 @@ def build_viewpoint_space(
     h = float(cfg.interval_m)
     # every clearance test below keeps the rounding margin on top of the user's safety distance
     safety = float(cfg.safety_distance_m) + PLANNING_MARGIN_M
-    margin = float(visible_distance_m if cfg.margin_m is None else cfg.margin_m)
-    if not math.isfinite(margin) or margin < 0:
-        raise ConfigError(f"visible_distance_m / grid.margin_m must be finite and >= 0, got {margin}")
     takeoff = np.asarray(takeoff_m, np.float64).reshape(-1)
     if takeoff.shape != (3,) or not np.all(np.isfinite(takeoff)):
         raise GridError(f"takeoff point must be 3 finite numbers (x, y, z metres), got {takeoff_m!r}")
 
-    bounds = np.asarray(structure.target.bounds, np.float64)
-    lo = bounds[0] - margin
-    hi = bounds[1] + margin
-    dims = (np.floor((hi - lo) / h + 1e-9).astype(np.int64) + 1)
-    nx, ny, nz = (int(v) for v in dims)
-    min_z = float(structure.ground_z_m) + float(cfg.min_height_m)
-    k_first = max(0, int(math.ceil((min_z - lo[2]) / h - 1e-9)))
-    nz_above = max(0, nz - k_first)
-    n_grid = nx * ny * nz
-    n_alloc = nx * ny * nz_above
-    if n_alloc > cfg.max_points:
-        raise GridError(
-            f"the viewpoint grid would have {n_alloc:,} points ({nx} x {ny} x {nz_above} at "
-            f"grid.interval_m = {h} m over a {hi[0]-lo[0]:.1f} x {hi[1]-lo[1]:.1f} x {hi[2]-lo[2]:.1f} m box), "
-            f"above grid.max_points = {cfg.max_points:,}; raise grid.interval_m, lower grid.margin_m "
-            f"or raise grid.max_points")
-    # Refuse before allocating when the grid's working arrays would not fit in memory, whatever
-    # grid.max_points says (GRID_BYTES_PER_POINT per lattice point above the minimum height).
-    est_bytes = GRID_BYTES_PER_POINT * n_alloc
-    try:
-        phys = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
-        phys = 0
-    if phys and est_bytes > 0.5 * phys:
-        raise GridError(
-            f"the viewpoint grid would have {n_alloc:,} points (about {est_bytes / 2**30:.1f} GiB of working memory, "
-            f"more than half of this machine's {phys / 2**30:.1f} GiB); raise grid.interval_m or lower grid.margin_m")
+    lat = grid_lattice(structure, cfg, visible_distance_m)
+    lo, hi = lat.origin_m, lat.top_m
+    nx, ny, nz = lat.dims
+    min_z = lat.min_z_m
+    k_first = lat.k_first
+    nz_above = lat.nz_above
+    n_grid = lat.n_grid
+    n_alloc = lat.n_alloc
+    # refused before allocating: above grid.max_points, or working arrays that would not fit in
+    # grid.memory_budget_mb (GRID_BYTES_PER_POINT per lattice point above the minimum height)
+    refuse_oversized_grid(lat, cfg)
     if nz_above == 0:
         raise GridError(
             f"no grid layer lies at or above the minimum flight height z = {min_z:.2f} m "

@@ -89,6 +89,9 @@ def site_fingerprint(site: SiteConfig) -> str:
     """
     d = site.to_dict()
     geo = {k: d[k] for k in _GEOMETRY_TABLES}
+    # a memory budget refuses a problem or not, it never changes one (and folders made before the grid had
+    # one keep their fingerprint)
+    geo["grid"] = {k: v for k, v in geo["grid"].items() if k != "memory_budget_mb"}
     geo["camera_pitch_deg"] = [site.camera.pitch_min_deg, site.camera.pitch_max_deg]
     return _sha(geo)
 

@@ -63,7 +63,7 @@ def test_load_site__unknown_key_named_with_hint(tmp_path: Path, text: str, patte
 
 def test_load_site__unknown_key_lists_the_valid_ones(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"valid keys of \[grid\]: interval_m, margin_m, max_points, "
-                                          r"min_height_m, safety_distance_m"):
+                                          r"memory_budget_mb, min_height_m, safety_distance_m"):
         load_site(_write(tmp_path, "[grid]\nspacing = 1.0\n"))
 
 

@@ -330,6 +330,12 @@ def _child_peak_rss_mb(args: list[Any], cwd: Path, as_limit_bytes: int = 0) -> t
     return proc, int(m.group(1)) / 1024.0
 
 
+case("grid-over-its-memory-budget", r"viewpoint grid would need about [\d,]+ MiB", r"grid\.memory_budget_mb allows 100 MiB",
+     r"grid\.interval_m", needs_site=True)(
+    lambda d: ["plan", "site.toml", "--out", "out", "-q", "--set", "grid.interval_m=0.05",
+               "--set", "grid.memory_budget_mb=100"])
+
+
 # -- output folder -------------------------------------------------------------------------------
 
 
@@ -654,6 +660,7 @@ DEFAULT_CASES = {
     "save-bridge-existing-file", "builtin-bridge-safety-distance-0",
     "export-scene-digest-deleted-tampered-scene", "upload-scene-digest-null-tampered-scene",
     "view-scene-digest-deleted-tampered-scene", "sweep-a-million-seeds", "sweep-grid-of-a-million-settings",
+    "grid-over-its-memory-budget",
 }
 assert DEFAULT_CASES <= set(CASE_BY_NAME), sorted(DEFAULT_CASES - set(CASE_BY_NAME))
 
@@ -706,6 +713,24 @@ def test_grid__too_fine_is_refused_before_allocating(tmp_path: Path) -> None:
     assert_unchanged(before, tmp_path / "out")
     # the planner's imports alone are ~190 MB (numba, trimesh, scipy); a 1.4e13-point grid would be terabytes
     assert peak_mb < 600, f"child peak RSS {peak_mb:.0f} MB: the grid was allocated before the refusal ({line})"
+
+
+def test_grid__too_fine_for_the_visibility_stage_is_refused_before_the_grid(tmp_path: Path) -> None:
+    # the case: the built-in bridge at 0.1 m. Its grid fits its own budget (8 GiB of working memory,
+    # allowed here), but the visibility matrix it implies (17 GB) does not fit the 8,000 MiB given: refused by
+    # the forecast, before the grid is built (it once peaked at 7.2 GB and ran 100 s before the visibility refusal)
+    (tmp_path / "out").mkdir()
+    before = snapshot(tmp_path / "out")
+    t0 = time.monotonic()
+    proc, peak_mb = _child_peak_rss_mb(["check", "-q", "--out", "out", "--set", "grid.interval_m=0.1",
+                                        "--set", "grid.memory_budget_mb=16000",
+                                        "--set", "visibility.memory_budget_mb=8000"], tmp_path)
+    line = assert_user_error(proc, r"visibility stage would need about [\d,]+ MiB", r"a forecast of",
+                             r"visibility\.memory_budget_mb allows 8,000 MiB", r"raise grid\.interval_m",
+                             r"before the grid is built")
+    assert_unchanged(before, tmp_path / "out")
+    assert peak_mb < 600, f"child peak RSS {peak_mb:.0f} MB: the grid was allocated before the refusal ({line})"
+    assert time.monotonic() - t0 < 120
 
 
 @pytest.mark.slow

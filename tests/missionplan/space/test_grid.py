@@ -129,12 +129,53 @@ def test_build_viewpoint_space__too_fine_grid_refused_before_allocating(small_br
         build_viewpoint_space(small_bridge, GridConfig(max_points=100), [], TAKEOFF, 3.0)
 
 
+def test_build_viewpoint_space__memory_budget_refused_before_allocating(small_bridge: Structure) -> None:
+    from missionplan.space.grid import GRID_BYTES_PER_POINT, grid_lattice
+
+    cfg = GridConfig(interval_m=0.1, memory_budget_mb=50.0)
+    n = grid_lattice(small_bridge, cfg, 3.0).n_alloc
+    assert GRID_BYTES_PER_POINT * n > 50 * 2 ** 20
+    with pytest.raises(GridError, match=rf"would need about [\d,]+ MiB of working memory \({n:,} points, .* x 1,300 B\); "
+                                        r"grid\.memory_budget_mb allows 50 MiB\. Raise grid\.interval_m"):
+        build_viewpoint_space(small_bridge, cfg, [], TAKEOFF, 3.0)
+    # the default budget (half of the machine) says so
+    with pytest.raises(GridError, match=r"allows [\d,]+ MiB \(the default: half of this machine's physical memory\)"):
+        build_viewpoint_space(small_bridge, GridConfig(interval_m=0.007, max_points=2_000_000_000), [], TAKEOFF, 3.0)
+
+
+def test_sample_free_points__a_small_lattice_is_tested_whole_by_the_grid_rules(small_bridge: Structure,
+                                                                              space) -> None:
+    from missionplan.space.grid import sample_free_points
+
+    cfg = GridConfig(interval_m=1.0, safety_distance_m=0.7, min_height_m=1.0)
+    smp = sample_free_points(small_bridge, cfg, ZONES, 2.5, k=100_000)
+    assert smp.n_sampled == smp.lattice.n_alloc == space.stats.n_grid - space.stats.rejected_below_min_height
+    assert smp.points_m.shape[0] == space.stats.n_free_before_reachability
+    got = {tuple(p) for p in np.round(smp.points_m, 9).tolist()}
+    assert {tuple(p) for p in np.round(space.points_m, 9).tolist()} <= got
+
+
+def test_sample_free_points__an_evenly_spread_sample_gives_the_free_share(small_bridge: Structure) -> None:
+    from missionplan.space.grid import sample_free_points
+
+    cfg = GridConfig(interval_m=0.25, safety_distance_m=0.5, min_height_m=1.0)
+    full = build_viewpoint_space(small_bridge, cfg, ZONES, TAKEOFF, 2.5)
+    smp = sample_free_points(small_bridge, cfg, ZONES, 2.5, k=2048)
+    assert smp.lattice.n_alloc > 10 * 2048 and 1900 <= smp.n_sampled <= 2048
+    share = full.stats.n_free_before_reachability / smp.lattice.n_alloc
+    assert abs(smp.free_share - share) < 0.03, (smp.free_share, share)
+    # deterministic
+    again = sample_free_points(small_bridge, cfg, ZONES, 2.5, k=2048)
+    assert np.array_equal(again.points_m, smp.points_m)
+
+
 @pytest.mark.parametrize(
     ("kw", "match"),
     [({"interval_m": 0.0}, r"grid\.interval_m = 0\.0 is out of range"),
      ({"safety_distance_m": -1.0}, r"grid\.safety_distance_m"),
      ({"margin_m": float("nan")}, r"grid\.margin_m"),
-     ({"max_points": 0}, r"grid\.max_points")],
+     ({"max_points": 0}, r"grid\.max_points"),
+     ({"memory_budget_mb": -1.0}, r"grid\.memory_budget_mb = -1\.0 is out of range; allowed \[0\.0, 100000000\.0\]")],
 )
 def test_grid_config__range_checks_name_the_key(kw: dict, match: str) -> None:
     with pytest.raises(ConfigError, match=match):

@@ -68,6 +68,8 @@ def test_fingerprints__problem_target_excluded_geometry_included(make_sweep, tmp
     assert site_fingerprint(load_site(sw.site.source_path, {"preset": "paper", "optimizer.ga.ier": 0.2,
                                                             "camera.fov_deg": 60.0})) == sw.site_fp
     assert site_fingerprint(load_site(sw.site.source_path, {"preset": "paper", "grid.interval_m": 0.9})) != sw.site_fp
+    assert site_fingerprint(load_site(sw.site.source_path, {"preset": "paper", "grid.memory_budget_mb": 500.0})) \
+        == sw.site_fp
 
 
 def test_summarise__hand_worked(make_sweep, tmp_path) -> None:
