@@ -91,7 +91,7 @@ def read_plan(path: str | os.PathLike[str]) -> Mission:
     """
     p = Path(path)
     try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
+        doc = json.loads(p.read_text(encoding="utf-8-sig"))     # a byte-order mark skipped
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise MissionFileError(f"cannot read {p} as a .plan (JSON): {exc}") from exc
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
@@ -152,7 +152,7 @@ def read_waypoints(path: str | os.PathLike[str], *, firmware: str = "ardupilot")
     """
     p = Path(path)
     try:
-        lines = p.read_text(encoding="utf-8").splitlines()
+        lines = p.read_text(encoding="utf-8-sig").splitlines()     # a byte-order mark skipped
     except (OSError, UnicodeDecodeError) as exc:
         raise MissionFileError(f"cannot read {p}: {exc}") from exc
     if not lines or lines[0].strip() != "QGC WPL 110":

@@ -338,7 +338,7 @@ def read_site_dict(path: Path | None) -> tuple[dict[str, Any], Path, Path | None
     if path.is_dir():
         raise ConfigError(f"site file {path} is a folder; give the path of a .toml file")
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")    # a leading byte-order mark (Windows editors) skipped
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"site file {path} cannot be read: {exc}") from None
     try:

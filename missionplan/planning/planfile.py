@@ -66,7 +66,7 @@ def read_plan_dict(path: Path | str) -> dict[str, Any]:
     if not p.exists():
         raise PlanFileError(f"{p} does not exist; run `missionplan plan SITE.toml --out DIR` first")
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
+        data = json.loads(p.read_text(encoding="utf-8-sig"))    # a byte-order mark (an editor's) skipped
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise PlanFileError(f"{p} is not a readable plan.json: {exc}") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:

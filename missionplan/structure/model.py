@@ -9,12 +9,15 @@ raises the number of distinct views required of faces inside a box.
 Order of operations for a mesh file
 -----------------------------------
 1. read with trimesh (OBJ, STL ASCII/binary, PLY, OFF, GLB/GLTF; scenes are
-   flattened with their node transforms), no processing;
+   flattened with their node transforms), no processing; a leading UTF-8
+   byte-order mark of a text file is skipped;
 2. check: at least one face, every vertex finite;
 3. scale by ``units`` then ``scale``; if ``up_axis = "y"`` rotate +90 deg
    about x (+y becomes +z); rotate ``rotate_z_deg`` about z; translate by
    ``translate_m``;
-4. check the largest extent against 0.5 m and ``max_extent_m``;
+4. check the largest extent against 0.5 m and ``max_extent_m``, and that the
+   model lies within :data:`MAX_ORIGIN_OFFSET_M` (10 km) of the local origin
+   (a UTM export does not: the message gives the ``translate_m`` that moves it);
 5. merge coincident vertices; drop degenerate and duplicate faces;
 6. with ``orient_normals`` other than ``"none"``: make the winding of every
    closed shell consistent (:func:`orient_closed_shells`); drop hidden closed
@@ -35,6 +38,7 @@ Order of operations for a mesh file
 
 from __future__ import annotations
 
+import io
 import logging
 import math
 from collections.abc import Mapping, Sequence
@@ -63,6 +67,7 @@ __all__ = [
     "orient_closed_shells",
     "face_weights",
     "UNIT_TO_M",
+    "MAX_ORIGIN_OFFSET_M",
 ]
 
 log = logging.getLogger(__name__)
@@ -82,6 +87,16 @@ _MIN_EXTENT_M = 0.5
 _GROUND_MARGIN_M = 10.0
 _GROUND_TOL_M = 1e-3
 _MAX_REFINED_FACES = 3_000_000
+#: the UTF-8 byte-order mark Windows editors write first; trimesh's OBJ reader takes it for part of the
+#: first line (the first vertex vanished, then "IndexError: index 4337 is out of bounds"), its GLTF reader
+#: refuses the JSON
+_BOM = b"\xef\xbb\xbf"
+_TEXT_FORMATS = ("obj", "off", "ply", "gltf", "stl")   # PLY: its header; STL: the ASCII kind
+#: Farthest a model may reach from the local origin horizontally, metres. The local frame is the tangent
+#: plane at the anchor (geo.lat_deg / lon_deg): 10 km away it lies 7.8 m above the Earth's surface and its
+#: vertical leans 0.09 deg from the true one, so a climb or a landing flown there is no longer the one
+#: planned. A model that far out is in map coordinates (a UTM or state-plane export: 1e5 m and more).
+MAX_ORIGIN_OFFSET_M = 10_000.0
 
 
 def _is_number(x: object) -> bool:
@@ -405,7 +420,12 @@ def _read_raw(path: Path, what: str) -> trimesh.Trimesh:
             + ", ".join("." + f for f in _FORMATS)
         )
     try:
-        loaded = trimesh.load(str(path), file_type=fmt, process=False)
+        text = _without_bom(path, fmt)
+        if text is None:
+            loaded = trimesh.load(str(path), file_type=fmt, process=False)
+        else:  # the same file after its byte-order mark (materials and buffers still found beside it)
+            loaded = trimesh.load(text, file_type=fmt, process=False,
+                                  resolver=trimesh.resolvers.FilePathResolver(str(path)))
     except Exception as exc:  # trimesh raises many types for corrupt files
         raise MeshError(f"{what} file {path} cannot be read as {fmt.upper()}: {type(exc).__name__}: {exc}") from exc
     if isinstance(loaded, trimesh.Scene):
@@ -431,6 +451,38 @@ def _read_raw(path: Path, what: str) -> trimesh.Trimesh:
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise MeshError(f"{what} file {path} has faces that refer to missing vertices")
     return trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
+
+
+def _without_bom(path: Path, fmt: str) -> io.BytesIO | None:
+    """The bytes of a text mesh file after a leading UTF-8 byte-order mark; None when it has none."""
+    if fmt not in _TEXT_FORMATS:
+        return None
+    with open(path, "rb") as fh:
+        if fh.read(len(_BOM)) != _BOM:
+            return None
+    data = path.read_bytes()
+    if fmt == "stl" and len(data) >= 84 and 84 + 50 * int.from_bytes(data[80:84], "little") == len(data):
+        return None   # a binary STL whose free-form 80-byte header happens to start with those bytes
+    return io.BytesIO(data[len(_BOM):])
+
+
+def _check_origin_offset(bounds_m: NDArray[np.float64], source: str, table: str,
+                         translate_m: Sequence[float]) -> None:
+    """Refuse a model reaching farther than :data:`MAX_ORIGIN_OFFSET_M` from the local origin (map coordinates)."""
+    b = np.asarray(bounds_m, np.float64)
+    corners_xy = np.array([[x, y] for x in b[:, 0] for y in b[:, 1]])
+    reach = float(np.max(np.hypot(corners_xy[:, 0], corners_xy[:, 1])))
+    if reach <= MAX_ORIGIN_OFFSET_M:
+        return
+    centre = 0.5 * (b[0] + b[1])
+    t = np.asarray(translate_m, np.float64)
+    fix = [float(t[0] - round(float(centre[0]))), float(t[1] - round(float(centre[1]))), float(t[2])]
+    raise MeshError(
+        f"{source} lies {reach:,.0f} m from the local origin (its centre at x = {centre[0]:,.1f}, "
+        f"y = {centre[1]:,.1f} m; at most {MAX_ORIGIN_OFFSET_M:,.0f} m allowed): its coordinates look like a map "
+        f"projection (UTM, a state plane), not a local frame. Move it to the origin with {table}.translate_m = "
+        f"[{fix[0]:.1f}, {fix[1]:.1f}, {fix[2]:g}] and set geo.lat_deg / geo.lon_deg to the place that lands on "
+        f"the origin (the model's point x = {round(float(centre[0])):,}, y = {round(float(centre[1])):,} m)")
 
 
 def _transform_matrix(scale: float, up_axis: str, rotate_z_deg: float, translate_m: Sequence[float]) -> NDArray[np.float64]:
@@ -487,12 +539,15 @@ def load_mesh(path: Path, *, units: str = "m", scale: float = 1.0, up_axis: str 
     ------
     MeshError
         Missing, unreadable or unsupported file; no faces; NaN/inf vertices;
-        absurd size for the declared units.
+        absurd size for the declared units; farther than :data:`MAX_ORIGIN_OFFSET_M`
+        from the local origin (map coordinates: the message gives the ``translate_m`` to use).
+        A leading UTF-8 byte-order mark of a text format is skipped.
     """
     mesh = _read_raw(Path(path), what)
     s = UNIT_TO_M[units] * scale
     mesh.apply_transform(_transform_matrix(s, up_axis, rotate_z_deg, translate_m))
     _check_extent(mesh, Path(path), what, table, units, scale, max_extent_m)
+    _check_origin_offset(mesh.bounds, f"{what} file {path}", table, translate_m)
     return mesh
 
 
@@ -841,6 +896,7 @@ def load_structure(model: ModelConfig, obstacles: Sequence[ObstacleConfig] = (),
         t = np.asarray(model.translate_m)
         if np.any(t):
             target.apply_translation(t)
+        _check_origin_offset(target.bounds, "the built-in bridge", "model", model.translate_m)
         segment_edges = np.asarray(bridge.span_edges_x_m) + t[0]
         source = "builtin"
         name = "reference bridge"

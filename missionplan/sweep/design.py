@@ -298,7 +298,7 @@ class SweepDesign:
         """Read a sweep TOML file."""
         p = Path(path)
         try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
+            data = tomllib.loads(p.read_text(encoding="utf-8-sig"))   # a byte-order mark skipped
         except OSError as exc:
             raise ConfigError(f"sweep design {p} cannot be read: {exc}") from None
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:

@@ -308,7 +308,7 @@ class ResultsFolder:
             raise SweepError(f"--out {p}: the folder is not empty and holds no {MANIFEST}, so it is not a sweep's "
                              f"results folder; choose a new or empty folder")
         try:
-            data = json.loads(self.manifest_path.read_text(encoding="utf-8"))
+            data = json.loads(self.manifest_path.read_text(encoding="utf-8-sig"))
         except (OSError, ValueError) as exc:
             raise SweepError(f"--out {p}: {MANIFEST} cannot be read ({exc}); choose another folder") from None
         if not isinstance(data, dict) or data.get("format") != FORMAT:
@@ -349,7 +349,7 @@ class ResultsFolder:
             if p.name.startswith("."):
                 continue
             try:
-                row = json.loads(p.read_text(encoding="utf-8"))
+                row = json.loads(p.read_text(encoding="utf-8-sig"))
             except (OSError, ValueError) as exc:
                 log.warning("ignoring %s: %s", p, exc)
                 continue

@@ -290,3 +290,12 @@ def test_readers__altitude_mode_must_match_the_frame(tmp_path):
             for key in ("AltitudeMode", "Altitude", "AMSLAltAboveTerrain"):
                 it.pop(key, None)
     assert len(read_mission_file(_edited(tmp_path, keys_removed))) == len(_mission())
+
+
+def test_readers__plan_with_a_byte_order_mark(tmp_path):
+    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig())
+    path = export(m, tmp_path / "m.plan")
+    marked = tmp_path / "bom.plan"
+    marked.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())
+    a, b = read_mission_file(path), read_mission_file(marked)
+    assert len(a) == len(b) and all(x.same_as(y, latlon_tol_deg=0.0, tol=0.0) for x, y in zip(a, b))

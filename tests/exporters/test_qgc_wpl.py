@@ -127,3 +127,13 @@ def test_readers__bad_wpl_files_refused(tmp_path):
         read_mission_file(p)
     with pytest.raises(MissionFileError, match="unknown mission file type '.kml'"):
         read_mission_file(tmp_path / "a.kml")
+
+
+def test_readers__waypoints_with_a_byte_order_mark(tmp_path):
+    # a .waypoints saved by a Windows editor starts with a UTF-8 byte-order mark: read as without it
+    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig())
+    path = export(m, tmp_path / "m.waypoints")
+    marked = tmp_path / "bom.waypoints"
+    marked.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())
+    a, b = read_mission_file(path), read_mission_file(marked)
+    assert len(a) == len(b) and all(x.same_as(y, latlon_tol_deg=0.0, tol=0.0) for x, y in zip(a, b))

@@ -320,6 +320,16 @@ def test_load_site__not_utf8_refused(tmp_path: Path) -> None:
         load_site(path)
 
 
+def test_load_site__a_byte_order_mark_is_skipped(tmp_path: Path) -> None:
+    # Windows editors save UTF-8 with a byte-order mark; tomllib called that "not valid TOML"
+    text = 'name = "Brücke"\n[grid]\ninterval_m = 0.8\n'
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + text.encode("utf-8"))
+    site = load_site(path)
+    assert site.name == "Brücke" and site.grid.interval_m == 0.8
+    assert site.to_dict() == load_site(_write(tmp_path, text)).to_dict()
+
+
 def test_load_site__missing_file_refused(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"site file .*nowhere.toml does not exist"):
         load_site(tmp_path / "nowhere.toml")

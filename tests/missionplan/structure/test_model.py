@@ -365,3 +365,73 @@ def test_flipped_truss__reported_by_check_and_recovered_with_viewpoints(flipped_
     assert code == 0
     assert "seen only from the back" in out and 'model.orient_normals = "viewpoints"' in out
     assert f"{v.back_side_area_m2:,.2f} m2" in out
+
+
+_BOM = b"\xef\xbb\xbf"
+
+
+def _box_files(folder: Path) -> dict[str, bytes]:
+    """The 4 x 2 x 3 m box as each text format's bytes (an OBJ with a material library beside it)."""
+    box = trimesh.creation.box(extents=[4.0, 2.0, 3.0])
+    obj = "mtllib box.mtl\nusemtl grey\n" + "".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in box.vertices.tolist()) \
+        + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in box.faces.tolist())
+    (folder / "box.mtl").write_text("newmtl grey\nKd 0.5 0.5 0.5\n")
+    gltf = box.export(file_type="gltf")
+    for name, data in gltf.items():
+        if name != "model.gltf":
+            (folder / name).write_bytes(data)
+    return {"obj": obj.split("usemtl grey\n", 1)[1].encode(), "mtl.obj": obj.encode(),
+            "off": box.export(file_type="off").encode(),
+            "ply": trimesh.exchange.ply.export_ply(box, encoding="ascii"),
+            "stl": trimesh.exchange.stl.export_stl_ascii(box).encode(), "gltf": gltf["model.gltf"]}
+
+
+@pytest.mark.parametrize("fmt", ["obj", "mtl.obj", "off", "ply", "stl", "gltf"])
+def test_load__a_utf8_byte_order_mark_is_skipped(fmt, tmp_path):
+    # Windows editors write it; before the first 'v' of an OBJ it hid the first vertex (IndexError)
+    data = _box_files(tmp_path)[fmt]
+    (tmp_path / f"bom.{fmt}").write_bytes(_BOM + data)
+    (tmp_path / f"plain.{fmt}").write_bytes(data)
+    a, _ = load_structure(ModelConfig(source=f"bom.{fmt}", ground=False), base_dir=tmp_path)
+    b, _ = load_structure(ModelConfig(source=f"plain.{fmt}", ground=False), base_dir=tmp_path)
+    assert a.n_faces == b.n_faces == 12
+    np.testing.assert_array_equal(a.target.vertices, b.target.vertices)
+
+
+def test_load__binary_files_are_not_stripped(tmp_path):
+    # a binary STL's free-form header may start with the same three bytes; a binary PLY's header may carry a mark
+    box = trimesh.creation.box(extents=[4.0, 2.0, 3.0])
+    raw = trimesh.exchange.stl.export_stl(box)
+    (tmp_path / "h.stl").write_bytes(_BOM + raw[3:])
+    s, _ = load_structure(ModelConfig(source="h.stl", ground=False), base_dir=tmp_path)
+    assert s.n_faces == 12
+    (tmp_path / "b.ply").write_bytes(_BOM + trimesh.exchange.ply.export_ply(box, encoding="binary"))
+    s, _ = load_structure(ModelConfig(source="b.ply", ground=False), base_dir=tmp_path)
+    assert s.n_faces == 12
+
+
+@pytest.mark.parametrize("shift", [(500_000.0, 5_000_000.0, 0.0), (1e5, 0.0, 0.0), (0.0, -12_000.0, 0.0)])
+def test_load__map_coordinates_refused_with_the_translation_to_use(shift, tmp_path):
+    box = trimesh.creation.box(extents=[4.0, 2.0, 3.0])
+    box.apply_translation(np.array(shift) + [2.0, 1.0, 1.5])
+    box.export(str(tmp_path / "utm.obj"))
+    cx, cy = shift[0] + 2.0, shift[1] + 1.0
+    fix = rf"model\.translate_m = \[{-cx:.1f}, {-cy:.1f}, 0\]"
+    with pytest.raises(MeshError, match=rf"utm\.obj lies [\d,]+ m from the local origin .*at most 10,000 m.*"
+                                        rf"map projection .*{fix} and set geo\.lat_deg / geo\.lon_deg"):
+        load_structure(ModelConfig(source="utm.obj"), base_dir=tmp_path)
+    # the translation it names loads the model at the origin
+    s, _ = load_structure(ModelConfig(source="utm.obj", translate_m=(-cx, -cy, 0.0), ground=False), base_dir=tmp_path)
+    np.testing.assert_allclose(s.target.bounds, [[-2.0, -1.0, 0.0], [2.0, 1.0, 3.0]], atol=1e-6)
+    with pytest.raises(MeshError, match=r"obstacles\[0\] file .*utm\.obj lies .*obstacles\.translate_m"):
+        load_structure(ModelConfig(), obstacles=[ObstacleConfig(source="utm.obj")], base_dir=tmp_path)
+
+
+def test_load__within_10_km_of_the_origin_is_accepted(tmp_path):
+    box = trimesh.creation.box(extents=[4.0, 2.0, 3.0])
+    box.apply_translation([9_990.0, 0.0, 1.5])
+    box.export(str(tmp_path / "far.obj"))
+    s, _ = load_structure(ModelConfig(source="far.obj", ground=False), base_dir=tmp_path)
+    assert s.n_faces == 12
+    with pytest.raises(MeshError, match=r"the built-in bridge lies"):
+        load_structure(ModelConfig(translate_m=(0.0, 2e5, 0.0)))

@@ -180,3 +180,10 @@ def test_design__max_runs_key_raises_the_limit_and_is_checked(tmp_path, paper_si
         p.write_text(f"max_runs = {bad}\n[parameters]\nier = [0.5]\n")
         with pytest.raises(ConfigError, match=r"max_runs = .*expected an integer in \[1, 100000000\]"):
             load_design(str(p))
+
+
+def test_design__a_byte_order_mark_is_skipped(tmp_path, paper_site) -> None:
+    p = tmp_path / "bom.toml"
+    p.write_bytes(b"\xef\xbb\xbf" + b'kind = "grid"\n[parameters]\nier = [0.5, 1.0]\n')
+    d = load_design(str(p))
+    assert d.kind == "grid" and [s.label for s in resolve_settings(d, paper_site)] == ["ier=0.5", "ier=1"]
