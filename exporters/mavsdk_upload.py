@@ -45,6 +45,8 @@ __all__ = [
     "ConnectTarget",
     "parse_connect_url",
     "upload_mission",
+    "check_timeout_s",
+    "MAX_TIMEOUT_S",
     "MISSION_RAW_RESULT_TEXT",
 ]
 
@@ -400,11 +402,30 @@ class _MavsdkLogRoute:
             log_unsubscribe()
 
 
+#: Longest wait accepted for the vehicle and for each step of an upload, seconds: an hour is far past any
+#: link that still answers (MAVSDK gives up on a silent transfer after about 2.5 s), and a bound keeps a
+#: typo such as 1e9 from becoming a command that never ends.
+MAX_TIMEOUT_S = 3600.0
+
+
+def check_timeout_s(value: object, name: str = "timeout_s") -> float:
+    """``value`` as seconds in (0, :data:`MAX_TIMEOUT_S`]; ``name`` is how the message calls it.
+
+    Raises
+    ------
+    UploadError
+        ``result = "INVALID_ARGUMENT"``: not a number, not finite, not positive or above the bound.
+    """
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or not 0.0 < float(value) <= MAX_TIMEOUT_S:  # type: ignore[arg-type]
+        raise UploadError(f"{name} = {value!r} is out of range: give a positive number of seconds, at most "
+                          f"{MAX_TIMEOUT_S:g} (allowed (0, {MAX_TIMEOUT_S:g}])", result="INVALID_ARGUMENT",
+                          origin="upload_mission()")
+    return float(value)  # type: ignore[arg-type]
+
+
 def _check_timeout(name: str, value: float) -> float:
-    if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise UploadError(f"{name} must be a positive number of seconds, got {value!r}",
-                          result="INVALID_ARGUMENT", origin="upload_mission()")
-    return float(value)
+    return check_timeout_s(value, name)
 
 
 def upload_mission(mission: Mission, connect_url: str, *, timeout_s: float = 10.0, verify: bool = True,
@@ -420,14 +441,14 @@ def upload_mission(mission: Mission, connect_url: str, *, timeout_s: float = 10.
     connect_url : str
         MAVSDK URL, see :func:`parse_connect_url`.
     timeout_s : float
-        Seconds to wait for the vehicle's first heartbeat.
+        Seconds to wait for the vehicle's first heartbeat, (0, :data:`MAX_TIMEOUT_S` = 3600].
     verify : bool
         Download the mission back and compare it row by row (default True).
     expect_ardupilot_normalisation : bool, optional
         Accept ArduPilot's storage changes on read-back (:mod:`exporters.raw`). Default:
         True exactly when the mission is for ArduPilot and the heartbeat says ArduPilot.
     transfer_timeout_s : float, optional
-        Hard wall-time limit for each of the upload and the download. Default
+        Hard wall-time limit for each of the upload and the download, (0, 3600]. Default
         ``timeout_s + 0.05 s`` per row. MAVSDK normally ends a stalled transfer itself
         after ~2.5 s of silence; this is the backstop.
     route_mavsdk_log : bool

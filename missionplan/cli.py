@@ -75,7 +75,8 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("dir", help="output folder holding plan.json")
     p.add_argument("--connect", help="MAVLink URL, e.g. udpin://0.0.0.0:14550 or tcpout://127.0.0.1:5760")
     p.add_argument("--firmware", choices=["ardupilot", "px4"])
-    p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the vehicle and each step")
+    p.add_argument("--timeout", type=float, default=10.0,
+                   help="seconds to wait for the vehicle and each step, (0, 3600]")
     p.add_argument("--dry-run", action="store_true", help="build and validate the mission without connecting")
     p.add_argument("--allow-incomplete", action="store_true", help="upload a plan below its coverage target")
     p.add_argument("--sortie", "--part", dest="sortie", type=int,
@@ -428,6 +429,9 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 def cmd_upload(args: argparse.Namespace) -> int:
     from exporters.errors import ExportError
+    from exporters.mavsdk_upload import check_timeout_s   # mavsdk itself is imported only to connect
+
+    check_timeout_s(args.timeout, "--timeout")            # before any work: 1e9 was accepted
 
     from missionplan.planning import load_plan
     from missionplan.planning.outputs import checked_missions, refuse_incomplete

@@ -140,10 +140,14 @@ def test_upload_mission__empty_mission_refused() -> None:
     assert info.value.result == "EMPTY_MISSION"
 
 
-@pytest.mark.parametrize("timeout_s", [0.0, -1.0, math.nan, math.inf])
+@pytest.mark.parametrize("timeout_s", [0.0, -1.0, math.nan, math.inf, 1e9, 3600.001])
 def test_upload_mission__bad_timeout_refused(timeout_s: float) -> None:
-    with pytest.raises(UploadError, match="timeout_s must be a positive number of seconds"):
+    with pytest.raises(UploadError, match=r"timeout_s = .* is out of range: give a positive number of seconds, at "
+                                          r"most 3600 \(allowed \(0, 3600\]\)") as info:
         upload_mission(_mission(), "udpin://127.0.0.1:14550", timeout_s=timeout_s)
+    assert info.value.result == "INVALID_ARGUMENT"
+    with pytest.raises(UploadError, match=r"transfer_timeout_s = "):
+        upload_mission(_mission(), "udpin://127.0.0.1:14550", transfer_timeout_s=timeout_s)
 
 
 def test_mission_raw_result_text__covers_every_mavsdk_result() -> None:

@@ -501,6 +501,13 @@ for _url in ["notaurl", "udp://", "udpout://127.0.0.1", "udpout://127.0.0.1:9999
     case(f"upload-malformed-url-{_url}", r"url|connect|address|port", needs_plan=True, extra=_upload_time)(
         (lambda u: lambda d: ["upload", "out", "--connect", u, "--timeout", "3"])(_url))
 case("upload-without-connect", r"--connect", needs_plan=True)(lambda d: ["upload", "out"])
+# a timeout is bounded (1e9 s was accepted), and refused before the plan is even read
+for _t in ["1e9", "0", "-3", "inf", "nan"]:
+    case(f"upload-timeout-{_t}", r"--timeout = ", r"out of range", re.escape("(0, 3600]"), needs_plan=True,
+         extra=_upload_time)((lambda t: lambda d: ["upload", "out", "--connect", "udpout://127.0.0.1:14550",
+                                                   "--timeout", t])(_t))
+case("upload-timeout-1e9-dry-run", r"--timeout = ", re.escape("(0, 3600]"))(
+    lambda d: ["upload", "nowhere", "--dry-run", "--timeout", "1e9"])
 
 
 def _edit_waypoints_item_inside(path: Path, frame: Any, where_m: tuple[float, float, float]) -> int:
@@ -660,7 +667,7 @@ DEFAULT_CASES = {
     "save-bridge-existing-file", "builtin-bridge-safety-distance-0",
     "export-scene-digest-deleted-tampered-scene", "upload-scene-digest-null-tampered-scene",
     "view-scene-digest-deleted-tampered-scene", "sweep-a-million-seeds", "sweep-grid-of-a-million-settings",
-    "grid-over-its-memory-budget",
+    "grid-over-its-memory-budget", "upload-timeout-1e9", "upload-timeout-1e9-dry-run",
 }
 assert DEFAULT_CASES <= set(CASE_BY_NAME), sorted(DEFAULT_CASES - set(CASE_BY_NAME))
 
