@@ -146,72 +146,15 @@ def _load_site(args: argparse.Namespace, extra: dict[str, Any] | None = None):  
     return load_site(args.site, overrides)
 
 
-class _Terminal:
-    """Progress on stderr: a line per geometry stage, a tqdm bar for the GA, a line per solver step."""
+def _progress(args: argparse.Namespace) -> Any:
+    """The stage progress display on stderr (None with --quiet): a bar on a terminal, a line now and then in a log."""
+    if getattr(args, "quiet", False):
+        return None
+    from missionplan.planning.pipeline import COMPILE_STAGE
+    from missionplan.progress import stage_display
 
-    def __init__(self) -> None:
-        self.last: dict[str, int] = {}
-        self.bar = None
-        self.line_open = False
-
-    def __call__(self, stage: str, fraction: float, info: Any = None) -> None:
-        if stage == "optimise.ga":
-            self._ga(fraction, info or {})
-            return
-        self.close_bar()
-        from missionplan.planning.pipeline import COMPILE_STAGE  # loaded by now: the stage that calls us
-
-        if stage == COMPILE_STAGE and stage not in self.last:
-            if self.line_open:
-                sys.stderr.write("\n")
-            sys.stderr.write("first run after install: compiling the numba kernels once "
-                             "(cached for later runs)\n")
-            self.line_open = False
-        label, text = stage, ""
-        if stage.startswith("optimise."):
-            label = stage[len("optimise."):]
-            if info and "best_length_m" in info:
-                text = f"  best {info['best_length_m']:8.1f} m"
-        pct = int(fraction * 100)
-        if self.last.get(stage) == pct and not text:
-            return
-        self.last[stage] = pct
-        sys.stderr.write(f"\r{label:<28s} {pct:3d}%{text}")
-        self.line_open = True
-        if fraction >= 1.0:
-            sys.stderr.write("\n")
-            self.line_open = False
-        sys.stderr.flush()
-
-    def _ga(self, fraction: float, info: Any) -> None:
-        if self.bar is None:
-            from tqdm import tqdm
-
-            if self.line_open:
-                sys.stderr.write("\n")
-                self.line_open = False
-            self.total = max(1, round(1.0 / max(fraction, 1e-9))) if fraction > 0 else 1
-            self.bar = tqdm(total=self.total, desc="GA", unit="gen", file=sys.stderr, dynamic_ncols=True, leave=True)
-        gen = int(info.get("generation", self.bar.n)) + 1
-        if "best_length_m" in info:
-            self.bar.set_postfix_str(f"best {info['best_length_m']:.1f} m, coverage "
-                                     f"{info.get('best_coverage', 0.0) * 100:.2f}%")
-        self.bar.update(max(0, gen - self.bar.n))
-
-    def close_bar(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-            self.bar = None
-
-    def close(self) -> None:
-        self.close_bar()
-        if self.line_open:
-            sys.stderr.write("\n")
-            self.line_open = False
-
-
-def _progress(args: argparse.Namespace) -> _Terminal | None:
-    return None if getattr(args, "quiet", False) else _Terminal()
+    return stage_display(notices={COMPILE_STAGE: "first run after install: compiling the numba kernels once "
+                                                 "(cached for later runs)"})
 
 
 def _fmt_table(rows: list[tuple[str, str]]) -> str:
