@@ -31,12 +31,12 @@ import importlib
 from typing import Any
 
 from missionplan._version import __version__
-from missionplan.errors import (ConfigError, GridError, InfeasiblePlanError, MeshError, PlanFileError,
-                                PlannerError)
+from missionplan.errors import (ConfigError, GridError, InfeasiblePlanError, MeshError, OutputError,
+                                PlanFileError, PlannerError)
 
 __all__ = ["__version__", "load_site", "SiteConfig", "plan", "check", "load_plan", "validate_mission_file", "Plan",
            "CheckReport", "PlannerError", "ConfigError", "MeshError", "GridError", "InfeasiblePlanError",
-           "PlanFileError"]
+           "PlanFileError", "OutputError"]
 
 _LAZY = {
     "load_site": "missionplan.site", "SiteConfig": "missionplan.site",

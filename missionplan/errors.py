@@ -13,6 +13,7 @@ __all__ = [
     "GridError",
     "InfeasiblePlanError",
     "PlanFileError",
+    "OutputError",
 ]
 
 
@@ -38,3 +39,8 @@ class InfeasiblePlanError(PlannerError):
 
 class PlanFileError(PlannerError):
     """A plan.json is missing, from another version, or fails its checks."""
+
+
+class OutputError(PlannerError):
+    """An output folder cannot be written: its file system is read-only or full, we may not write there,
+    or another missionplan run is writing into it (the message names that run's process id)."""

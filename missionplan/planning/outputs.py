@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
 
 from missionplan.errors import ConfigError
-from missionplan.io import is_project_file, staged_folder, unkeepable_entries, write_json_atomic, write_npz_atomic
+from missionplan.io import (check_free_space, check_writable, is_project_file, staged_folder, unkeepable_entries,
+                            write_json_atomic, write_npz_atomic)
 from missionplan.planning.result import Plan, Scene
 from missionplan.planning.planfile import read_plan_dict
 
@@ -26,7 +27,10 @@ if TYPE_CHECKING:  # pragma: no cover
 log = logging.getLogger(__name__)
 
 __all__ = ["load_plan", "save_plan", "checked_missions", "export_missions", "mission_file_names",
-           "check_output_folder", "plan_checker", "refuse_incomplete"]
+           "check_output_folder", "estimated_output_bytes", "plan_checker", "refuse_incomplete"]
+
+#: bytes a result needs at least besides its pictures (plan.json, scene.npz and the mission files of a small site)
+RESULT_MIN_BYTES = 500_000
 
 
 def load_plan(folder: str | Path) -> Plan:
@@ -53,9 +57,22 @@ def mission_file_names(n_sorties: int, fmt: str, *, complete: bool = True) -> li
     return [f"mission_sortie{i + 1}of{n_sorties}{tag}.{ext}" for i in range(n_sorties)]
 
 
-def check_output_folder(folder: str | Path) -> None:
-    """Refuse, before any work, an output path that is an existing file (or lies under one), or a folder
-    holding entries a whole-folder rewrite could not carry over untouched (sub-folders, links)."""
+def check_output_folder(folder: str | Path, *, needed_bytes: int = 0) -> None:
+    """Refuse, before any work, an output folder the run could not write.
+
+    Refused: a path that is an existing file (or lies under one); a folder holding entries a
+    whole-folder rewrite could not carry over untouched (sub-folders, links); a folder whose
+    file system or permissions would refuse the staging folder beside it or the swap
+    (:func:`missionplan.io.check_writable`); and, with ``needed_bytes``, a file system with
+    less free space than that (:func:`estimated_output_bytes` gives an estimate).
+
+    Raises
+    ------
+    ConfigError
+        The path is a file, or the folder holds sub-folders or links.
+    OutputError
+        The folder cannot be written, or its file system has too little free space.
+    """
     out = Path(folder)
     for p in (out, *out.parents):
         if p.exists():
@@ -67,6 +84,44 @@ def check_output_folder(folder: str | Path) -> None:
         raise ConfigError(f"output folder {out} holds {', '.join(odd[:5])}{' ...' if len(odd) > 5 else ''} "
                           "(a sub-folder or link the planner did not write): the folder is rewritten as a whole, so "
                           "choose another --out or move them out")
+    check_writable(out)
+    if needed_bytes > 0:
+        check_free_space(out, needed_bytes, "the new result")
+
+
+def estimated_output_bytes(folder: str | Path, *, missions: bool = True, pictures_bytes: int = 0) -> int:
+    """About how many bytes a new result in ``folder`` needs (a low estimate: refusing a run that would fit is worse).
+
+    The old result stays in place until the new one is complete, so the new one needs its whole
+    size free: at least :data:`RESULT_MIN_BYTES` plus ``pictures_bytes`` (e.g.
+    :func:`missionplan.report.estimated_bytes`; 0 without pictures), and at least what the
+    folder's previous result of the same kinds of file took (a re-plan is about as large).
+
+    Returns
+    -------
+    int
+        Bytes.
+    """
+    from missionplan.io import PROJECT_FILES
+
+    d = Path(folder)
+    base = RESULT_MIN_BYTES + int(pictures_bytes)
+    previous = 0
+    if d.is_dir():
+        for p in d.iterdir():
+            if not (p.is_file() and not p.is_symlink() and PROJECT_FILES.match(p.name)):
+                continue
+            if p.name == "check.json":
+                continue
+            if p.name.startswith("mission") and not missions:
+                continue
+            if (p.name == "report.html" or p.name.endswith(".png")) and not pictures_bytes:
+                continue
+            try:
+                previous += p.stat().st_size
+            except OSError:
+                pass
+    return max(base, previous)
 
 
 def plan_checker(plan: Plan):  # type: ignore[no-untyped-def]
@@ -125,25 +180,39 @@ def _write_missions(plan: Plan, missions: list["Mission"], folder: Path, formats
 
 def save_plan(plan: Plan, folder: str | Path, *, missions: bool = False,
               pictures: Callable[[Path], list[Path]] | None = None, formats: tuple[str, ...] | None = None,
-              checker: Any | None = None) -> list[Path]:
+              checker: Any | None = None, check: Callable[[], None] | None = None) -> list[Path]:
     """Write ``plan`` into ``folder`` (see :meth:`Plan.save`); returns the files written, in the folder.
 
     The missions are built and validated before anything is written; the folder is
     rebuilt beside itself and swapped in whole, the user's own files carried over.
     ``pictures(folder)`` (e.g. :func:`missionplan.report.write_all`) draws into the new
-    folder after plan.json and scene.npz are in it.
+    folder after plan.json and scene.npz are in it. ``check()``, when given, is called
+    between the files and just before the swap: an exception it raises (the command
+    line's Ctrl-C / SIGTERM check) removes the new folder and leaves the old one as it was.
+
+    Raises
+    ------
+    OutputError
+        A file system refused a write (full, read-only, no permission): the folder keeps its
+        earlier result and no staging folder is left.
     """
     out = Path(folder)
     check_output_folder(out)
     ms = checked_missions(plan, checker=checker)[0] if missions else None
     formats = tuple(plan.site.output.formats if formats is None else formats)
+    step = check if check is not None else (lambda: None)
+    step()
     with staged_folder(out) as stage:
         write_json_atomic(stage / "plan.json", plan.to_dict())
+        step()
         write_npz_atomic(stage / "scene.npz", **plan.scene.arrays())
+        step()
         if ms is not None:
             _write_missions(plan, ms, stage, formats)
+            step()
         if pictures is not None:
             pictures(stage)
+            step()
         names = sorted(p.name for p in stage.iterdir() if is_project_file(p.name))
     return [out / n for n in names]
 

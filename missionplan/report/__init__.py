@@ -20,6 +20,7 @@ __all__ = [
     "write_plots",
     "write_all",
     "redraw",
+    "estimated_bytes",
     "plot_runs",
     "load_output",
     "OutputFolder",
@@ -34,6 +35,23 @@ def write_all(out_dir: Path, *, title: str | None = None, max_display_faces: int
     """Write the PNG plots and then report.html into ``out_dir``; returns every file written."""
     pngs = write_plots(Path(out_dir))
     return [*pngs, write_report(Path(out_dir), title=title, max_display_faces=max_display_faces)]
+
+
+def estimated_bytes() -> int:
+    """About how many bytes :func:`write_all` needs at least: the plotly.js bundle report.html embeds, and the PNGs.
+
+    A low estimate (the model's faces and the path come on top), for refusing a full disk before any work.
+    """
+    import importlib.util
+
+    bundle = 5_000_000
+    try:
+        spec = importlib.util.find_spec("plotly")
+        if spec is not None and spec.origin:
+            bundle = (Path(spec.origin).parent / "package_data" / "plotly.min.js").stat().st_size
+    except (OSError, ImportError, ValueError):
+        pass
+    return int(bundle) + 500_000
 
 
 def redraw(out_dir: Path | str) -> list[Path]:
