@@ -2,7 +2,9 @@
 
 Subcommands: ``check``, ``plan``, ``export``, ``upload``, ``validate``, ``view``, ``sweep``,
 ``save-bridge``. Every user error is one line on stderr and exit code 2; no
-traceback, no partial file.
+traceback, no partial file. Ctrl-C gives 130 and SIGTERM 143, always through the
+commands' clean-up (:mod:`missionplan.interrupts`: the handlers only set flags);
+an output folder is locked for the whole run (:func:`missionplan.io.folder_lock`).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ __all__ = ["main"]
 log = logging.getLogger("missionplan")
 
 EXIT_USER_ERROR = 2
-EXIT_INTERRUPTED = 130
+EXIT_INTERRUPTED = 130      # = missionplan.interrupts.EXIT_INTERRUPTED (128 + SIGINT); SIGTERM gives 143
 
 
 def _site_args(p: argparse.ArgumentParser) -> None:
@@ -166,19 +168,29 @@ def _fmt_table(rows: list[tuple[str, str]]) -> str:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from missionplan.io import write_json_atomic
+    from missionplan.interrupts import Interrupts
+    from missionplan.io import folder_lock, write_json_atomic
     from missionplan.planning import check
     from missionplan.planning.outputs import check_output_folder
 
     site = _load_site(args)
     check_output_folder(site.output_dir())
     progress = _progress(args)
-    try:
-        result = check(site, progress=progress)
-    finally:
-        if progress is not None:
-            progress.close()
-    rep = result.to_dict()
+    # Ctrl-C or SIGTERM: the flag is read at the next progress step (never raised inside a kernel)
+    with Interrupts() as interrupts, folder_lock(site.output_dir()):
+        def watch(*a: Any) -> None:
+            if progress is not None:
+                progress(*a)
+            interrupts.check(on_stop=True)
+
+        try:
+            result = check(site, progress=watch)
+        finally:
+            if progress is not None:
+                progress.close()
+        interrupts.check(on_stop=True)
+        rep = result.to_dict()
+        path = write_json_atomic(site.output_dir() / "check.json", rep)
     rows = [
         ("site", rep["site_name"]),
         ("target faces", f"{rep['faces']:,}"),
@@ -211,7 +223,6 @@ def cmd_check(args: argparse.Namespace) -> int:
     for stage, sec in rep["seconds"].items():
         rows.append((f"time {stage}", f"{sec:.2f} s (peak memory {rep['peak_rss_mb'][stage]:,.0f} MB)"))
     rows.append(("time total", f"{sum(rep['seconds'].values()):.2f} s"))
-    path = write_json_atomic(site.output_dir() / "check.json", rep)
     rows.append(("written", str(path)))
     print(_fmt_table(rows))
     return 0
@@ -223,32 +234,46 @@ def cmd_check(args: argparse.Namespace) -> int:
 EXIT_INCOMPLETE = 3
 
 
-class _StopFlag:
-    """Ctrl-C once stops the optimiser (the best plan so far is written); a second Ctrl-C aborts."""
+class _PlanSignals:
+    """Ctrl-C and SIGTERM during ``plan``, read at the run's safe points (missionplan.interrupts).
 
-    def __init__(self) -> None:
-        self.stop = False
+    The first Ctrl-C stops the optimiser and the best plan so far is written (exit 130); a
+    second Ctrl-C or a SIGTERM aborts at the next safe point before the new folder is swapped
+    in, so the output folder keeps its earlier result (exit 130 or 143). Every message is
+    printed here, in the main flow, never in a signal handler.
+    """
+
+    def __init__(self, interrupts: Any) -> None:
+        self.interrupts = interrupts
         self.optimising = True
 
-    def __call__(self) -> bool:
-        return self.stop
+    def _notice(self) -> None:
+        if self.interrupts.first_stop_news() and not self.interrupts.abort_requested:
+            if self.optimising:
+                text = "Ctrl-C: stopping the optimiser, writing the best plan so far (Ctrl-C again to abort)"
+            else:
+                text = ("Ctrl-C: finishing the plan (Ctrl-C again to abort; the output folder then keeps its "
+                        "earlier result)")
+            sys.stderr.write(f"\n{text}\n")
+            sys.stderr.flush()
 
-    def on_sigint(self, signum: int, frame: Any) -> None:
-        if self.stop:
-            raise KeyboardInterrupt
-        self.stop = True
-        if self.optimising:
-            sys.stderr.write("\nCtrl-C: stopping the optimiser, writing the best plan so far (Ctrl-C again to abort)\n")
-        else:
-            sys.stderr.write("\nCtrl-C: finishing the plan (Ctrl-C again to abort; the output folder then keeps "
-                             "its earlier result)\n")
+    def should_stop(self) -> bool:
+        """The optimiser's poll (also called inside HiGHS callbacks: it never raises)."""
+        self._notice()
+        return self.interrupts.stop_requested
+
+    def safe_point(self) -> None:
+        """Between stages and files: print a pending notice; raise Interrupted after a second Ctrl-C or a SIGTERM."""
+        self._notice()
+        self.interrupts.check()
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    import signal
     import time
 
-    from missionplan.planning.outputs import check_output_folder
+    from missionplan.interrupts import Interrupted, Interrupts
+    from missionplan.io import folder_lock
+    from missionplan.planning.outputs import check_output_folder, estimated_output_bytes, save_plan
     from missionplan.planning.run import frame_of, plan
 
     site = _load_site(args, {
@@ -261,41 +286,63 @@ def cmd_plan(args: argparse.Namespace) -> int:
     })
     t_all = time.perf_counter()
     out_dir = site.output_dir()
-    check_output_folder(out_dir)
+    draw = bool(site.output.report and not args.no_report)
+    pictures_bytes = 0
+    if draw:
+        from missionplan.report import estimated_bytes
+
+        pictures_bytes = estimated_bytes()
+    check_output_folder(out_dir, needed_bytes=estimated_output_bytes(out_dir, missions=not args.no_export,
+                                                                      pictures_bytes=pictures_bytes))
     frame_of(site)                    # refuses an anchor off the globe before any work
-    flag = _StopFlag()
+    had_result = out_dir.is_dir()
     progress = _progress(args)
+    with Interrupts() as interrupts:
+        signals = _PlanSignals(interrupts)
 
-    def watch(stage: str, fraction: float, info: Any = None) -> None:
-        if not stage.startswith("optimise") and stage in ("poses", "sorties"):
-            flag.optimising = False
-        if progress is not None:
-            progress(stage, fraction, info)
-
-    # Ctrl-C once: the optimiser stops and the best plan so far is written. Ctrl-C again, any time
-    # before the new folder is swapped in, aborts: the output folder is built beside the old one and
-    # swapped in whole (missionplan.io.staged_folder), so it keeps its earlier result.
-    old = signal.signal(signal.SIGINT, flag.on_sigint)
-    try:
-        try:
-            result = plan(site, progress=watch, should_stop=flag)
-        finally:
+        def watch(stage: str, fraction: float, info: Any = None) -> None:
+            if not stage.startswith("optimise") and stage in ("poses", "sorties"):
+                signals.optimising = False
             if progress is not None:
-                progress.close()
-        flag.optimising = False
-        pictures = None
-        if site.output.report and not args.no_report:
-            from missionplan.report import write_all as pictures
-        written = result.save(out_dir, missions=not args.no_export, pictures=pictures)
-        timings = dict(result.timings_s)
-        timings["total"] = time.perf_counter() - t_all
-    finally:
-        signal.signal(signal.SIGINT, old)
+                progress(stage, fraction, info)
+            signals.safe_point()
+
+        def pictures(folder: Path) -> list[Path]:
+            from missionplan.report import write_plots, write_report
+
+            pngs = write_plots(folder)
+            signals.safe_point()
+            return [*pngs, write_report(folder)]
+
+        try:
+            # the lock is held from before the planning to the swap: a second run into this folder is refused
+            with folder_lock(out_dir):
+                try:
+                    result = plan(site, progress=watch, should_stop=signals.should_stop)
+                finally:
+                    if progress is not None:
+                        progress.close()
+                signals.optimising = False
+                signals.safe_point()
+                written = save_plan(result, out_dir, missions=not args.no_export, pictures=pictures if draw else None,
+                                    check=signals.safe_point)
+        except Interrupted as exc:
+            kept = f"{out_dir} keeps its earlier result" if had_result else f"nothing was written to {out_dir}"
+            print(f"\n{exc.what}: stopped before the new plan was written; {kept}", file=sys.stderr)
+            return exc.exit_code
+    timings = dict(result.timings_s)
+    timings["total"] = time.perf_counter() - t_all
     _print_plan_summary(result, written, timings, exported=not args.no_export)
+    incomplete = ""
     if not result.complete:
-        print(f"error: the plan is INCOMPLETE: {result.incomplete_reason}. Its mission files are marked "
-              f"_INCOMPLETE; `missionplan export` and `upload` refuse it unless given --allow-incomplete",
-              file=sys.stderr)
+        incomplete = (f"the plan is INCOMPLETE: {result.incomplete_reason}. Its mission files are marked "
+                      f"_INCOMPLETE; `missionplan export` and `upload` refuse it unless given --allow-incomplete")
+    if result.interrupted:
+        print(f"interrupted (Ctrl-C): the best plan found so far is written to {out_dir}, marked interrupted"
+              + (f"; {incomplete}" if incomplete else ""), file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if incomplete:
+        print(f"error: {incomplete}", file=sys.stderr)
         return EXIT_INCOMPLETE
     return 0
 
@@ -356,11 +403,13 @@ def _print_plan_summary(plan: Any, written: list[Path], timings: dict[str, float
 def cmd_export(args: argparse.Namespace) -> int:
     from exporters.timing import estimated_flight_time_s
 
+    from missionplan.io import folder_lock
     from missionplan.planning import export_missions
 
     formats = ("plan", "waypoints") if args.format == "all" else (args.format,)
-    paths, missions, mcfg = export_missions(Path(args.dir), formats=formats, firmware=args.firmware,
-                                            allow_incomplete=args.allow_incomplete)
+    with folder_lock(Path(args.dir)):
+        paths, missions, mcfg = export_missions(Path(args.dir), formats=formats, firmware=args.firmware,
+                                                allow_incomplete=args.allow_incomplete)
     for p in paths:
         print(f"wrote {p}")
     times = [estimated_flight_time_s(m, mcfg) for m in missions]
@@ -425,9 +474,12 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_view(args: argparse.Namespace) -> int:
+    from missionplan.io import folder_lock
     from missionplan.report import redraw
 
-    for p in redraw(Path(args.dir)):
+    with folder_lock(Path(args.dir)):
+        written = redraw(Path(args.dir))
+    for p in written:
         print(f"wrote {p}")
     return 0
 
@@ -512,17 +564,39 @@ def main(argv: Sequence[str] | None = None) -> int:
     if handler is None:
         print(f"error: the '{args.command}' command is not available in this build", file=sys.stderr)
         return EXIT_USER_ERROR
+    from missionplan.interrupts import Interrupts, caused_by_interrupt
+
+    # SIGTERM (systemd, Docker, CI) ends every command the way Ctrl-C does, through its clean-up; `plan`,
+    # `sweep` and `check` install their own handlers that only set flags (missionplan.interrupts).
     try:
-        return handler(args)
-    except KeyboardInterrupt:
-        print("\ninterrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        with Interrupts(polled=False):
+            return handler(args)
+    except KeyboardInterrupt as exc:
+        return _interrupted(exc)
     except _user_errors() as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR
     except MemoryError:
         print("error: out of memory; use a coarser grid (grid.interval_m) or a smaller model", file=sys.stderr)
         return EXIT_USER_ERROR
+    except OSError as exc:
+        # a file system that refuses a read or a write outside the output folders' own checks (those
+        # raise OutputError): one line, the traceback only with --verbose
+        log.info("%s", exc, exc_info=True)
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except Exception as exc:
+        ki = caused_by_interrupt(exc)
+        if ki is None:
+            raise
+        # C code (numba's dispatcher) wrapped the KeyboardInterrupt of a signal into another exception
+        return _interrupted(ki)
+
+
+def _interrupted(exc: KeyboardInterrupt) -> int:
+    """The last line and the exit code of a run ended by a signal (130 Ctrl-C, 143 SIGTERM)."""
+    print(f"\n{getattr(exc, 'what', 'interrupted (Ctrl-C)')}", file=sys.stderr)
+    return int(getattr(exc, "exit_code", EXIT_INTERRUPTED))
 
 
 if __name__ == "__main__":  # pragma: no cover

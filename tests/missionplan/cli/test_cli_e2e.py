@@ -502,8 +502,12 @@ def test_plan__ctrl_c_writes_the_best_plan_so_far(tmp_path: Path) -> None:
     assert "INTERRUPTED" in out, info
     plan = load_plan(tmp_path / "out")
     assert plan["interrupted"] is True
-    # below its target the plan exits 3 and its files say so (issue 9 item 5); at its target, 0
-    assert proc.returncode == (0 if plan["complete"] else 3), info
+    # written, but a script can tell it was interrupted (issue 16 item 2): 130, as after any Ctrl-C; a plan
+    # below its target still says so in its files (issue 9 item 5) and in the one last line
+    assert proc.returncode == 130, info
+    last = [ln for ln in err.splitlines() if ln.strip()][-1]
+    assert last.startswith("interrupted (Ctrl-C): the best plan found so far is written"), info
+    assert plan["complete"] or "INCOMPLETE" in last, info
     wpl = ONE_WPL if plan["complete"] else ONE_WPL.replace(".waypoints", "_INCOMPLETE.waypoints")
     assert plan["optimiser"]["generations_run"] < 200000
     assert len(plan["history"]["best_length_m"]) >= 1
@@ -514,21 +518,43 @@ def test_plan__ctrl_c_writes_the_best_plan_so_far(tmp_path: Path) -> None:
 
 def test_plan__second_ctrl_c_aborts_and_writes_nothing(tmp_path: Path) -> None:
     import signal
-    import time
+
+    from faults import GUARD_S, Stderr, hooked_cli, wait_for, wrap_hook
 
     tiny_site(tmp_path)
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "my-notes.txt").write_text("x\n")
     before = snapshot(tmp_path / "out")
-    proc, seen = _plan_until_optimising(tmp_path)
-    proc.send_signal(signal.SIGINT)
-    time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=300)
-    info = f"\nexit {proc.returncode}\n--- stdout ---\n{out[-3000:]}\n--- stderr ---\n{(seen + err)[-3000:]}"
-    assert "Traceback" not in err, info
+    # events, not times: the first Ctrl-C once the optimiser runs, the second once the first one's notice is
+    # out; the run holds before its camera poses until it has counted the second (else a fast machine could
+    # finish the plan between the two)
+    hook = (wrap_hook("missionplan.planning.run", "optimise", before="Path('optimising').touch()")
+            + wrap_hook("missionplan.planning.run", "build_plan", before="""
+                import time
+                stops = signal.getsignal(signal.SIGINT).__self__
+                while stops.sigints < 2:
+                    time.sleep(0.01)
+                """))
+    proc = hooked_cli(["plan", "site.toml", "--out", "out", "--no-report", "--method", "ga", "--set",
+                       "optimizer.ga.generations=100000000", "--set", "optimizer.ga.population=30", "--set",
+                       "optimizer.ga.tournament=4"], tmp_path, hook)
+    err = Stderr(proc)
+    try:
+        wait_for(lambda: (tmp_path / "optimising").exists(), "the optimiser started", proc)
+        proc.send_signal(signal.SIGINT)
+        err.wait_for("Ctrl-C: stopping the optimiser")
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=GUARD_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = err.finish()
+    info = f"\nexit {proc.returncode}\n--- stderr ---\n{text[-3000:]}"
+    assert "Traceback" not in text, info
     assert proc.returncode == 130, info
     assert snapshot(tmp_path / "out") == before, "an aborted run wrote files"
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")], "a staging folder or lock was left"
 
 
 def test_data__committed_tiny_site_is_the_generated_one(tmp_path: Path) -> None:
