@@ -3,8 +3,16 @@
 Registered by :mod:`missionplan.cli` (``add_parser`` then ``run``); this
 module imports nothing heavy until :func:`run` is called. Output: the results
 folder of :mod:`missionplan.sweep.results`; on stdout the summary tables.
-Exit codes: 0 done, 2 bad input (one ``error:`` line, nothing written), 130
-interrupted (the finished runs are kept; the same command resumes).
+Exit codes: 0 done, 2 bad input or a results folder that cannot be written
+(one ``error:`` line; the finished runs are kept), 130 interrupted by Ctrl-C,
+143 by SIGTERM (the finished runs are kept; the same command resumes).
+
+Signals (:mod:`missionplan.interrupts`): the handlers only set flags. The first
+Ctrl-C stops the sweep at the next look (the pool is polled every 0.2 s, the
+serial executor's GA every generation, the geometry at every progress step):
+the workers are stopped, the tables are rebuilt from the finished runs, exit
+130. A second Ctrl-C or a SIGTERM skips the tables too (exit 130 / 143). One
+sweep at a time writes into a results folder (:func:`missionplan.io.folder_lock`).
 """
 
 from __future__ import annotations
@@ -21,7 +29,6 @@ __all__ = ["add_parser", "run"]
 
 log = logging.getLogger(__name__)
 
-EXIT_INTERRUPTED = 130
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -83,30 +90,31 @@ def _load_site(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     return load_site(args.site, overrides)
 
 
-def _stage_progress(quiet: bool):  # type: ignore[no-untyped-def]
-    if quiet:
-        return None
+def _stage_progress(quiet: bool, safe_point: Any = None):  # type: ignore[no-untyped-def]
     last: dict[str, int] = {}
 
     def progress(stage: str, fraction: float) -> None:
-        pct = int(fraction * 100)
-        if last.get(stage) == pct:
-            return
-        last[stage] = pct
-        sys.stderr.write(f"\r{stage:<28s} {pct:3d}%")
-        if fraction >= 1.0:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+        if not quiet:
+            pct = int(fraction * 100)
+            if last.get(stage) != pct:
+                last[stage] = pct
+                sys.stderr.write(f"\r{stage:<28s} {pct:3d}%")
+                if fraction >= 1.0:
+                    sys.stderr.write("\n")
+                sys.stderr.flush()
+        if safe_point is not None:
+            safe_point()
 
-    return progress
+    return progress if (not quiet or safe_point is not None) else None
 
 
 def run(args: argparse.Namespace) -> int:
     """Handle ``missionplan sweep``; returns the exit code (user errors are raised as PlannerError)."""
-    from missionplan.sweep.core import build_problem, execute, finish, open_sweep
+    from missionplan.interrupts import Interrupted, Interrupts
+    from missionplan.io import check_writable, folder_lock
+    from missionplan.sweep.core import open_sweep
     from missionplan.sweep.design import load_design
     from missionplan.sweep.errors import SweepError
-    from missionplan.sweep.executors import DaskExecutor, LocalPoolExecutor, SerialExecutor
 
     t0 = time.perf_counter()
     if args.seeds is not None and args.seeds < 1:
@@ -118,7 +126,48 @@ def run(args: argparse.Namespace) -> int:
     design = load_design(args.design).with_overrides(seeds=args.seeds, generations=args.generations)
     site = _load_site(args)
     out = Path(args.out) if args.out else Path.cwd() / f"sweep_{design.name}"
-    sw = open_sweep(site, design, out)
+    with Interrupts() as interrupts, folder_lock(out):
+        sw = open_sweep(site, design, out)
+        check_writable(out)
+        if sw.folder.runs_dir.is_dir():
+            check_writable(sw.folder.runs_dir)
+        try:
+            return _run(args, sw, interrupts, t0)
+        except Interrupted as exc:
+            if not sw.tasks:
+                print(f"\n{exc.what}: stopped while building the coverage problem, before any run", file=sys.stderr)
+            else:
+                done = len(sw.rows())
+                print(f"\n{exc.what}: {done} of {len(sw.tasks)} runs are finished and kept in {sw.folder.path}; "
+                      f"run the same command again to run the other {len(sw.tasks) - done}", file=sys.stderr)
+            return exc.exit_code
+        except OSError as exc:
+            here = os.path.abspath(sw.folder.path)
+            if not (exc.filename and os.path.abspath(os.fsdecode(exc.filename)).startswith(here)):
+                raise                         # not a write into the results folder (main() prints it as one line)
+            raise SweepError(f"cannot write the results folder {sw.folder.path}: {exc.strerror or exc}"
+                             f"{f' ({exc.filename})' if exc.filename else ''}; the {len(sw.rows())} finished runs "
+                             f"are kept; free some space or choose another --out") from exc
+
+
+def _run(args: argparse.Namespace, sw: Any, interrupts: Any, t0: float) -> int:
+    from missionplan.sweep.core import build_problem, execute, finish
+    from missionplan.sweep.executors import DaskExecutor, LocalPoolExecutor, SerialExecutor
+
+    design = sw.design
+
+    def notice() -> None:
+        if interrupts.first_stop_news() and not interrupts.abort_requested:
+            sys.stderr.write("\nCtrl-C: stopping the sweep; the finished runs are kept (Ctrl-C again to abort)\n")
+            sys.stderr.flush()
+
+    def safe_point() -> None:
+        notice()
+        interrupts.check(on_stop=True)
+
+    def should_stop() -> bool:
+        notice()
+        return interrupts.stop_requested
 
     executor: Any = None
     if args.scheduler:
@@ -127,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
         executor = DaskExecutor.connect(args.scheduler, timeout_s=args.connect_timeout, retries=args.retries)
     bar: Any = None
     try:
-        build_problem(sw, progress=_stage_progress(args.quiet))
+        build_problem(sw, progress=_stage_progress(args.quiet, safe_point))
         todo = sw.todo
         for label, reason in sw.skipped.items():
             print(f"warning: setting {label} is not run: {reason}", file=sys.stderr)
@@ -153,18 +202,18 @@ def run(args: argparse.Namespace) -> int:
                 bar.set_postfix_str(f"{row['setting']} seed {row['seed']}: {row['length_m']:.1f} m", refresh=False)
                 bar.update(1)
 
-        try:
-            new = execute(sw, executor, on_row)
-        except KeyboardInterrupt:
+        new = execute(sw, executor, on_row, should_stop=should_stop)
+        if interrupts.stop_requested:
             if bar is not None:
                 bar.close()
                 bar = None
             executor.close()
+            interrupts.check()                # a second Ctrl-C or a SIGTERM: no tables either
             finish(sw, figures=False)
             done = len(sw.rows())
-            print(f"\ninterrupted: {done} of {total} runs are finished and kept in {sw.folder.path}; "
+            print(f"\ninterrupted (Ctrl-C): {done} of {total} runs are finished and kept in {sw.folder.path}; "
                   f"run the same command again to run the other {total - done}", file=sys.stderr)
-            return EXIT_INTERRUPTED
+            return interrupts.exit_code
         if bar is not None:
             bar.close()
             bar = None

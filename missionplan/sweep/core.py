@@ -168,14 +168,16 @@ def manifest(sw: Sweep) -> dict[str, Any]:
     }
 
 
-def execute(sw: Sweep, executor: Executor, on_row: Callable[[dict[str, Any]], None] | None = None) -> int:
+def execute(sw: Sweep, executor: Executor, on_row: Callable[[dict[str, Any]], None] | None = None,
+            should_stop: Callable[[], bool] | None = None) -> int:
     """Step 3: run the missing runs on ``executor``, writing each as it finishes; returns how many ran.
 
-    Interrupting (Ctrl-C) keeps every run written so far; the next call runs only the rest.
+    Interrupting (Ctrl-C: ``should_stop()`` true, or a KeyboardInterrupt) keeps every run written
+    so far; the next call runs only the rest.
     """
     sw.folder.start(manifest(sw))
     n = 0
-    for row in executor.run(sw.todo):
+    for row in executor.run(sw.todo, should_stop=should_stop):
         sw.folder.write_row(row)
         sw.done[row["key"]] = row
         n += 1

@@ -3,16 +3,21 @@
 Every executor takes the coverage problem once and then a list of
 :class:`~missionplan.sweep.runs.RunTask`; :meth:`run` yields each finished
 row as soon as it is done (in completion order), so the caller can write it
-at once. All of them call the same pure :func:`~missionplan.sweep.runs.run_task`,
-so rows are identical whichever executor made them (timings aside).
+at once, and returns early once its ``should_stop()`` (the command's Ctrl-C
+flag, polled in this process) is true; unfinished runs give no row. All of
+them call the same pure :func:`~missionplan.sweep.runs.run_task`, so rows are
+identical whichever executor made them (timings aside).
 
 * :class:`SerialExecutor`: runs in this process (``--workers 1``).
 * :class:`LocalPoolExecutor`: a pool of ``spawn``-ed worker processes; each
   worker receives the problem once, when it starts (the pool initializer), and
   then only the small tasks. Workers ignore Ctrl-C (the main process stops
-  them). A worker that dies (killed, out of memory) breaks the pool: the pool
-  is rebuilt and the unfinished runs are submitted again, each at most
-  ``retries`` more times.
+  them): SIGINT is blocked in the main thread while they start, so they
+  inherit it blocked until their initializer ignores it, and a Ctrl-C typed
+  to the terminal (which signals every process of its group) never reaches a
+  starting worker's Python. SIGTERM ends a worker as usual. A worker that dies
+  (killed, out of memory) breaks the pool: the pool is rebuilt and the
+  unfinished runs are submitted again, each at most ``retries`` more times.
 * :class:`DaskExecutor`: a Dask ``distributed`` cluster named by its
   scheduler address. The problem is scattered to every worker once
   (``client.scatter(problem, broadcast=True)``) and each task refers to it.
@@ -31,14 +36,17 @@ import logging
 import os
 import pickle
 import signal
+import threading
+import time
 import uuid
+from contextlib import contextmanager
 from collections import Counter
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any, Protocol
 
 from missionplan.visibility.problem import CoverageProblem
 from missionplan.sweep.errors import SweepError
-from missionplan.sweep.runs import RunTask, run_task
+from missionplan.sweep.runs import RunStopped, RunTask, run_task
 
 __all__ = ["Executor", "SerialExecutor", "LocalPoolExecutor", "DaskExecutor", "CLUSTER_HINT"]
 
@@ -53,8 +61,9 @@ class Executor(Protocol):
 
     description: str
 
-    def run(self, tasks: Sequence[RunTask]) -> Iterator[dict[str, Any]]:
-        """Yield the row of every task as it finishes (completion order)."""
+    def run(self, tasks: Sequence[RunTask],
+            should_stop: Callable[[], bool] | None = None) -> Iterator[dict[str, Any]]:
+        """Yield the row of every task as it finishes (completion order); return early once ``should_stop()``."""
         ...
 
     def close(self) -> None:
@@ -69,9 +78,16 @@ class SerialExecutor:
         self.problem = problem
         self.description = "this process"
 
-    def run(self, tasks: Sequence[RunTask]) -> Iterator[dict[str, Any]]:
+    def run(self, tasks: Sequence[RunTask],
+            should_stop: Callable[[], bool] | None = None) -> Iterator[dict[str, Any]]:
         for t in tasks:
-            yield run_task(self.problem, t)
+            if should_stop is not None and should_stop():
+                return
+            try:
+                row = run_task(self.problem, t, should_stop=should_stop)   # the GA polls it every generation
+            except RunStopped:
+                return
+            yield row
 
     def close(self) -> None:
         pass
@@ -80,6 +96,21 @@ class SerialExecutor:
 # ------------------------------------------------------------------------------------------ local pool
 
 _WORKER_PROBLEM: CoverageProblem | None = None
+#: seconds between two looks at ``should_stop`` while the pool works (how soon a Ctrl-C is seen)
+_POLL_S = 0.2
+
+
+@contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """Block SIGINT in this thread while pool workers are started (module notes); a Ctrl-C meanwhile waits."""
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _init_worker(problem_bytes: bytes, numba_threads: int) -> None:
@@ -140,19 +171,26 @@ class LocalPoolExecutor:
         procs = getattr(self._pool, "_processes", None) or {}
         return [p.pid for p in procs.values() if p.pid is not None]
 
-    def run(self, tasks: Sequence[RunTask]) -> Iterator[dict[str, Any]]:
+    def run(self, tasks: Sequence[RunTask],
+            should_stop: Callable[[], bool] | None = None) -> Iterator[dict[str, Any]]:
         from concurrent.futures import FIRST_COMPLETED, wait
         from concurrent.futures.process import BrokenProcessPool
 
         pending = {t.key: t for t in tasks}
         attempts: Counter[str] = Counter()
+        poll = _POLL_S if should_stop is not None else None
         try:
             while pending:
+                if should_stop is not None and should_stop():
+                    return
                 pool = self._new_pool()
-                futs = {pool.submit(_pool_run, t): t for t in pending.values()}
+                with _sigint_blocked():           # workers start inside submit()
+                    futs = {pool.submit(_pool_run, t): t for t in pending.values()}
                 broken = False
                 while futs and not broken:
-                    done, _ = wait(list(futs), return_when=FIRST_COMPLETED)
+                    done, _ = wait(list(futs), timeout=poll, return_when=FIRST_COMPLETED)
+                    if should_stop is not None and should_stop():
+                        return
                     for fut in done:
                         t = futs.pop(fut)
                         try:
@@ -166,7 +204,8 @@ class LocalPoolExecutor:
                                 raise SweepError(f"run {t.setting} seed {t.seed} failed {attempts[t.key]} times: "
                                                  f"{type(exc).__name__}: {exc}") from exc
                             log.warning("run %s seed %d raised %s; retrying", t.setting, t.seed, exc)
-                            futs[pool.submit(_pool_run, t)] = t
+                            with _sigint_blocked():
+                                futs[pool.submit(_pool_run, t)] = t
                             continue
                         del pending[t.key]
                         yield row
@@ -259,7 +298,8 @@ class DaskExecutor:
         """Send the problem to every worker once; tasks then refer to it."""
         self._problem = self.client.scatter(problem, broadcast=True, hash=False)
 
-    def run(self, tasks: Sequence[RunTask]) -> Iterator[dict[str, Any]]:
+    def run(self, tasks: Sequence[RunTask],
+            should_stop: Callable[[], bool] | None = None) -> Iterator[dict[str, Any]]:
         from distributed import as_completed
 
         if self._problem is None:
@@ -272,14 +312,22 @@ class DaskExecutor:
             by_future[fut] = t
         self._futures = list(by_future)
         try:
-            for fut in as_completed(self._futures, loop=self.client.loop):
-                t = by_future[fut]
-                try:
-                    row = fut.result()
-                except Exception as exc:
-                    raise SweepError(f"run {t.setting} seed {t.seed} failed on the cluster after {self.retries} "
-                                     f"retries: {type(exc).__name__}: {exc}") from exc
-                yield row
+            done = as_completed(self._futures, loop=self.client.loop)
+            while not done.is_empty():
+                if should_stop is not None and should_stop():
+                    return
+                batch = done.next_batch(block=should_stop is None)
+                if not batch:
+                    time.sleep(_POLL_S)
+                    continue
+                for fut in batch:
+                    t = by_future[fut]
+                    try:
+                        row = fut.result()
+                    except Exception as exc:
+                        raise SweepError(f"run {t.setting} seed {t.seed} failed on the cluster after "
+                                         f"{self.retries} retries: {type(exc).__name__}: {exc}") from exc
+                    yield row
         finally:
             self._cancel()
 

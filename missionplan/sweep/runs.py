@@ -37,14 +37,14 @@ import socket
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
 
 from missionplan.visibility.problem import CoverageProblem
 
-__all__ = ["RunTask", "run_task", "run_key", "generations_to_plateau", "comparable", "TIMING_KEYS"]
+__all__ = ["RunTask", "run_task", "run_key", "generations_to_plateau", "comparable", "TIMING_KEYS", "RunStopped"]
 
 log = logging.getLogger(__name__)
 
@@ -54,6 +54,10 @@ TIMING_KEYS = ("cpu_s", "wall_s", "ga_wall_s", "poses_wall_s", "worker")
 # numba's default work-queue threading layer must not launch parallel kernels from two threads at
 # once; a Dask worker runs tasks in threads, so runs in one process take turns.
 _RUN_LOCK = threading.Lock()
+
+
+class RunStopped(Exception):
+    """``should_stop`` ended a run's GA early: the run is not finished and gives no row."""
 
 
 def _canonical(obj: Any) -> str:
@@ -180,7 +184,8 @@ def _warm_up(problem: CoverageProblem, task: RunTask) -> None:
     log.info("warm-up (kernels loaded) in %.1f s", time.perf_counter() - t0)
 
 
-def run_task(problem: CoverageProblem, task: RunTask) -> dict[str, Any]:
+def run_task(problem: CoverageProblem, task: RunTask,
+             should_stop: Callable[[], bool] | None = None) -> dict[str, Any]:
     """Run the GA of one (setting, seed) pair on ``problem`` and count its camera poses.
 
     Parameters
@@ -188,6 +193,9 @@ def run_task(problem: CoverageProblem, task: RunTask) -> dict[str, Any]:
     problem : CoverageProblem
         The shared problem (its coverage target is replaced by the task's).
     task : RunTask
+    should_stop : callable() -> bool, optional
+        Polled by the GA before every generation (the serial executor's Ctrl-C flag); when it
+        stops the GA the run raises :class:`RunStopped` (an unfinished run is not a row).
 
     Returns
     -------
@@ -213,7 +221,9 @@ def run_task(problem: CoverageProblem, task: RunTask) -> dict[str, Any]:
             prob = dataclasses.replace(problem, coverage_target=task.coverage_target)
         cfg = GAConfig(**task.ga)
         rng = np.random.default_rng(np.random.SeedSequence(task.seed).spawn(2)[0])
-        res = GeneticPlanner(cfg).run(prob, rng)
+        res = GeneticPlanner(cfg).run(prob, rng, should_stop=should_stop)
+        if res.interrupted:
+            raise RunStopped(f"run {task.setting} seed {task.seed} stopped after {res.generations_run} generations")
         ga_wall = time.perf_counter() - wall0
         t1 = time.perf_counter()
         poses = greedy_poses(prob, res.best_path, CameraConfig(**task.camera))

@@ -8,7 +8,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -108,28 +107,176 @@ def test_sweep__a_dead_pool_worker_is_replaced_and_rows_are_identical(make_sweep
     assert sweep_tools.read_rows(tmp_path / "sw") == reference
 
 
-def test_sweep__ctrl_c_keeps_finished_runs_and_resumes(tiny_site, tiny_design, tmp_path) -> None:
-    out = tmp_path / "sw"
-    cmd = [sys.executable, "-m", "missionplan.cli", "sweep", str(tiny_site), "--design", str(tiny_design),
-           "--out", str(out), "--workers", "2", "--generations", "120", "-q", "--no-figures"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
-    deadline = time.monotonic() + 90
-    while time.monotonic() < deadline and len(list((out / "runs").glob("*.json"))) < 2:
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
-    assert "interrupted:" in err and "run the same command again" in err
-    kept = sorted((out / "runs").glob("*.json"))
-    assert 2 <= len(kept) < 10
+#: two quick baseline runs, then two that never end by themselves: a signal always finds the sweep running,
+#: with exactly two runs finished, however fast or busy the machine is
+SLOW_DESIGN = """\
+name = "slow"
+seeds = 2
+[baseline]
+generations = 5
+[parameters]
+generations = [5, 100000000]
+"""
+
+
+@pytest.fixture
+def slow_design(tmp_path: Path) -> Path:
+    p = tmp_path / "slow.toml"
+    p.write_text(SLOW_DESIGN)
+    return p
+
+
+def _start_sweep(site: Path, design: Path, out: Path, *extra: str, hook: str = "", **popen):  # type: ignore[no-untyped-def]
+    from faults import hooked_cli
+
+    return hooked_cli(["sweep", str(site), "--design", str(design), "--out", str(out), "--no-figures", *extra],
+                      out.parent, hook, **popen)
+
+
+def _run_files(out: Path) -> list[Path]:
+    return sorted(p for p in (out / "runs").glob("*.json")) if (out / "runs").is_dir() else []
+
+
+def _two_runs_finished(proc, out: Path) -> list[Path]:  # type: ignore[no-untyped-def]
+    from faults import wait_for
+
+    return wait_for(lambda: len(_run_files(out)) >= 2 and _run_files(out), "two runs were written", proc)
+
+
+def _ended(proc) -> tuple[int, str, str]:  # type: ignore[no-untyped-def]
+    from faults import GUARD_S
+
+    try:
+        out, err = proc.communicate(timeout=GUARD_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    return proc.returncode, out, err
+
+
+def _whole_runs_only(out: Path) -> list[Path]:
+    kept = _run_files(out)
     for p in kept:                      # whole runs only, no temporary files
         assert json.loads(p.read_text())["key"] == p.stem
     assert not list(out.rglob(".*.tmp"))
+    return kept
+
+
+def test_sweep__ctrl_c_keeps_finished_runs_and_resumes(tiny_site, slow_design, tmp_path) -> None:
+    """Issue 16 item 11: the signal waits for the event (two run files), not for a time."""
+    from faults import Stderr, hidden_entries
+
+    out = tmp_path / "sw"
+    proc = _start_sweep(tiny_site, slow_design, out, "--workers", "2", "-q")
+    _two_runs_finished(proc, out)
+    proc.send_signal(signal.SIGINT)
+    code, _, err = _ended(proc)
+    assert code == 130 and "Traceback" not in err, err
+    assert "interrupted (Ctrl-C): 2 of 4 runs are finished" in err and "run the same command again" in err, err
+    kept = _whole_runs_only(out)
+    assert len(kept) == 2
     with open(out / "runs.csv") as fh:
         assert sum(1 for _ in fh) == 1 + len(kept)
-    res = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)
-    assert res.returncode == 0, res.stderr
-    assert f"({10 - len(kept)} new, {len(kept)} already there)" in res.stdout
+    assert hidden_entries(tmp_path) == []
+    # the same command again runs only the two missing runs
+    proc = _start_sweep(tiny_site, slow_design, out, "--workers", "2")
+    err2 = Stderr(proc)
+    line = err2.wait_for("to run on")
+    assert "4 runs, 2 already in" in line and "2 to run on local pool of 2 worker processes" in line, line
+    proc.send_signal(signal.SIGINT)
+    proc.wait(timeout=600)
+    assert proc.returncode == 130, err2.finish()
+    assert [p.name for p in _whole_runs_only(out)] == [p.name for p in kept]
+
+
+def test_sweep__sigterm_stops_the_workers_and_a_second_sweep_is_refused(tiny_site, slow_design, tmp_path) -> None:
+    """Issue 16 items 3 and 5: SIGTERM keeps the finished runs, stops the pool, exit 143; one sweep per folder."""
+    from faults import hidden_entries, wait_for
+
+    out = tmp_path / "sw"
+    proc = _start_sweep(tiny_site, slow_design, out, "--workers", "2", "-q")
+    kept = _two_runs_finished(proc, out)
+    workers = {int(json.loads(p.read_text())["worker"].rsplit(":", 1)[1]) for p in kept}
+    # a second sweep into the same folder is refused at once, naming the first one's process
+    second = subprocess.run([sys.executable, "-m", "missionplan.cli", "sweep", str(tiny_site), "--design",
+                             str(slow_design), "--out", str(out), "-q"], capture_output=True, text=True, timeout=600)
+    assert second.returncode == 2, second.stderr
+    lines = [ln for ln in second.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and f"is in use by another missionplan run (process {proc.pid}," in lines[0], lines
+    proc.send_signal(signal.SIGTERM)
+    code, _, err = _ended(proc)
+    assert code == 143 and "Traceback" not in err, err
+    assert "terminated (SIGTERM): 2 of 4 runs are finished and kept" in err, err
+    assert len(_whole_runs_only(out)) == 2
+
+    def gone(pid: int) -> bool:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        return open(f"/proc/{pid}/stat").read().split()[2] == "Z" if os.path.exists(f"/proc/{pid}/stat") else True
+
+    wait_for(lambda: all(gone(p) for p in workers), "the pool's workers ended")
+    assert hidden_entries(tmp_path) == []
+
+
+def test_sweep__ctrl_c_from_the_terminal_reaches_every_process_and_no_traceback(tiny_site, slow_design,
+                                                                                tmp_path) -> None:
+    """Issue 16 item 2: a terminal's Ctrl-C signals the whole process group, the pool's workers too."""
+    out = tmp_path / "sw"
+    proc = _start_sweep(tiny_site, slow_design, out, "--workers", "2", "-q", start_new_session=True)
+    _two_runs_finished(proc, out)
+    os.killpg(proc.pid, signal.SIGINT)
+    code, _, err = _ended(proc)
+    assert code == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err and "SystemError" not in err, err
+    assert len(_whole_runs_only(out)) == 2
+
+
+def test_sweep__ctrl_c_with_the_serial_executor_stops_the_running_ga(tiny_site, slow_design, tmp_path) -> None:
+    """--workers 1 runs the GA in this process: Ctrl-C stops it at its next generation; that run gives no row."""
+    out = tmp_path / "sw"
+    proc = _start_sweep(tiny_site, slow_design, out, "--workers", "1", "-q")
+    _two_runs_finished(proc, out)
+    proc.send_signal(signal.SIGINT)
+    code, _, err = _ended(proc)
+    assert code == 130 and "Traceback" not in err, err
+    assert "interrupted (Ctrl-C): 2 of 4 runs are finished" in err, err
+    assert len(_whole_runs_only(out)) == 2
+
+
+def test_sweep__sigterm_while_the_problem_is_built__nothing_written(tiny_site, slow_design, tmp_path) -> None:
+    from faults import hidden_entries, raise_signals, wrap_hook
+
+    out = tmp_path / "sw"
+    proc = _start_sweep(tiny_site, slow_design, out, "-q",
+                        hook=wrap_hook("missionplan.sweep.core", "prepare", before=raise_signals("SIGTERM")))
+    code, _, err = _ended(proc)
+    assert code == 143 and "Traceback" not in err, err
+    assert [ln for ln in err.splitlines() if ln.strip()][-1] == (
+        "terminated (SIGTERM): stopped while building the coverage problem, before any run"), err
+    assert not out.exists() and hidden_entries(tmp_path) == []
+
+
+def test_sweep__a_results_folder_that_cannot_be_written__one_error_line(tiny_site, slow_design, tmp_path) -> None:
+    """Issue 16 item 4 for sweeps: a full disk while a run is written is one error line; finished runs stay."""
+    from faults import wrap_hook
+
+    out = tmp_path / "sw"
+    hook = wrap_hook("missionplan.sweep.results", "write_json_atomic", before="""
+        if str(a[0]).endswith(".json") and Path(a[0]).parent.name == "runs" and len(list(Path(a[0]).parent.glob("*.json"))) >= 1:
+            import errno
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(a[0]))
+        """, once=False)
+    proc = _start_sweep(tiny_site, slow_design, out, "--workers", "1", "-q", hook=hook)
+    code, _, err = _ended(proc)
+    lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("WARNING")]
+    assert code == 2 and "Traceback" not in err, err
+    assert len(lines) == 1 and lines[0].startswith(f"error: cannot write the results folder {out}: No space left on "
+                                                   f"device"), lines
+    assert "the 1 finished runs are kept" in lines[0], lines
+    assert len(_whole_runs_only(out)) == 1
 
 
 @pytest.mark.parametrize("args, message", [
@@ -139,15 +286,19 @@ def test_sweep__ctrl_c_keeps_finished_runs_and_resumes(tiny_site, tiny_design, t
     (["--design", "{tiny}", "--scheduler", "tcp://127.0.0.1:9", "--connect-timeout", "1"],
      "error: cannot reach the Dask scheduler at tcp://127.0.0.1:9: no answer within 1 s (--connect-timeout)"),
 ])
-def test_sweep__bad_input__one_error_line_nothing_written(tiny_site, tiny_design, tmp_path, capsys, args,
-                                                           message) -> None:
+def test_sweep__bad_input__one_error_line_nothing_written(tiny_site, tiny_design, tmp_path, capsys, monkeypatch,
+                                                           args, message) -> None:
+    import missionplan.sweep.core as core
+
+    def no_geometry(*a, **k):  # the refusal comes before the geometry is built (not "within N seconds")
+        raise AssertionError("the coverage problem was built before the error")
+
+    monkeypatch.setattr(core, "prepare", no_geometry)
     bad = tmp_path / "bad.toml"
     bad.write_text('name = "bad"\n[parameters]\nier = [0.5, 1.5]\n')
     args = [a.replace("{bad}", str(bad)).replace("{tiny}", str(tiny_design)) for a in args]
     out = tmp_path / "sw"
-    t0 = time.monotonic()
     assert _sweep(str(tiny_site), *args, "--out", str(out), "-q") == 2
-    assert time.monotonic() - t0 < 30
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and message in err[0]
     assert not out.exists()
