@@ -338,7 +338,7 @@ class _Emitter:
         items: list[MissionItem] = []
         inspect = [k for k, q in enumerate(flight) if q.path_index >= 0]
         first_vp, last_vp = (inspect[0], inspect[-1]) if inspect else (-1, -1)
-        approach = cfg.pointing == "approach" and prof.name == "ardupilot"
+        approach = cfg.pointing_mode == "approach" and prof.name == "ardupilot"
         order = [(k, pk, pose) for k, q in enumerate(flight) for pk, pose in q.poses]
         rois = [self._roi(flight[k].p, pose, f"viewpoint {flight[k].path_index} pose {pk}") if approach else None
                 for k, pk, pose in order]
@@ -364,7 +364,10 @@ class _Emitter:
                 turn = 180.0 if heading is None else yaw - heading
                 label = f"viewpoint {q.path_index} pose {pose_k}"
                 if rois[j] is not None:
-                    hold = cfg.approach_hold_s(turn, self._approach_s(since_m))
+                    # the leg into this pose (none for a second pose at the same viewpoint), at the speed in force
+                    speed = cfg.cruise_speed_m_s if k <= first_vp or first_vp < 0 else cfg.hover_speed_m_s
+                    hold = cfg.approach_hold_s(turn, self._approach_s(since_m),
+                                               self._peak_speed_m_s(min(leg_m, since_m), speed))
                     items += prof.approach_pose_items(**geo, hold_s=hold, cfg=cfg, label=label)
                 else:
                     items += prof.pose_items(**geo, pitch_deg=float(pose["pitch_deg"]), yaw_north_deg=yaw,
@@ -399,6 +402,14 @@ class _Emitter:
         return self.profile.roi(**self._geo(np.asarray(p, np.float64) + ROI_DISTANCE_M * d),
                                 label=f"{label} point: ROI {ROI_DISTANCE_M:g} m along pitch {pitch:g} yaw {yaw:g}")
 
+    @staticmethod
+    def _peak_speed_m_s(distance_m: float, speed_m_s: float) -> float:
+        """Highest speed of a stop-to-stop leg of ``distance_m`` at the speed limit ``speed_m_s`` (S-curve)."""
+        from exporters.timing import DEFAULT_TIME_MODEL, reachable_speed_m_s
+
+        m = DEFAULT_TIME_MODEL
+        return reachable_speed_m_s(0.0, 0.5 * max(0.0, distance_m), speed_m_s, m.accel_m_s2, m.jerk_m_s3)
+
     def _approach_s(self, distance_m: float) -> float:
         """A lower bound of the seconds flown over ``distance_m`` at the inspection speed (one straight leg)."""
         from exporters.timing import DEFAULT_TIME_MODEL, leg_time_s
@@ -412,7 +423,7 @@ class _Emitter:
         flight = _dedupe(flight)
         if cfg.merge_collinear:
             flight = _merge(flight, self.checker)
-        if cfg.pointing == "approach" and self.checker is not None:
+        if cfg.pointing_mode == "approach" and self.checker is not None:
             flight = _shortcut(flight, self.checker)
         climb_h = float(sortie.climb_top[2] - plan.takeoff[2])
         takeoff_geo = self._geo(plan.takeoff)
@@ -566,7 +577,7 @@ def inspection_profile(plan: Mapping[str, Any], frame: LocalFrame, cfg: MissionC
     pts = _dedupe(plan_.inspection_points(0, len(plan_.path)))
     if cfg.merge_collinear:
         pts = _merge(pts, checker)
-    if cfg.pointing == "approach" and checker is not None:
+    if cfg.pointing_mode == "approach" and checker is not None:
         pts = _shortcut(pts, checker)
     owners: list[int] = []
     body, _ = em.body(pts, plan_.path[0], None, owners, speed_changes=False)

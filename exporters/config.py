@@ -32,6 +32,13 @@ PITCH_TOLERANCE_DEG = 1e-6
 #: where the user sets the gimbal's pitch range (the mission copies it from there)
 PITCH_KEYS = "camera.pitch_min_deg / camera.pitch_max_deg"
 
+#: ``pointing = 'approach'``: a pose reached faster than this (m/s; the inspection legs between poses peak near
+#: 0.8 m/s, a transit at the 3 m/s cruise speed) gets :data:`FAST_ARRIVAL_EXTRA_S` more hold, so the vehicle has
+#: stopped within 0.1 m before the photo (ArduCopter SITL, research/ardupilot_sitl.md section 3 item 4: 0.16 m
+#: 2 s after a fast arrival, <= 0.08 m after 4 s).
+FAST_ARRIVAL_M_S = 1.5
+FAST_ARRIVAL_EXTRA_S = 2.0
+
 Firmware = Literal["ardupilot", "px4"]
 Gimbal = Literal["tilt", "pan_tilt"]
 AltMode = Literal["relative", "amsl"]
@@ -54,16 +61,19 @@ class MissionConfig:
     gimbal : {'tilt', 'pan_tilt'}
         Gimbal type.  Tilt-only is the common case; the per-pose sequence turns
         the vehicle for the yaw, so it works for both (ardupilot_sitl.md section 1).
-    pointing : {'stop', 'approach'}
-        When the camera is pointed at a pose (ArduPilot only).  ``'stop'``: after
-        the vehicle stops there (arrival, gimbal command, CONDITION_YAW, settle,
-        photo, hold: pattern P5, flown in SITL).  ``'approach'``: while it flies
-        there: a DO_SET_ROI_LOCATION far along the pose's direction is sent when
-        the vehicle leaves the previous pose, so the gimbal (and, for a tilt-only
+    pointing : {'approach', 'stop'} or None
+        When the camera is pointed at a pose.  ``'stop'``: after the vehicle
+        stops there (arrival, gimbal command, CONDITION_YAW, settle, photo, hold:
+        pattern P5).  ``'approach'`` (ArduPilot only): while it flies there: a
+        DO_SET_ROI_LOCATION far along the pose's direction is sent when the
+        vehicle leaves the previous pose, so the gimbal (and, for a tilt-only
         gimbal, the heading) turns during the leg, and the stop is only the
         settle and the photo (:meth:`approach_hold_s`); 3 items a pose instead
         of 6.  Near-vertical poses (whose yaw an ROI cannot set) fall back to
-        ``'stop'``.
+        ``'stop'``.  None (the default): ``'approach'`` on ArduPilot, ``'stop'``
+        on PX4.  Both ArduPilot patterns were flown on the built-in bridge in
+        Copter SITL (every photo taken; approach: within 0.082 m and 1.22 deg with
+        a tilt-only gimbal, 0.23 deg pan-tilt; stop: 0.062 m and 1.57 deg).
     cruise_speed_m_s : float
         Ground speed on the transit legs, (0, 20] m/s.
     hover_speed_m_s : float
@@ -133,7 +143,7 @@ class MissionConfig:
 
     firmware: Firmware = "ardupilot"
     gimbal: Gimbal = "tilt"
-    pointing: Pointing = "stop"
+    pointing: Pointing | None = None
     cruise_speed_m_s: float = 3.0
     hover_speed_m_s: float = 2.0
     takeoff_alt_m: float | None = None
@@ -155,11 +165,12 @@ class MissionConfig:
 
     def __post_init__(self) -> None:
         for key, choices in (("firmware", ("ardupilot", "px4")), ("gimbal", ("tilt", "pan_tilt")),
-                             ("alt_mode", ("relative", "amsl")), ("pointing", ("stop", "approach"))):
+                             ("alt_mode", ("relative", "amsl")), ("pointing", ("stop", "approach", None))):
             value = getattr(self, key)
             norm = value.lower() if isinstance(value, str) else value
             if norm not in choices:
-                raise _bad(key, value, " | ".join(repr(c) for c in choices))
+                raise _bad(key, value, " | ".join(repr(c) for c in choices if c is not None)
+                           + (" (or unset)" if None in choices else ""))
             object.__setattr__(self, key, norm)
         for key, lo, hi, lo_open in (("cruise_speed_m_s", 0.0, 20.0, True), ("hover_speed_m_s", 0.0, 20.0, True),
                                      ("settle_s", 0.0, 30.0, False), ("turn_settle_factor", 0.0, 10.0, False),
@@ -314,7 +325,14 @@ class MissionConfig:
         turn = self._turn_deg(heading_change_deg)
         return float(math.ceil(0.5 + turn / self.yaw_rate_deg_s + self.settle_for_turn_s(turn) + 1.0 - 1e-9))
 
-    def approach_hold_s(self, heading_change_deg: float, approach_s: float) -> float:
+    @property
+    def pointing_mode(self) -> str:
+        """``pointing`` as flown: the setting, or (unset) ``'approach'`` on ArduPilot and ``'stop'`` on PX4."""
+        if self.pointing is not None:
+            return self.pointing
+        return "approach" if self.firmware == "ardupilot" else "stop"
+
+    def approach_hold_s(self, heading_change_deg: float, approach_s: float, arrival_speed_m_s: float = 0.0) -> float:
         """Hold at a pose flown with ``pointing = 'approach'`` (the ROI was set ``approach_s`` before arrival).
 
         Rule: the pointing starts when the vehicle leaves the previous pose, so the
@@ -326,9 +344,13 @@ class MissionConfig:
                                           + (settle_for_turn_s(dheading) - settle_s) - approach_s)
             pan-tilt:   settle_s (the gimbal pans while the vehicle flies)
 
-        rounded up to whole seconds (Copter stores holds as integers) and never
-        below 1 s: a waypoint without a hold is flown through, and the photo must
-        be taken at rest.  ``hold_s``, when set, overrides the rule (at least 1 s).
+        plus :data:`FAST_ARRIVAL_EXTRA_S` when the vehicle comes in faster than
+        :data:`FAST_ARRIVAL_M_S` (the first pose after a transit: in SITL a 2 s hold
+        after a 3 m/s transit left the photo 0.146 m from the pose, against at most
+        0.08 m after the short inspection legs), rounded up to whole seconds (Copter
+        stores holds as integers) and never below 1 s: a waypoint without a hold is
+        flown through, and the photo must be taken at rest.  ``hold_s``, when set,
+        overrides the rule (at least 1 s).
 
         Parameters
         ----------
@@ -336,6 +358,8 @@ class MissionConfig:
             Vehicle turn from the heading at the previous pose to this pose's yaw, degrees.
         approach_s : float
             Estimated seconds from the previous pose's departure to the arrival here (>= 0).
+        arrival_speed_m_s : float
+            Highest speed on the leg into the pose, m/s.
 
         Returns
         -------
@@ -349,4 +373,6 @@ class MissionConfig:
         if self.gimbal == "tilt" and turn > 0.0:
             turning = 0.5 + turn / self.yaw_rate_deg_s + (self.settle_for_turn_s(turn) - self.settle_s)
             need += max(0.0, turning - max(0.0, float(approach_s)))
+        if arrival_speed_m_s > FAST_ARRIVAL_M_S:
+            need += FAST_ARRIVAL_EXTRA_S
         return float(max(1.0, math.ceil(need - 1e-9)))

@@ -258,6 +258,12 @@ def validate_mission(mission: Mission, frame: LocalFrame, checker: Any, cfg: Mis
     return _report(problems)
 
 
+#: a photo under an ROI looks from the STORED waypoint to the STORED ROI (1e-7 deg, whole centimetres: about
+#: 1 cm each, 0.003 deg at 200 m), so a pose planned exactly at a gimbal limit can come out this far beyond it;
+#: the gimbal stops at its limit, 0.003 deg from the planned direction, so that much is accepted (degrees)
+ROI_PITCH_TOLERANCE_DEG = 0.01
+
+
 def _roi_pitch_problems(mission: Mission, frame: LocalFrame, items: list[tuple[int, MissionItem]],
                         cfg: MissionConfig) -> list[tuple[int, str]]:
     """A photo taken under an ROI looks from the stored waypoint to the stored ROI: that pitch must be in range."""
@@ -282,7 +288,9 @@ def _roi_pitch_problems(mission: Mission, frame: LocalFrame, items: list[tuple[i
                 out.append((roi[0], "the ROI lies within 1 m of the photo position: its direction is undefined"))
                 continue
             _, pitch = frame.direction_to_yaw_pitch(d[None])
-            if not cfg.pitch_allowed(float(pitch[0])):
+            p = float(pitch[0])
+            if not cfg.pitch_allowed(p) and not (cfg.pitch_min_deg - ROI_PITCH_TOLERANCE_DEG <= p
+                                                 <= cfg.pitch_max_deg + ROI_PITCH_TOLERANCE_DEG):
                 out.append((roi[0], f"the ROI makes the camera look at pitch {float(pitch[0]):.6g} deg from the photo "
                                     f"position (item {seq}), outside the gimbal range {cfg.pitch_range_text()}"))
     return out
@@ -358,16 +366,16 @@ def summary_notes(cfg: MissionConfig, *, max_pitch_deg: float | None = None, min
             ("WP_YAW_BEHAVIOR: any value (2, the default, is fine); a DO_SET_ROI_LOCATION sent when the vehicle "
              "leaves a pose points the gimbal (and, tilt-only, the heading) at the next one during the leg "
              "(mission.pointing = 'approach'); poses steeper than 85 deg use CONDITION_YAW at the stop"
-             if cfg.pointing == "approach" else
+             if cfg.pointing_mode == "approach" else
              "WP_YAW_BEHAVIOR: the default (2) is fine; CONDITION_YAW sets each pose's heading"),
             "ATC_SLEW_YAW default (6000 cdeg/s) is assumed by the hold sizing "
             f"({cfg.yaw_rate_deg_s:g} deg/s, mission.yaw_rate_deg_s)",
         ]
-        if cfg.pointing == "approach":
+        if cfg.pointing_mode == "approach":
             notes.append("the photo is triggered when the hold at the pose ends and the next pose's ROI follows "
                          "at once: a camera that exposes later than its trigger (shutter lag) may see the gimbal "
                          "already turning; the SITL servo camera exposes at the trigger")
-        if cfg.gimbal == "pan_tilt" and cfg.pointing == "approach":
+        if cfg.gimbal == "pan_tilt" and cfg.pointing_mode == "approach":
             notes.append("pan-tilt gimbal: the ROI pans the gimbal (MNT1_YAW_MIN/MAX must allow the full circle: "
                          "-180 / 180); the vehicle heading follows WP_YAW_BEHAVIOR")
         elif cfg.gimbal == "pan_tilt":

@@ -109,10 +109,10 @@ def test_approach__the_stored_roi_points_along_the_flown_pose_direction() -> Non
 def test_approach__shorter_than_stop_and_every_leg_valid() -> None:
     plan, frame = tiny_plan(), tiny_frame()
     checker = BoxChecker()
-    stop = build_mission(plan, frame, MissionConfig(), checker=checker)
+    stop = build_mission(plan, frame, MissionConfig(pointing="stop"), checker=checker)
     appr = build_mission(plan, frame, APPROACH, checker=checker)
     assert len(appr) < len(stop)
-    assert estimated_flight_time_s(appr, APPROACH, frame=frame) < estimated_flight_time_s(stop, MissionConfig(),
+    assert estimated_flight_time_s(appr, APPROACH, frame=frame) < estimated_flight_time_s(stop, MissionConfig(pointing="stop"),
                                                                                         frame=frame)
     rep = validate_mission(appr, frame, checker, APPROACH, [-5, -5, 0])
     assert rep.ok, rep
@@ -140,7 +140,7 @@ def test_approach__same_poses_as_stop_when_every_pose_is_near_vertical() -> None
     plan, frame = tiny_plan(), tiny_frame()
     for pose in plan["poses"]:
         pose["pitch_deg"] = -90.0
-    stop = build_mission(plan, frame, MissionConfig())
+    stop = build_mission(plan, frame, MissionConfig(pointing="stop"))
     appr = build_mission(plan, frame, APPROACH)
     assert [it.command for it in appr] == [it.command for it in stop]
     assert CMD.DO_SET_ROI_LOCATION not in [it.command for it in appr]
@@ -157,3 +157,52 @@ def test_approach__validator_refuses_an_roi_that_points_outside_the_gimbal_range
     bad = [(i, r) for i, r in rep.problems if "the ROI makes the camera look at pitch" in r]
     assert len(bad) == 1 and bad[0][0] == rois[3]
     assert "31" in bad[0][1] and "camera.pitch_max_deg" in bad[0][1]
+
+
+def test_approach__a_fast_arrival_holds_longer() -> None:
+    from exporters.config import FAST_ARRIVAL_EXTRA_S, FAST_ARRIVAL_M_S
+    from exporters.timing import DEFAULT_TIME_MODEL as M, reachable_speed_m_s
+
+    assert APPROACH.approach_hold_s(0.0, 5.0, FAST_ARRIVAL_M_S + 0.01) == 2.0 + FAST_ARRIVAL_EXTRA_S
+    assert APPROACH.approach_hold_s(0.0, 5.0, FAST_ARRIVAL_M_S) == 2.0
+    # in the tiny plan the first pose is reached from the takeoff climb top, 5.4 m away at the 3 m/s cruise
+    # speed (peak ~1.6 m/s), the second 5 m further at the 2 m/s inspection speed (peak above 1.5 m/s too); the
+    # third is at the second's viewpoint (no leg: no extra), a 45 deg turn there
+    plan, frame = tiny_plan(), tiny_frame()
+    assert reachable_speed_m_s(0.0, 0.5 * math.hypot(5.0, 3.0), 3.0, M.accel_m_s2, M.jerk_m_s3) > FAST_ARRIVAL_M_S
+    m = build_mission(plan, frame, APPROACH, checker=BoxChecker())
+    holds = [it.param1 for it in m if it.command == CMD.NAV_WAYPOINT and "arrive, hold" in it.label]
+    turn0 = APPROACH.approach_hold_s(180.0, 0.0)            # unknown heading at the first pose: a 180 deg turn
+    assert holds[0] >= 2.0 + FAST_ARRIVAL_EXTRA_S and holds[0] <= turn0 + FAST_ARRIVAL_EXTRA_S
+    assert holds[1] == 2.0 + FAST_ARRIVAL_EXTRA_S              # same yaw as pose 0
+    assert holds[2] == APPROACH.approach_hold_s(45.0, 0.0)
+
+
+def test_approach__files_carry_the_roi_position_and_read_back() -> None:
+    """The .plan gives the ROI its Altitude like a waypoint (QGC flies the key); the .waypoints reads back."""
+    from exporters.qgc_plan import to_plan_dict
+    from exporters.readers import read_mission_file
+    import tempfile
+    from pathlib import Path
+
+    from exporters.qgc_plan import write_plan
+    from exporters.qgc_wpl import write_waypoints
+
+    plan, frame = tiny_plan(), tiny_frame()
+    m = build_mission(plan, frame, APPROACH, checker=BoxChecker())
+    items = to_plan_dict(m)["mission"]["items"]
+    rois = [it for it in items if it["command"] == CMD.DO_SET_ROI_LOCATION]
+    assert len(rois) == 4
+    for it in rois:
+        assert it["frame"] == 3 and it["AltitudeMode"] == 1 and it["Altitude"] == it["params"][6]
+    want = [it for it in m.items if it.command == CMD.DO_SET_ROI_LOCATION]
+    for name, write in (("m.waypoints", write_waypoints), ("m.plan", write_plan)):
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / name
+            write(m, path)
+            back = read_mission_file(path)
+        assert [it.command for it in back.items] == [it.command for it in m.items], name
+        got = [it for it in back.items if it.command == CMD.DO_SET_ROI_LOCATION]
+        for a, b in zip(got, want):
+            assert abs(a.x_lat_deg - b.x_lat_deg) < 1e-8 and abs(a.y_lon_deg - b.y_lon_deg) < 1e-8, name
+            assert abs(a.z_alt_m - b.z_alt_m) < 1e-3 and a.frame == 3, name

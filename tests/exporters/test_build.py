@@ -135,7 +135,7 @@ def item_local(mission, frame, item):
 
 
 def test_build__ardupilot_sequence_takeoff_speed_poses_land():
-    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig())
+    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig(pointing="stop"))
     cmds = [it.command for it in m]
     assert cmds[0] == CMD.NAV_TAKEOFF and cmds[1] == CMD.DO_CHANGE_SPEED and cmds[-1] == CMD.NAV_LAND
     assert CMD.NAV_RETURN_TO_LAUNCH not in cmds
@@ -159,7 +159,7 @@ def test_build__ardupilot_sequence_takeoff_speed_poses_land():
 
 def test_build__positions_match_plan_points_and_home_is_takeoff():
     plan, frame = tiny_plan(), tiny_frame()
-    m = build_mission(plan, frame, MissionConfig())
+    m = build_mission(plan, frame, MissionConfig(pointing="stop"))
     home = frame.from_wgs84([[m.home.lat_deg, m.home.lon_deg, m.home.alt_amsl_m]])[0]
     assert np.linalg.norm(home - [-5, -5, 0]) < 1e-6
     nav = [it for it in m if it.command in (16, 22, 21)]
@@ -173,7 +173,7 @@ def test_build__positions_match_plan_points_and_home_is_takeoff():
 
 def test_build__poses_in_path_order_and_same_index_at_same_viewpoint():
     plan, frame = tiny_plan(), tiny_frame()
-    m = build_mission(plan, frame, MissionConfig())
+    m = build_mission(plan, frame, MissionConfig(pointing="stop"))
     photos = [i for i, it in enumerate(m) if it.command == CMD.IMAGE_START_CAPTURE]
     labels = [m[i].label for i in photos]
     assert labels == [f"viewpoint {p['path_index']} pose {k} photo" for k, p in enumerate(plan["poses"])]
@@ -185,34 +185,34 @@ def test_build__poses_in_path_order_and_same_index_at_same_viewpoint():
 
 def test_build__collinear_connectors_merged_only_when_asked():
     plan, frame = tiny_plan(), tiny_frame()
-    merged = build_mission(plan, frame, MissionConfig())
-    plain = build_mission(plan, frame, MissionConfig(merge_collinear=False))
+    merged = build_mission(plan, frame, MissionConfig(pointing="stop"))
+    plain = build_mission(plan, frame, MissionConfig(pointing="stop", merge_collinear=False))
     labels = [it.label for it in plain]
     assert "path point 2" in labels and "outbound 0" in labels     # (-2.5, -3.5, 3) is on the straight run
     mlabels = [it.label for it in merged]
     assert not any(lbl in mlabels for lbl in ("path point 1", "path point 2", "path point 3", "path point 4",
                                               "outbound 0"))
     assert len(plain) - len(merged) == 5
-    assert validate_mission(merged, frame, BoxChecker(), MissionConfig(), [-5, -5, 0]).ok
+    assert validate_mission(merged, frame, BoxChecker(), MissionConfig(pointing="stop"), [-5, -5, 0]).ok
 
 
 def test_build__merge_refused_when_checker_rejects_the_merged_leg():
     class Rejecting(BoxChecker):
         def segment_clearance_m(self, a, b):
             return np.zeros(len(np.atleast_2d(a)))
-    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig(), checker=Rejecting())
+    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig(pointing="stop"), checker=Rejecting())
     assert "path point 2" in [it.label for it in m]
 
 
 def test_build__hold_and_settle_sized_from_heading_change():
-    cfg = MissionConfig(gimbal="pan_tilt")
+    cfg = MissionConfig(pointing="stop", gimbal="pan_tilt")
     # pan-tilt: 0.5 + 90/60 + 1.5 + 1 = 4.5 s, rounded UP to whole seconds (Copter stores the hold as integer seconds)
     assert cfg.hold_for_turn_s(90.0) == 5.0
     assert cfg.hold_for_turn_s(-270.0) == 5.0      # shortest turn is 90 deg
     assert cfg.hold_for_turn_s(0.0) == 3.0
-    assert MissionConfig(hold_s=2.2).hold_for_turn_s(0.0) == 3.0
-    assert MissionConfig(hold_s=6.0).hold_for_turn_s(10.0) == 6.0
-    for cfg in (MissionConfig(gimbal="pan_tilt"), MissionConfig(gimbal="tilt")):
+    assert MissionConfig(pointing="stop", hold_s=2.2).hold_for_turn_s(0.0) == 3.0
+    assert MissionConfig(pointing="stop", hold_s=6.0).hold_for_turn_s(10.0) == 6.0
+    for cfg in (MissionConfig(pointing="stop", gimbal="pan_tilt"), MissionConfig(pointing="stop", gimbal="tilt")):
         m = build_mission(tiny_plan(), tiny_frame(), cfg)
         holds = [it.param1 for it in m if it.command == 16 and it.param1 > 0 and "pose" in it.label]
         settles = [it.param1 for it in m if it.command == CMD.CONDITION_DELAY]
@@ -226,11 +226,11 @@ def test_build__hold_and_settle_sized_from_heading_change():
 def test_build__pose_outside_gimbal_range_refused_naming_the_pose():
     with pytest.raises(ExportError, match=r"pose 3 \(path_index 6\) has gimbal pitch 30\.96\d* deg outside the gimbal "
                                           r"range \[-90, 20\] deg \(camera\.pitch_min_deg / camera\.pitch_max_deg\)"):
-        build_mission(tiny_plan(), tiny_frame(), MissionConfig(pitch_max_deg=20.0))
+        build_mission(tiny_plan(), tiny_frame(), MissionConfig(pointing="stop", pitch_max_deg=20.0))
 
 
 def test_build__px4_profile_uses_waypoint_yaw_and_no_condition_yaw():
-    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig(firmware="px4"))
+    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig(pointing="stop", firmware="px4"))
     cmds = [it.command for it in m]
     assert CMD.CONDITION_YAW not in cmds and CMD.CONDITION_DELAY not in cmds
     for i, c in enumerate(cmds):
@@ -243,15 +243,15 @@ def test_build__px4_profile_uses_waypoint_yaw_and_no_condition_yaw():
 
 def test_build__takeoff_alt_lower_adds_climb_top_higher_refused():
     frame = tiny_frame()
-    m = build_mission(tiny_plan(), frame, MissionConfig(takeoff_alt_m=2.0))
+    m = build_mission(tiny_plan(), frame, MissionConfig(pointing="stop", takeoff_alt_m=2.0))
     assert m[0].z_alt_m == pytest.approx(2.0, abs=1e-6)
     assert m[2].label == "climb top" and np.allclose(item_local(m, frame, m[2]), [-5, -5, 3], atol=1e-6)
     with pytest.raises(ExportError, match=r"mission.takeoff_alt_m = 4.0 is above the plan's checked climb"):
-        build_mission(tiny_plan(), frame, MissionConfig(takeoff_alt_m=4.0))
+        build_mission(tiny_plan(), frame, MissionConfig(pointing="stop", takeoff_alt_m=4.0))
 
 
 def test_build__amsl_mode_uses_frame_0():
-    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig(alt_mode="amsl"))
+    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig(pointing="stop", alt_mode="amsl"))
     assert {it.frame for it in m if it.command in (16, 21, 22)} == {0}
     assert m[0].z_alt_m == pytest.approx(233.0, abs=1e-3)
 
@@ -260,7 +260,7 @@ def test_build__over_capacity_refused_naming_the_way_out():
     plan, frame = tiny_plan(), tiny_frame()
     with pytest.raises(ExportError, match=r"the mission has \d+ items but ardupilot holds 29 \(\+ the home item\): "
                                           r"plan it again .* BRD_SD_MISSION"):
-        build_mission(plan, frame, MissionConfig(max_items=30))
+        build_mission(plan, frame, MissionConfig(pointing="stop", max_items=30))
 
 
 def _two_sortie_plan() -> dict:
@@ -278,7 +278,7 @@ def _two_sortie_plan() -> dict:
 
 def test_build__one_mission_per_sortie_each_a_complete_flight_of_its_own_share():
     plan, frame = _two_sortie_plan(), tiny_frame()
-    cfg = MissionConfig()
+    cfg = MissionConfig(pointing="stop")
     ms = build_missions(plan, frame, cfg, checker=BoxChecker())
     assert len(ms) == 2
     whole = build_mission(tiny_plan(), frame, cfg)
@@ -301,21 +301,21 @@ def test_build__one_mission_per_sortie_each_a_complete_flight_of_its_own_share()
     with pytest.raises(ExportError, match=r"the plan has 2 sorties; build them with build_missions"):
         build_mission(plan, frame, cfg)
     with pytest.raises(ExportError, match=r"sortie 1 of 2 has \d+ items but ardupilot holds 19"):
-        build_missions(plan, frame, MissionConfig(max_items=20))
+        build_missions(plan, frame, MissionConfig(pointing="stop", max_items=20))
 
 
 def test_build__overlapping_sorties_refused():
     plan = _two_sortie_plan()
     plan["sorties"][1]["path_start"] = 5
     with pytest.raises(ExportError, match=r"increasing, non-overlapping shares"):
-        build_missions(plan, tiny_frame(), MissionConfig())
+        build_missions(plan, tiny_frame(), MissionConfig(pointing="stop"))
 
 
 def test_inspection_profile__sums_match_the_built_mission():
     from exporters.build import inspection_profile
     from exporters.timing import estimated_flight_time_s
 
-    plan, frame, cfg = tiny_plan(), tiny_frame(), MissionConfig()
+    plan, frame, cfg = tiny_plan(), tiny_frame(), MissionConfig(pointing="stop")
     prof = inspection_profile(plan, frame, cfg)
     whole = build_mission(plan, frame, cfg)
     # the profile counts the path points' own items (not the takeoff, speeds, transit corners, landing)
@@ -338,20 +338,20 @@ def test_build__malformed_plan_refused(mutate, match):
     plan = copy.deepcopy(tiny_plan())
     mutate(plan)
     with pytest.raises(ExportError, match=match):
-        build_mission(plan, tiny_frame(), MissionConfig())
+        build_mission(plan, tiny_frame(), MissionConfig(pointing="stop"))
 
 
 def test_config__bad_values_name_the_key():
     from exporters.errors import ExportConfigError
     with pytest.raises(ExportConfigError, match=r"mission.firmware = 'inav' is out of range"):
-        MissionConfig(firmware="inav")
+        MissionConfig(pointing="stop", firmware="inav")
     with pytest.raises(ExportConfigError, match=r"mission.cruise_speed_m_s = 0.0 is out of range: allowed \(0.0, 20.0\]"):
-        MissionConfig(cruise_speed_m_s=0.0)
+        MissionConfig(pointing="stop", cruise_speed_m_s=0.0)
     with pytest.raises(ExportConfigError, match=r"camera.pitch_min_deg = 10.0 is above camera.pitch_max_deg = 0.0"):
-        MissionConfig(pitch_min_deg=10.0, pitch_max_deg=0.0)
+        MissionConfig(pointing="stop", pitch_min_deg=10.0, pitch_max_deg=0.0)
     with pytest.raises(ExportConfigError, match=r"mission.max_items = 5 "):
-        MissionConfig(max_items=5)
-    assert MissionConfig(firmware="PX4").firmware == "px4"
+        MissionConfig(pointing="stop", max_items=5)
+    assert MissionConfig(pointing="stop", firmware="PX4").firmware == "px4"
 
 
 def test_imports__exporters_pulls_in_neither_missionplan_nor_trimesh_nor_numba():

@@ -76,8 +76,12 @@ def test_cli_upload__ardupilot_like_vehicle_reads_back_identical(planned: Path) 
     sent = vehicle.received_uploads[0]
     assert 10 < len(sent) <= 650
     gimbals = [i for i in sent if i.command == 1000]
+    rois = [i for i in sent if i.command == 195]             # the default pointing = 'approach': an ROI a pose ...
     plan = json.loads((planned / "out" / "plan.json").read_text())
-    assert len(gimbals) == len(plan["poses"]) > 0
+    assert len(gimbals) + len(rois) == len(plan["poses"]) > 0 and rois   # ... or the gimbal item when near vertical
+    steep = [p for p in plan["poses"] if abs(p["pitch_deg"]) > 85.0]
+    assert len(gimbals) == len(steep)
+    plan["poses"] = steep
     # plan.json holds the angles that fly (whole degrees on ArduPilot), and the mission writes exactly those
     assert all(float(g.param1).is_integer() and float(g.param2).is_integer() for g in gimbals)
     assert [g.param1 for g in gimbals] == [p["pitch_deg"] for p in plan["poses"]]

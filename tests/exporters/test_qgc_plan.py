@@ -54,7 +54,7 @@ def mavsdk_importer():
 
 
 def _mission(**cfg):
-    return build_mission(tiny_plan(), tiny_frame(), MissionConfig(**cfg))
+    return build_mission(tiny_plan(), tiny_frame(), MissionConfig(**{"pointing": "stop", **cfg}))
 
 
 @pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
@@ -293,7 +293,7 @@ def test_readers__altitude_mode_must_match_the_frame(tmp_path):
 
 
 def test_readers__plan_with_a_byte_order_mark(tmp_path):
-    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig())
+    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig(pointing="stop"))
     path = export(m, tmp_path / "m.plan")
     marked = tmp_path / "bom.plan"
     marked.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())

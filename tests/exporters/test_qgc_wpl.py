@@ -31,7 +31,7 @@ def _from_mavwp(wp) -> MissionItem:
 
 @pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
 def test_wpl__pymavlink_reads_back_every_item(tmp_path, firmware):
-    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig(firmware=firmware))
+    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig(pointing="stop", firmware=firmware))
     path = write_waypoints(m, tmp_path / "m.waypoints")
     loader = mavwp.MAVWPLoader()
     assert loader.load(str(path)) == len(m) + 1
@@ -44,7 +44,7 @@ def test_wpl__pymavlink_reads_back_every_item(tmp_path, firmware):
 
 
 def test_wpl__text_layout_12_tab_columns_8_decimals_no_nan():
-    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig())
+    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig(pointing="stop"))
     lines = to_waypoints_text(m).splitlines()
     assert lines[0] == "QGC WPL 110"
     assert all(len(line.split("\t")) == 12 for line in lines[1:])
@@ -55,7 +55,7 @@ def test_wpl__text_layout_12_tab_columns_8_decimals_no_nan():
 
 
 def test_wpl__nan_written_as_zero_only_where_ardupilot_discards_it(tmp_path):
-    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig())
+    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig(pointing="stop"))
     items = list(m.items)
     items[2] = replace(items[2], param4=math.nan)
     text = to_waypoints_text(m.with_items(items))
@@ -66,7 +66,7 @@ def test_wpl__nan_written_as_zero_only_where_ardupilot_discards_it(tmp_path):
     with pytest.raises(ExportError, match=r"item 3 \(.*\) has NaN in param3"):
         write_waypoints(m.with_items(bad), target)
     assert list(tmp_path.iterdir()) == []                       # nothing left on failure
-    px4 = build_mission(tiny_plan(), tiny_frame(), MissionConfig(firmware="px4"))
+    px4 = build_mission(tiny_plan(), tiny_frame(), MissionConfig(pointing="stop", firmware="px4"))
     p4 = list(px4.items)
     p4[0] = replace(p4[0], param4=math.nan)
     with pytest.raises(ExportError, match=r"item 0 .* NaN in param4"):
@@ -74,7 +74,7 @@ def test_wpl__nan_written_as_zero_only_where_ardupilot_discards_it(tmp_path):
 
 
 def test_wpl__atomic_replace_keeps_old_file_on_failure(tmp_path):
-    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig())
+    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig(pointing="stop"))
     target = write_waypoints(m, tmp_path / "m.waypoints")
     before = target.read_text()
     bad = m.with_items([replace(m.items[0], z_alt_m=math.inf)] + list(m.items[1:]))
@@ -84,7 +84,7 @@ def test_wpl__atomic_replace_keeps_old_file_on_failure(tmp_path):
 
 
 def test_wpl__golden_file(tmp_path):
-    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig())
+    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig(pointing="stop"))
     text = to_waypoints_text(m)
     golden = GOLDEN / "tiny.waypoints"
     if REGEN:
@@ -93,7 +93,7 @@ def test_wpl__golden_file(tmp_path):
 
 
 def test_wpl__own_reader_round_trip_and_export_registry(tmp_path):
-    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig())
+    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig(pointing="stop"))
     path = export(m, tmp_path / "m.waypoints")
     back = read_mission_file(path)
     assert len(back) == len(m) and all(a.same_as(b, latlon_tol_deg=6e-9, tol=1e-6) for a, b in zip(back, m))
@@ -131,7 +131,7 @@ def test_readers__bad_wpl_files_refused(tmp_path):
 
 def test_readers__waypoints_with_a_byte_order_mark(tmp_path):
     # a .waypoints saved by a Windows editor starts with a UTF-8 byte-order mark: read as without it
-    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig())
+    m = build_mission(tiny_plan(), tiny_frame(), MissionConfig(pointing="stop"))
     path = export(m, tmp_path / "m.waypoints")
     marked = tmp_path / "bom.waypoints"
     marked.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())

@@ -64,7 +64,7 @@ def test_item_times__sum_is_the_estimate_and_do_items_carry_nothing():
     from exporters import build_mission
     from exporters.profiles import NAV_COMMANDS
 
-    cfg = MissionConfig()
+    cfg = MissionConfig(pointing="stop")
     m = build_mission(tiny_plan(), tiny_frame(), cfg)
     t = item_times_s(m, cfg)
     assert t.sum() == pytest.approx(estimated_flight_time_s(m, cfg))
@@ -83,7 +83,7 @@ def sitl_missions():  # type: ignore[no-untyped-def]
 
 
 def test_calibration__within_10_percent_of_every_sitl_figure(sitl_missions):  # type: ignore[no-untyped-def]
-    res = sitl_residuals(*sitl_missions, MissionConfig())
+    res = sitl_residuals(*sitl_missions, MissionConfig(pointing="stop"))
     assert set(res) == {"transit_to_first_photo", "last_photo_to_landing", "flight_1", "flight_2"}
     for name, r in res.items():
         assert abs(r["relative_error"]) <= 0.10, (name, r)
@@ -95,5 +95,5 @@ def test_calibration__the_old_trapezoid_model_missed_by_a_third(sitl_missions): 
     # no jerk limit and no overheads: what the first estimate assumed (24.3 min against 33.1 min flown)
     naive = FlightTimeModel(jerk_m_s3=math.inf, stop_overhead_s=0.0, pass_overhead_s=0.0, takeoff_overhead_s=0.0,
                             land_overhead_s=0.0)
-    res = sitl_residuals(*sitl_missions, MissionConfig(), model=naive)
+    res = sitl_residuals(*sitl_missions, MissionConfig(pointing="stop"), model=naive)
     assert res["flight_1"]["relative_error"] < -0.15

@@ -523,7 +523,7 @@ def test_upload_mission__hand_edited_plan_with_fractional_angles_reads_back_clea
     from exporters.readers import read_mission_file
     from test_build import tiny_frame, tiny_plan
 
-    path = write_plan(build_mission(tiny_plan(), tiny_frame(), MissionConfig()), tmp_path / "m.plan")
+    path = write_plan(build_mission(tiny_plan(), tiny_frame(), MissionConfig(pointing="stop")), tmp_path / "m.plan")
     doc = json.loads(path.read_text())
     gimbals = [it for it in doc["mission"]["items"] if it["command"] == 1000]
     assert all(float(it["params"][0]).is_integer() for it in gimbals)       # the writer wrote whole degrees

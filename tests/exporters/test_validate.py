@@ -18,11 +18,11 @@ TAKEOFF = [-5.0, -5.0, 0.0]
 
 
 def _mission(**cfg):
-    return build_mission(tiny_plan(), tiny_frame(), MissionConfig(**cfg))
+    return build_mission(tiny_plan(), tiny_frame(), MissionConfig(**{"pointing": "stop", **cfg}))
 
 
 def _validate(m, **cfg):
-    return validate_mission(m, tiny_frame(), BoxChecker(), MissionConfig(**cfg), TAKEOFF)
+    return validate_mission(m, tiny_frame(), BoxChecker(), MissionConfig(**{"pointing": "stop", **cfg}), TAKEOFF)
 
 
 def _moved(m, seq, local_xyz):
@@ -117,10 +117,10 @@ def test_validate__pitch_height_frame_and_range_problems():
 def test_flight_time__hand_checked_simple_mission():
     frame = tiny_frame()
     m = _mission()
-    t = estimated_flight_time_s(m, MissionConfig(), frame=frame)
+    t = estimated_flight_time_s(m, MissionConfig(pointing="stop"), frame=frame)
     holds = sum(it.param1 for it in m if it.command == 16)
     assert t > holds + 3.0 / 2.5 + 6.0 / 1.5
-    assert estimated_flight_time_s(m, MissionConfig()) == pytest.approx(t, rel=1e-4)   # default frame at home
+    assert estimated_flight_time_s(m, MissionConfig(pointing="stop")) == pytest.approx(t, rel=1e-4)   # default frame at home
     # takeoff 3 m, one 10 m leg at 2 m/s, land 3 m, with the calibrated model's defaults (exporters.timing):
     # takeoff: 5 s spool-up + 2 sqrt(3 / 1) (1 m/s^2 never reaches 2.5 m/s within 3 m);
     # 10 m at 2 m/s, jerk 1: each ramp 2 sqrt(2) s over 2 sqrt(2) m, cruise (10 - 4 sqrt(2)) / 2, + 0.7 s stop;
@@ -131,18 +131,18 @@ def test_flight_time__hand_checked_simple_mission():
                                        z_alt_m=amsl - m.home.alt_amsl_m), m[-1]])
     leg = 4 * math.sqrt(2.0) + (10.0 - 4 * math.sqrt(2.0)) / 2.0 + 0.7
     expected = (5.0 + 2 * math.sqrt(3.0)) + leg + leg + 3.0 / 0.5 + 0.5
-    assert estimated_flight_time_s(simple, MissionConfig(), frame=frame) == pytest.approx(expected, abs=0.01)
+    assert estimated_flight_time_s(simple, MissionConfig(pointing="stop"), frame=frame) == pytest.approx(expected, abs=0.01)
 
 
 def test_min_rtl_alt_and_summary_notes():
     assert min_rtl_alt_m(5.0, TAKEOFF) == 7.0
     assert min_rtl_alt_m(25.04, [0, 0, 1.0], margin_m=0.5) == 24.6
-    notes = summary_notes(MissionConfig(), max_pitch_deg=30.96, rtl_alt_m=7.0)
+    notes = summary_notes(MissionConfig(pointing="stop"), max_pitch_deg=30.96, rtl_alt_m=7.0)
     assert any("MNT1_PITCH_MAX must be >= 31" in n for n in notes)
     assert any("MNT1_PITCH_MIN must be <= -90" in n for n in notes)
     assert any("IMAGE_START_CAPTURE" in n for n in notes)
     assert any("RTL_ALT must be >= 700 cm" in n for n in notes)
-    assert any("NOT flown" in n for n in summary_notes(MissionConfig(firmware="px4")))
+    assert any("NOT flown" in n for n in summary_notes(MissionConfig(pointing="stop", firmware="px4")))
 
 
 # --- what is written is what was checked -----------------------------------------------------
@@ -223,7 +223,7 @@ def test_validate__px4_altitude_is_not_truncated():
     m = _hand_mission([5.0, 2.0, 5.5], firmware="px4")
     # PX4 keeps the float32 altitude: at most a few micrometres off, still a (tiny) shortfall or not,
     # but never the centimetre ArduPilot loses
-    report = validate_mission(m, tiny_frame(), BoxChecker(), MissionConfig(firmware="px4"), TAKEOFF)
+    report = validate_mission(m, tiny_frame(), BoxChecker(), MissionConfig(pointing="stop", firmware="px4"), TAKEOFF)
     shortfalls = [r for i, r in report.problems if i == 1]
     assert all("0.49999" in r for r in shortfalls), shortfalls
 
@@ -241,12 +241,12 @@ def test_validate__gimbal_pitch_checked_as_ardupilot_stores_it():
 
 
 def test_summary_notes__name_the_capacity_and_brd_sd_mission():
-    notes = summary_notes(MissionConfig())
+    notes = summary_notes(MissionConfig(pointing="stop"))
     storage = [n for n in notes if n.startswith("mission storage")]
     assert len(storage) == 1
     assert "650 rows (649 mission items + home)" in storage[0] and "BRD_SD_MISSION" in storage[0]
     assert "mission.max_items" in storage[0]
-    big = [n for n in summary_notes(MissionConfig(max_items=5000)) if n.startswith("mission storage")][0]
+    big = [n for n in summary_notes(MissionConfig(pointing="stop", max_items=5000)) if n.startswith("mission storage")][0]
     assert "mission.max_items = 5000 rows" in big and "BRD_SD_MISSION" in big and "stores 5000 rows" in big
     assert any("whole degrees" in n for n in notes)
 
@@ -256,6 +256,6 @@ def test_validate__a_leg_through_the_structure_is_refused_whatever_the_safety_di
     seq = next(k for k, it in enumerate(m) if it.command == 16 and "path point" in it.label)
     moved = _moved(m, seq, (5.0, 2.0, 2.5))            # inside the 10 x 4 x 5 m box
     for safety in (0.5, 0.0):
-        rep = validate_mission(moved, tiny_frame(), BoxChecker(safety_distance_m=safety), MissionConfig(), TAKEOFF)
+        rep = validate_mission(moved, tiny_frame(), BoxChecker(safety_distance_m=safety), MissionConfig(pointing="stop"), TAKEOFF)
         assert any(i == seq and "touches or passes through the structure" in r for i, r in rep.problems), rep
-    assert validate_mission(m, tiny_frame(), BoxChecker(safety_distance_m=0.0), MissionConfig(), TAKEOFF).ok
+    assert validate_mission(m, tiny_frame(), BoxChecker(safety_distance_m=0.0), MissionConfig(pointing="stop"), TAKEOFF).ok

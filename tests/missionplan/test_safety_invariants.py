@@ -119,7 +119,9 @@ def check_output_folder(out: Path, truth: Truth) -> list[str]:
         bad.append(f"{len(files)} mission_sortieKofN.waypoints files for {len(sorties)} sorties")
         return bad
     pose_pts = sorted({q["path_index"] for q in plan["poses"]})
-    shortcut = plan.get("settings", {}).get("mission", {}).get("pointing") == "approach"
+    mission = plan.get("settings", {}).get("mission", {})
+    shortcut = (mission.get("pointing") or ("approach" if mission.get("firmware", "ardupilot") == "ardupilot"
+                                             else "stop")) == "approach"
     for wp, so in zip(files, sorties):
         share = path[so["path_start"]:so["path_end"] + 1]
         if shortcut:

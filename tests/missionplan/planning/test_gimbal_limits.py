@@ -108,8 +108,19 @@ def test_limit_below_what_the_target_needs_is_an_incomplete_plan_with_exit_3(tmp
     assert sorted(p.name for p in (tmp_path / "out").glob("*_INCOMPLETE.waypoints"))
 
 
-def test_validator_accepts_a_whole_degree_pose_at_the_limit(table_site: Path) -> None:
-    site = missionplan.load_site(table_site, overrides={"camera.pitch_max_deg": 20.0})
+@pytest.mark.parametrize("pointing", ["stop", "approach"])
+def test_validator_accepts_a_whole_degree_pose_at_the_limit(table_site: Path, pointing: str) -> None:
+    site = missionplan.load_site(table_site, overrides={"camera.pitch_max_deg": 20.0, "mission.pointing": pointing})
     plan = missionplan.plan(site, progress=None)
-    at_limit = [it for m in plan.missions() for it in m.items if it.command == 1000 and it.param1 == 20.0]
-    assert at_limit, "the table's underside should need poses at the +20 deg limit"
+    missions = plan.missions()                      # validated on the way: the poses at the limit pass
+    if pointing == "stop":
+        at_limit = [it for m in missions for it in m.items if it.command == 1000 and it.param1 == 20.0]
+    else:
+        # the ROI direction from the stored waypoint, within the storage quantisation of the limit
+        from missionplan.testing import mission_photos
+
+        pitches = np.concatenate([np.degrees(np.arcsin(np.clip(mission_photos(m, plan.frame)[1][:, 2], -1, 1)))
+                                  for m in missions])
+        assert np.all(pitches <= 20.0 + 0.01)
+        at_limit = pitches[np.abs(pitches - 20.0) <= 0.01]
+    assert len(at_limit), "the table's underside should need poses at the +20 deg limit"

@@ -152,11 +152,14 @@ def test_sorties__each_flies_its_own_share_with_two_transits(tiny):  # type: ign
 
 def test_sorties__capacity_bounds_every_sortie(tiny):  # type: ignore[no-untyped-def]
     site, prep, path, frame, checker = tiny
-    cfg = dataclasses.replace(site.mission, max_items=60)
     core = _core(site, prep, path, frame)
-    tp = TransitPlanner(prep.problem, prep.space, checker, prep.takeoff_m, cfg.transit_height_m)
+    tp = TransitPlanner(prep.problem, prep.space, checker, prep.takeoff_m, site.mission.transit_height_m)
+    whole = plan_sorties(core, path, tp, frame, site.mission, checker=checker)
+    assert len(whole.sorties) == 1
+    rows = whole.sorties[0].items * 2 // 3 + 1                       # two thirds of the one-sortie mission + home
+    cfg = dataclasses.replace(site.mission, max_items=rows)
     sp = plan_sorties(core, path, tp, frame, cfg, checker=checker)
-    assert len(sp.sorties) >= 2 and all(s.items <= 59 for s in sp.sorties)
+    assert len(sp.sorties) >= 2 and all(s.items <= rows - 1 for s in sp.sorties)
 
 
 def test_sorties__one_pose_over_the_battery_or_capacity_is_refused(tiny):  # type: ignore[no-untyped-def]
