@@ -91,17 +91,14 @@ def _load_site(args: argparse.Namespace):  # type: ignore[no-untyped-def]
 
 
 def _stage_progress(quiet: bool, safe_point: Any = None):  # type: ignore[no-untyped-def]
-    last: dict[str, int] = {}
+    """The geometry stages' progress on stderr (a bar on a terminal, a line now and then in a log), then ``safe_point``."""
+    from missionplan.progress import stage_display
+
+    display = None if quiet else stage_display()
 
     def progress(stage: str, fraction: float) -> None:
-        if not quiet:
-            pct = int(fraction * 100)
-            if last.get(stage) != pct:
-                last[stage] = pct
-                sys.stderr.write(f"\r{stage:<28s} {pct:3d}%")
-                if fraction >= 1.0:
-                    sys.stderr.write("\n")
-                sys.stderr.flush()
+        if display is not None:
+            display(stage, fraction)
         if safe_point is not None:
             safe_point()
 
@@ -193,9 +190,9 @@ def _run(args: argparse.Namespace, sw: Any, interrupts: Any, t0: float) -> int:
                   f"{total - len(todo)} already in {sw.folder.path}, {len(todo)} to run on {executor.description}",
                   file=sys.stderr)
         if not args.quiet and todo:
-            from tqdm import tqdm
+            from missionplan.progress import run_counter
 
-            bar = tqdm(total=len(todo), desc="sweep", unit="run", file=sys.stderr, dynamic_ncols=True)
+            bar = run_counter(len(todo), desc="sweep", unit="run")
 
         def on_row(row: dict[str, Any]) -> None:
             if bar is not None:
