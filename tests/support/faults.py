@@ -158,6 +158,24 @@ def wait_for(condition: Callable[[], Any], what: str, proc: subprocess.Popen[str
         time.sleep(poll_s)
 
 
+@contextmanager
+def ended_at_exit(proc: subprocess.Popen[str]) -> Iterator[subprocess.Popen[str]]:
+    """Make sure ``proc`` is gone when the block ends, also when an assertion inside it failed.
+
+    SIGTERM first (a sweep then stops its pool workers), SIGKILL if it is still there after a minute.
+    """
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.communicate(timeout=60)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.communicate()
+
+
 def hidden_entries(folder: Path) -> list[str]:
     """Hidden entries of ``folder`` (staging folders, lock files, temporary files)."""
     return sorted(p.name for p in Path(folder).iterdir() if p.name.startswith("."))

@@ -532,7 +532,7 @@ def test_plan__second_ctrl_c_aborts_and_writes_nothing(tmp_path: Path) -> None:
             + wrap_hook("missionplan.planning.run", "build_plan", before="""
                 import time
                 stops = signal.getsignal(signal.SIGINT).__self__
-                while stops.sigints < 2:
+                while stops.sigints < 2 and not stops.terminated:
                     time.sleep(0.01)
                 """))
     proc = hooked_cli(["plan", "site.toml", "--out", "out", "--no-report", "--method", "ga", "--set",

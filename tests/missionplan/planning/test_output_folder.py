@@ -135,7 +135,7 @@ def test_incomplete_plan__exit_3_marked_files_and_export_upload_refuse(tmp_path:
 HOLD_FOR_TWO_CTRL_C = """
 import time
 _stops = signal.getsignal(signal.SIGINT).__self__
-while _stops.sigints < 2:
+while _stops.sigints < 2 and not _stops.terminated:
     time.sleep(0.01)
 """
 HOLD_FOR_EVER = """
@@ -154,8 +154,13 @@ def _start_plan_and_wait_for_the_writes(d: Path, hold: str) -> "object":
 
     proc = hooked_cli(["plan", "site.toml", "--out", "out", "-q", *FAST_PLAN_SETS, "--set", "coverage.target=0.55"],
                       d, wrap_hook("missionplan.report", "write_report", before=hold))
-    wait_for(lambda: any(p.name.startswith(".out.missionplan-stage-") for p in d.iterdir()),
-             "the plan started writing", proc)
+    try:
+        wait_for(lambda: any(p.name.startswith(".out.missionplan-stage-") for p in d.iterdir()),
+                 "the plan started writing", proc)
+    except BaseException:
+        proc.kill()                       # it may be holding for ever
+        proc.communicate()
+        raise
     return proc
 
 
@@ -170,15 +175,15 @@ def test_two_ctrl_c_during_the_writes_keep_the_earlier_result_whole(tmp_path: Pa
     """Issue 9 item 4: two Ctrl-Cs sent to the process (as a terminal does) while the new plan is written."""
     import signal
 
-    from faults import GUARD_S, Stderr
+    from faults import GUARD_S, Stderr, ended_at_exit
 
     before = _planned(tmp_path)
-    proc = _start_plan_and_wait_for_the_writes(tmp_path, HOLD_FOR_TWO_CTRL_C)
-    err = Stderr(proc)
-    proc.send_signal(signal.SIGINT)
-    err.wait_for("Ctrl-C: finishing the plan")       # the first one is counted: a second signal is a second one
-    proc.send_signal(signal.SIGINT)
-    proc.wait(timeout=GUARD_S)
+    with ended_at_exit(_start_plan_and_wait_for_the_writes(tmp_path, HOLD_FOR_TWO_CTRL_C)) as proc:
+        err = Stderr(proc)
+        proc.send_signal(signal.SIGINT)
+        err.wait_for("Ctrl-C: finishing the plan")   # the first one is counted: a second signal is a second one
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=GUARD_S)
     text = err.finish()
     assert proc.returncode == 130 and "Traceback" not in text, (proc.returncode, text)
     assert snapshot(tmp_path / "out") == before, "an interrupted re-plan changed the folder"
@@ -191,7 +196,7 @@ def test_kill_9_during_the_writes_leaves_the_folder_whole_and_the_next_run_clean
     before = _planned(tmp_path)
     proc = _start_plan_and_wait_for_the_writes(tmp_path, HOLD_FOR_EVER)
     proc.send_signal(signal.SIGKILL)
-    proc.communicate(timeout=60)
+    proc.communicate(timeout=600)
     assert snapshot(tmp_path / "out") == before                       # the old result, untouched
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".out.missionplan-stage-")]
     p = _plan(tmp_path)                                                 # the next run removes the dead stage

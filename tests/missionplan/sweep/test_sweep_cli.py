@@ -165,13 +165,13 @@ def _whole_runs_only(out: Path) -> list[Path]:
 
 def test_sweep__ctrl_c_keeps_finished_runs_and_resumes(tiny_site, slow_design, tmp_path) -> None:
     """Issue 16 item 11: the signal waits for the event (two run files), not for a time."""
-    from faults import Stderr, hidden_entries
+    from faults import GUARD_S, Stderr, ended_at_exit, hidden_entries
 
     out = tmp_path / "sw"
-    proc = _start_sweep(tiny_site, slow_design, out, "--workers", "2", "-q")
-    _two_runs_finished(proc, out)
-    proc.send_signal(signal.SIGINT)
-    code, _, err = _ended(proc)
+    with ended_at_exit(_start_sweep(tiny_site, slow_design, out, "--workers", "2", "-q")) as proc:
+        _two_runs_finished(proc, out)
+        proc.send_signal(signal.SIGINT)
+        code, _, err = _ended(proc)
     assert code == 130 and "Traceback" not in err, err
     assert "interrupted (Ctrl-C): 2 of 4 runs are finished" in err and "run the same command again" in err, err
     kept = _whole_runs_only(out)
@@ -180,32 +180,34 @@ def test_sweep__ctrl_c_keeps_finished_runs_and_resumes(tiny_site, slow_design, t
         assert sum(1 for _ in fh) == 1 + len(kept)
     assert hidden_entries(tmp_path) == []
     # the same command again runs only the two missing runs
-    proc = _start_sweep(tiny_site, slow_design, out, "--workers", "2")
-    err2 = Stderr(proc)
-    line = err2.wait_for("to run on")
-    assert "4 runs, 2 already in" in line and "2 to run on local pool of 2 worker processes" in line, line
-    proc.send_signal(signal.SIGINT)
-    proc.wait(timeout=600)
+    with ended_at_exit(_start_sweep(tiny_site, slow_design, out, "--workers", "2")) as proc:
+        err2 = Stderr(proc)
+        line = err2.wait_for("to run on")
+        assert "4 runs, 2 already in" in line and "2 to run on local pool of 2 worker processes" in line, line
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=GUARD_S)
     assert proc.returncode == 130, err2.finish()
     assert [p.name for p in _whole_runs_only(out)] == [p.name for p in kept]
 
 
 def test_sweep__sigterm_stops_the_workers_and_a_second_sweep_is_refused(tiny_site, slow_design, tmp_path) -> None:
     """Issue 16 items 3 and 5: SIGTERM keeps the finished runs, stops the pool, exit 143; one sweep per folder."""
-    from faults import hidden_entries, wait_for
+    from faults import ended_at_exit, hidden_entries, wait_for
 
     out = tmp_path / "sw"
-    proc = _start_sweep(tiny_site, slow_design, out, "--workers", "2", "-q")
-    kept = _two_runs_finished(proc, out)
-    workers = {int(json.loads(p.read_text())["worker"].rsplit(":", 1)[1]) for p in kept}
-    # a second sweep into the same folder is refused at once, naming the first one's process
-    second = subprocess.run([sys.executable, "-m", "missionplan.cli", "sweep", str(tiny_site), "--design",
-                             str(slow_design), "--out", str(out), "-q"], capture_output=True, text=True, timeout=600)
-    assert second.returncode == 2, second.stderr
-    lines = [ln for ln in second.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and f"is in use by another missionplan run (process {proc.pid}," in lines[0], lines
-    proc.send_signal(signal.SIGTERM)
-    code, _, err = _ended(proc)
+    with ended_at_exit(_start_sweep(tiny_site, slow_design, out, "--workers", "2", "-q")) as proc:
+        kept = _two_runs_finished(proc, out)
+        workers = {int(json.loads(p.read_text())["worker"].rsplit(":", 1)[1]) for p in kept}
+        # a second sweep into the same folder is refused at once, naming the first one's process
+        with ended_at_exit(subprocess.Popen([sys.executable, "-m", "missionplan.cli", "sweep", str(tiny_site),
+                                             "--design", str(slow_design), "--out", str(out), "-q"],
+                                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)) as second:
+            _, second_err = second.communicate(timeout=600)
+        assert second.returncode == 2, second_err
+        lines = [ln for ln in second_err.splitlines() if ln.strip()]
+        assert len(lines) == 1 and f"is in use by another missionplan run (process {proc.pid}," in lines[0], lines
+        proc.send_signal(signal.SIGTERM)
+        code, _, err = _ended(proc)
     assert code == 143 and "Traceback" not in err, err
     assert "terminated (SIGTERM): 2 of 4 runs are finished and kept" in err, err
     assert len(_whole_runs_only(out)) == 2
@@ -224,11 +226,14 @@ def test_sweep__sigterm_stops_the_workers_and_a_second_sweep_is_refused(tiny_sit
 def test_sweep__ctrl_c_from_the_terminal_reaches_every_process_and_no_traceback(tiny_site, slow_design,
                                                                                 tmp_path) -> None:
     """Issue 16 item 2: a terminal's Ctrl-C signals the whole process group, the pool's workers too."""
+    from faults import ended_at_exit
+
     out = tmp_path / "sw"
-    proc = _start_sweep(tiny_site, slow_design, out, "--workers", "2", "-q", start_new_session=True)
-    _two_runs_finished(proc, out)
-    os.killpg(proc.pid, signal.SIGINT)
-    code, _, err = _ended(proc)
+    with ended_at_exit(_start_sweep(tiny_site, slow_design, out, "--workers", "2", "-q",
+                                    start_new_session=True)) as proc:
+        _two_runs_finished(proc, out)
+        os.killpg(proc.pid, signal.SIGINT)
+        code, _, err = _ended(proc)
     assert code == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err and "SystemError" not in err, err
     assert len(_whole_runs_only(out)) == 2
@@ -236,11 +241,13 @@ def test_sweep__ctrl_c_from_the_terminal_reaches_every_process_and_no_traceback(
 
 def test_sweep__ctrl_c_with_the_serial_executor_stops_the_running_ga(tiny_site, slow_design, tmp_path) -> None:
     """--workers 1 runs the GA in this process: Ctrl-C stops it at its next generation; that run gives no row."""
+    from faults import ended_at_exit
+
     out = tmp_path / "sw"
-    proc = _start_sweep(tiny_site, slow_design, out, "--workers", "1", "-q")
-    _two_runs_finished(proc, out)
-    proc.send_signal(signal.SIGINT)
-    code, _, err = _ended(proc)
+    with ended_at_exit(_start_sweep(tiny_site, slow_design, out, "--workers", "1", "-q")) as proc:
+        _two_runs_finished(proc, out)
+        proc.send_signal(signal.SIGINT)
+        code, _, err = _ended(proc)
     assert code == 130 and "Traceback" not in err, err
     assert "interrupted (Ctrl-C): 2 of 4 runs are finished" in err, err
     assert len(_whole_runs_only(out)) == 2
