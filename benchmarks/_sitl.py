@@ -666,8 +666,9 @@ def fly_output_folder(output_dir: str | os.PathLike[str], *, binary: str | os.Pa
                 else ""))
         flight = fly(path, binary=binary, gimbal=gimbal, speedup=speedup, guard_s=guard, echo=echo, **fly_kw)
         res = judge(flight, mission, frame, cfg, estimate_s=est)
+        pointing = getattr(cfg, "pointing_mode", None) or getattr(cfg, "pointing", None) or "stop"
         res.update({"sortie": n, "of": len(files), "file": path.name, "items": len(mission), "gimbal": gimbal,
-                    "pointing": getattr(cfg, "pointing", "stop"), "speedup": speedup, "wall_s": flight.wall_s,
+                    "pointing": pointing, "speedup": speedup, "wall_s": flight.wall_s,
                     "sim_s": flight.end_t_s, "home_offset_m": off, "statustext": flight.texts})
         out.append(res)
     return out

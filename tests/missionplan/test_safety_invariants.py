@@ -119,16 +119,10 @@ def check_output_folder(out: Path, truth: Truth) -> list[str]:
         bad.append(f"{len(files)} mission_sortieKofN.waypoints files for {len(sorties)} sorties")
         return bad
     pose_pts = sorted({q["path_index"] for q in plan["poses"]})
-    mission = plan.get("settings", {}).get("mission", {})
-    shortcut = (mission.get("pointing") or ("approach" if mission.get("firmware", "ardupilot") == "ardupilot"
-                                             else "stop")) == "approach"
     for wp, so in zip(files, sorties):
         share = path[so["path_start"]:so["path_end"] + 1]
-        if shortcut:
-            # pointing 'approach' flies straight past pose-less path points where the leg is clear (issue 15):
-            # the flight passes through every pose-bearing point; its legs are checked above like any other
-            share = path[[i for i in pose_pts if so["path_start"] <= i <= so["path_end"]]]
-        # the flight passes through every point of its share (merged points lie on the merged legs)
+        # the flight passes through every point of its share (merged points lie on the merged legs; with
+        # pointing 'approach' every pose-bearing point: check_flown_mission)
         bad += [f"{wp.name}: {m}" for m in check_flown_mission(wp, plan, truth, path_m=share)]
     flown = [i for i in pose_pts for so in sorties if so["path_start"] <= i <= so["path_end"]]
     if flown != pose_pts:

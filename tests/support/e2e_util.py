@@ -965,6 +965,15 @@ def violations_legs(truth: Truth, a: np.ndarray, b: np.ndarray, what: str, slack
     return bad
 
 
+def flies_past_poseless_points(plan: Mapping[str, Any]) -> bool:
+    """The plan's missions fly straight past pose-less path points (``mission.pointing`` 'approach', the
+    ArduPilot default when unset)."""
+    mission = plan.get("settings", {}).get("mission", {})
+    pointing = mission.get("pointing") or ("approach" if mission.get("firmware", "ardupilot") == "ardupilot"
+                                           else "stop")
+    return pointing == "approach"
+
+
 def check_flown_mission(wp: Path, plan: Mapping[str, Any], truth: "Truth", path_m: NDArray[np.float64] | None = None) -> list[str]:
     """Safety violations of one mission file as flown (see tests/test_safety_invariants.py for the rules).
 
@@ -996,9 +1005,16 @@ def check_flown_mission(wp: Path, plan: Mapping[str, Any], truth: "Truth", path_
             bad.append(f"mission leg {k} at the takeoff point is not vertical")
     bad += violations_points(truth, poly[1:-1], "mission position", slack_m=FILE_SLACK_M)
     bad += violations_legs(truth, poly[:-1], poly[1:], "mission leg", slack_m=FILE_SLACK_M, ground_exempt=[0, last])
-    # the mission passes through every inspection path point (merged points lie on the merged legs)
+    # the mission passes through every inspection path point (merged points lie on the merged legs); with
+    # mission.pointing = 'approach' (the ArduPilot default) through every pose-bearing one: pose-less points
+    # are flown past where the straight leg is clear, and those legs are checked above like every other
     a, b = poly[:-1], poly[1:]
-    for i, p in enumerate(path_m if path_m is not None else []):
+    must = np.zeros((0, 3)) if path_m is None else np.asarray(path_m, float).reshape(-1, 3)
+    if len(must) and flies_past_poseless_points(plan):
+        at = np.asarray([q["local_m"] for q in plan.get("poses", [])], float).reshape(-1, 3)
+        keep = [i for i, p in enumerate(must) if len(at) and np.min(np.linalg.norm(at - p, axis=1)) < 1e-6]
+        must = must[keep]
+    for i, p in enumerate(must):
         ab = b - a
         L2 = np.einsum("ij,ij->i", ab, ab)
         t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(L2 > 0, L2, 1), 0, 1)

@@ -348,7 +348,6 @@ def build_output_folder(out_dir: Path, *, length_m: float = 30.0, n_spans: int =
         plan["summary"]["estimated_flight_time_s"] = (
             lengths["inspection"] / 2.0 + (lengths["outbound"] + lengths["return"]) / speed
             + hold * len(pose_rows))
-    (out_dir / "plan.json").write_text(json.dumps(plan, allow_nan=False), encoding="utf-8")
     np.savez_compressed(
         out_dir / "scene.npz",
         target_vertices_m=np.asarray(mesh.vertices, dtype=np.float64),
@@ -357,4 +356,9 @@ def build_output_folder(out_dir: Path, *, length_m: float = 30.0, n_spans: int =
         obstacle_faces=np.asarray(obstacles.faces, dtype=np.int32),
         face_weight=weight,
     )
+    # the digest a real plan records (readers refuse a plan.json without one)
+    from missionplan.planning.result import Scene
+
+    plan["scene_sha256"] = Scene.read(out_dir / "scene.npz").digest()
+    (out_dir / "plan.json").write_text(json.dumps(plan, allow_nan=False), encoding="utf-8")
     return out_dir

@@ -72,7 +72,7 @@ RUNS: dict[str, list[str]] = {
     "ga-2": _plan("ga"),
     "exact": _plan("ga", extra=("--set", 'visibility.backend="exact"')),
     "check-builtin": ["check", "-q", "--out", "out"],
-    "split": _plan("cover_tour", extra=("--set", "mission.max_items=40")),
+    "split": _plan("cover_tour", extra=("--set", "mission.max_items=25")),
     # the 2 m cube's faces need two distinct views
     "focus": _plan("ga", extra=("--set", "focus_zones=[{min_m = [2.4, -0.6, -0.1], max_m = [4.6, 1.6, 2.1], weight = 2}]",
                                 "--set", "coverage.target=0.3")),
@@ -237,7 +237,7 @@ def test_plan__files_respect_the_umask(runs: dict[str, Run]) -> None:
 def test_plan__over_the_item_limit_plans_sorties_that_each_fly_their_own_share(runs: dict[str, Run]) -> None:
     from pymavlink import mavwp
 
-    from e2e_util import frame_of_plan, read_flown_mission
+    from e2e_util import flies_past_poseless_points, frame_of_plan, read_flown_mission
 
     out = _ok(runs["split"])
     plan = load_plan(out)
@@ -255,7 +255,7 @@ def test_plan__over_the_item_limit_plans_sorties_that_each_fly_their_own_share(r
     for p, so in zip(parts, plan["sorties"]):
         wp = mavwp.MAVWPLoader()
         rows = wp.load(str(p))
-        assert rows <= 40, f"{p.name}: {rows} rows for mission.max_items = 40"
+        assert rows <= 25, f"{p.name}: {rows} rows for mission.max_items = 25"
         assert rows == so["items"] + 1                                  # + home
         bad = check_flown_mission(p, plan, truth, path_m=path[so["path_start"]:so["path_end"] + 1])
         assert not bad, f"{p.name}:\n" + "\n".join(bad[:20])
@@ -264,8 +264,12 @@ def test_plan__over_the_item_limit_plans_sorties_that_each_fly_their_own_share(r
         share = path[so["path_start"]:so["path_end"] + 1]
         own = (float(np.linalg.norm(np.diff(share, axis=0), axis=1).sum()) + so["lengths_m"]["outbound"]
                + so["lengths_m"]["return"])
-        # each sortie flies its own share and its two transits, nothing more (file rounding aside)
-        assert flown == pytest.approx(own, abs=0.01 * len(poly)), (p.name, flown, own)
+        # each sortie flies its own share and its two transits, nothing more (file rounding aside); with
+        # pointing 'approach' (the default) straight past pose-less points, so at most that
+        if flies_past_poseless_points(plan):
+            assert flown <= own + 0.01 * len(poly), (p.name, flown, own)
+        else:
+            assert flown == pytest.approx(own, abs=0.01 * len(poly)), (p.name, flown, own)
         seen += [i for i in pose_pts if so["path_start"] <= i <= so["path_end"]]
     assert seen == pose_pts                          # every viewpoint is flown by exactly one sortie
 

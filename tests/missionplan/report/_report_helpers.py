@@ -49,10 +49,13 @@ def write_tiny_folder(out_dir: Path, poses: list[dict[str, Any]], *, weight: lis
         "summary": {"n_viewpoints": len({p["path_index"] for p in poses}), "n_poses": len(poses)},
     }
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "plan.json").write_text(json.dumps(plan))
     np.savez(out_dir / "scene.npz", target_vertices_m=v, target_faces=f,
              obstacle_vertices_m=np.zeros((0, 3)), obstacle_faces=np.zeros((0, 3), dtype=np.int32),
              face_weight=w)
+    from missionplan.planning.result import Scene
+
+    plan["scene_sha256"] = Scene.read(out_dir / "scene.npz").digest()      # readers refuse a plan without it
+    (out_dir / "plan.json").write_text(json.dumps(plan))
     return out_dir
 
 
