@@ -136,6 +136,11 @@ def warm_stage_kernels(stages: list[str], progress: Progress | None = None) -> N
         log.info("compiled %d numba kernels in %.1f s (cached for later runs)", len(report.compiled), report.seconds)
 
 
+def _start(progress: Progress | None, stage: str) -> None:
+    if progress is not None:
+        progress(stage, 0.0)
+
+
 def prepare(site: SiteConfig, progress: Progress | None = None, *, refuse_unreachable: bool = False) -> Prepared:
     """Run loading, viewpoint space and visibility for ``site``.
 
@@ -157,9 +162,15 @@ def prepare(site: SiteConfig, progress: Progress | None = None, *, refuse_unreac
     clock = StageClock()
     warm_stage_kernels(["grid", "visibility", "safety"]
                        + (["visibility-exact"] if site.visibility.backend == "exact" else []), progress)
+    # the load and the grid's set-up report no fraction of their own: a line when each starts (and ends), so that
+    # a long read of a big mesh file is not silence
+    _start(progress, "load")
     with clock.stage("load"):
         structure, load_report = load_structure(site.model, site.obstacles, site.focus_zones, site.base_dir)
+    if progress is not None:
+        progress("load", 1.0)
     takeoff = np.asarray(site.takeoff.position_m, float) if site.takeoff.position_m else default_takeoff_m(structure)
+    _start(progress, "grid.clearance")
     with clock.stage("grid"):
         refuse_unaffordable_grid(site, structure)
         space = build_viewpoint_space(

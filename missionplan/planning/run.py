@@ -93,7 +93,8 @@ def optimise(prep, *, progress: Progress | None = None,  # type: ignore[no-untyp
 
         def cb(gen: int, best_length_m: float, best_coverage: float) -> None:
             _tick(progress, "optimise.ga", (gen + 1) / max(cfg.generations, 1),
-                  {"generation": gen, "best_length_m": best_length_m, "best_coverage": best_coverage})
+                  {"generation": gen, "generations": cfg.generations, "best_length_m": best_length_m,
+                   "best_coverage": best_coverage})
 
         res = GeneticPlanner(cfg).run(prep.problem, rng, callback=cb, should_stop=should_stop)
         hist = {k: [float(x) for x in np.asarray(v)] for k, v in res.history.items()}
@@ -182,7 +183,8 @@ def _plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]
     path = np.asarray(outcome.path, np.int32)
     t0 = time.perf_counter()
     _tick(progress, "poses", 0.0)
-    poses = greedy_poses(problem, path, site.camera, direction_map=flown_direction_map(frame, mcfg))
+    poses = greedy_poses(problem, path, site.camera, direction_map=flown_direction_map(frame, mcfg),
+                         progress=None if progress is None else (lambda f: _tick(progress, "poses", f)))
     poses = order_poses_by_turn(poses)          # the same photos; the vehicle turns least at each stop
     timings["poses"] = time.perf_counter() - t0
     _tick(progress, "poses", 1.0)

@@ -53,8 +53,10 @@ from missionplan.visibility.camera import CameraConfig, _view_matrix, _view_row_
 from missionplan.errors import PlannerError
 from missionplan.arrays import readonly
 from missionplan.visibility.problem import CoverageProblem
+from missionplan.workload import WorkEstimate, announce_long_stage
 
-__all__ = ["Poses", "greedy_poses", "validate_path", "DirectionMap", "clamp_to_pitch_range"]
+__all__ = ["Poses", "greedy_poses", "validate_path", "DirectionMap", "clamp_to_pitch_range", "pose_work",
+           "view_tests", "POSE_VIEW_TESTS_PER_S"]
 
 #: ``(c, 3) unit directions -> (c, 3) directions`` actually flown (see :func:`greedy_poses`).
 DirectionMap = Callable[[NDArray[np.float64]], NDArray[np.float64]]
@@ -283,7 +285,8 @@ def clamp_to_pitch_range(vectors: NDArray[np.float64], pitch_min_deg: float, pit
 
 
 def _build_candidates(problem: CoverageProblem, path: NDArray[np.int32], camera: CameraConfig,
-                      direction_map: DirectionMap | None = None) -> _Candidates:
+                      direction_map: DirectionMap | None = None,
+                      progress: Callable[[float], None] | None = None) -> _Candidates:
     _, first = np.unique(path, return_index=True)
     node_order = np.sort(first).astype(np.int64)
     nodes = path[node_order]
@@ -308,6 +311,8 @@ def _build_candidates(problem: CoverageProblem, path: NDArray[np.int32], camera:
         cand_node_parts.append(np.full(dirs.shape[0], t, dtype=np.int64))
         cand_face_parts.append(faces.astype(np.int32))
         cand_dir_parts.append(dirs)
+        if progress is not None:
+            progress((t + 1) / len(nodes))
 
     def cat(parts: list, dtype: type, shape: tuple[int, ...] = (0,)) -> np.ndarray:
         return np.concatenate(parts).astype(dtype) if parts else np.zeros(shape, dtype)
@@ -330,18 +335,31 @@ def _blocks(cand: _Candidates):  # type: ignore[no-untyped-def]
             yield t, c0, c1, cand.view_block(t, c0, c1)
 
 
-def _scan(cand: _Candidates, area: NDArray[np.float64]) -> tuple[NDArray[np.bool_], NDArray[np.float64],
-                                                                   NDArray[np.int64]]:
-    """One pass over every candidate's view: (slot seen by some candidate, area sum, face count) per candidate."""
+def view_tests(cand_per_node: NDArray[np.int64], faces_per_node: NDArray[np.int64]) -> int:
+    """(candidate, face) view tests of one pass over every candidate's view: sum of candidates x faces per node."""
+    return int(np.dot(np.asarray(cand_per_node, np.int64), np.asarray(faces_per_node, np.int64)))
+
+
+def _scan(cand: _Candidates, area: NDArray[np.float64], progress: Callable[[float], None] | None = None
+          ) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.int64]]:
+    """One pass over every candidate's view: (slot seen by some candidate, area sum, face count) per candidate.
+
+    ``progress(fraction)`` is called after every block (at most ``_VIEW_BLOCK_ELEMENTS`` view tests).
+    """
     seen_slot = np.zeros(cand.slot_face.shape[0], dtype=bool)
     area_sum = np.zeros(cand.n)
     count = np.zeros(cand.n, np.int64)
+    total = view_tests(np.diff(cand.cand_start), np.diff(cand.slot_start))
+    done = 0
     for t, c0, c1, seen in _blocks(cand):
         s0, s1 = int(cand.slot_start[t]), int(cand.slot_start[t + 1])
         seen_slot[s0:s1] |= seen.any(axis=0)
         face_area = area[cand.slot_face[s0:s1]]
         area_sum[c0:c1] = np.where(seen, face_area[None, :], 0.0).sum(axis=1)
         count[c0:c1] = seen.sum(axis=1)
+        if progress is not None:
+            done += seen.size
+            progress(done / total)
     return seen_slot, area_sum, count
 
 
@@ -363,6 +381,9 @@ class _GainState:
         self.area = problem.face_area_m2
         self.remaining = demand.copy()
         self.slot_open = np.ones(cand.slot_face.shape[0], dtype=bool)
+        #: views still wanted at the start, and views given so far (the greedy's progress)
+        self.wanted = int(demand.sum())
+        self.given = 0
 
     def new_slots(self, c: int) -> tuple[NDArray[np.int64], NDArray[np.int32]]:
         """Slots of candidate ``c`` that still add a view, and their faces."""
@@ -381,14 +402,23 @@ class _GainState:
         s, f = self.new_slots(c)
         self.slot_open[s] = False
         self.remaining[f] -= 1
+        self.given += int(f.shape[0])
 
 
-def _greedy_lazy(state: _GainState, upper_bounds: tuple | None = None) -> list[int]:
+#: the lazy greedy reports its progress every this many heap pops (a pop is one candidate's gain, O(its faces))
+_POPS_PER_REPORT = 256
+
+
+def _greedy_lazy(state: _GainState, upper_bounds: tuple | None = None,
+                 progress: Callable[[float], None] | None = None) -> list[int]:
     """Lazy greedy: candidate ids in the order they are chosen (mutates ``state``).
 
     Heap keys are ``(-area, -count, candidate)``; a popped key is recomputed and
     taken only when it still beats the best stored (upper-bound) key, so the
-    picks equal those of :func:`_greedy_eager_ref`.
+    picks equal those of :func:`_greedy_eager_ref`. It stops as soon as every
+    wanted view is given (the candidates left could only be popped and
+    dropped). ``progress(fraction)``, every :data:`_POPS_PER_REPORT` pops: the
+    share of the wanted views given so far.
     """
     cand = state.cand
     n_cand = cand.n
@@ -402,8 +432,12 @@ def _greedy_lazy(state: _GainState, upper_bounds: tuple | None = None) -> list[i
         heap = [(-a, -n, c) for c, (a, n) in enumerate(zip(area_ub.tolist(), count_ub.tolist())) if n > 0]
         heapq.heapify(heap)
     chosen: list[int] = []
-    while heap:
+    pops = 0
+    while heap and state.given < state.wanted:   # every view given: no candidate can add anything more
         _, _, c = heapq.heappop(heap)
+        pops += 1
+        if progress is not None and pops % _POPS_PER_REPORT == 0:
+            progress(state.given / max(state.wanted, 1))
         g_area, g_count = state.gain(c)
         if g_count == 0:
             continue  # gains only fall: this candidate never adds anything again
@@ -435,6 +469,52 @@ def _greedy_eager_ref(state: _GainState) -> list[int]:
         chosen.append(best[2])
 
 
+#: Shares of the stage's progress (0..1) given to its phases, in order: candidates, the scan of every view,
+#: the greedy: their CPU times on the built-in bridge remeshed to 116k faces (0.1 / 91 / 287 s) and to 735k
+#: faces (the first 25 path nodes: 0.1 / 721 / 1,903 s).
+_PHASE_SHARES = (("candidates", 0.01), ("scan", 0.25), ("greedy", 0.74))
+
+#: View tests (:func:`pose_work`) per second of the whole pose stage, for its up-front estimate. Measured as
+#: CPU seconds (time.process_time) of greedy_poses on the 2-core reference machine: the built-in bridge
+#: remeshed (remesh_uniform) to 116k faces, a plain greedy path of 259 nodes: 1.56e9 view tests in 385 s
+#: (4.1e6 per s); remeshed to 735k faces, the first 25 nodes of such a path: 1.36e10 in 2,741 s (5.0e6 per s).
+POSE_VIEW_TESTS_PER_S = 4.0e6
+
+#: What shortens the pose stage (the warning of an over-large estimate names it).
+_POSE_SETTINGS = ("lower visibility.visible_distance_m (fewer faces per viewpoint: the work grows with their "
+                  "square), or give the model fewer, larger faces (model.remesh_max_edge_m with model.remesh = "
+                  "\"uniform\" re-triangulates flat parts at that edge length)")
+
+
+def pose_work(problem: CoverageProblem, path: object) -> WorkEstimate:
+    """The pose stage's work, known before it starts: view tests of its one pass over every candidate's view.
+
+    A distinct path node that sees ``m`` faces has ``m`` candidates, each tested
+    against the ``m`` faces: ``sum(m**2)`` over the path's distinct nodes. The
+    greedy re-tests views as it goes; :data:`POSE_VIEW_TESTS_PER_S` is measured
+    over the whole stage, so that work is in the rate.
+    """
+    path_arr = validate_path(problem, path)
+    nodes = np.unique(path_arr).astype(np.int64)
+    m = (np.asarray(problem.vis_indptr)[nodes + 1] - np.asarray(problem.vis_indptr)[nodes]).astype(np.int64)
+    return WorkEstimate(view_tests(m, m), "view tests", POSE_VIEW_TESTS_PER_S)
+
+
+def _phase(progress: Callable[[float], None] | None, name: str) -> Callable[[float], None] | None:
+    """``progress`` of one phase: its fraction mapped into the phase's share of the stage."""
+    if progress is None:
+        return None
+    lo = 0.0
+    for key, share in _PHASE_SHARES:
+        if key == name:
+            def report(fraction: float, lo: float = lo, share: float = share) -> None:
+                progress(lo + share * min(max(float(fraction), 0.0), 1.0))
+
+            return report
+        lo += share
+    raise KeyError(name)
+
+
 def greedy_poses(
     problem: CoverageProblem,
     path: object,
@@ -442,6 +522,7 @@ def greedy_poses(
     *,
     honour_weights: bool = True,
     direction_map: DirectionMap | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> Poses:
     """Camera poses along a path by the greedy of Algorithm 2 (see module notes).
 
@@ -462,6 +543,11 @@ def greedy_poses(
         angles as whole degrees). Every candidate is judged, and every pose is
         returned, with its mapped direction, so coverage by poses holds with the
         angles that will fly. The map must keep pitches within the camera's limits.
+    progress : callable(fraction), optional
+        Called as the stage advances (fraction in [0, 1], non-decreasing): per
+        path node while building candidates, per block of at most 2 million
+        view tests in the scan, every 256 candidates looked at by the greedy.
+        It decides nothing: the poses are the same with or without it.
 
     Returns
     -------
@@ -476,11 +562,12 @@ def greedy_poses(
     """
     t0 = time.perf_counter()
     path_arr = validate_path(problem, path)
-    cand = _build_candidates(problem, path_arr, camera, direction_map)
-    scan = _scan(cand, problem.face_area_m2)
+    announce_long_stage(logger, "the camera-pose stage", pose_work(problem, path_arr), _POSE_SETTINGS)
+    cand = _build_candidates(problem, path_arr, camera, direction_map, progress=_phase(progress, "candidates"))
+    scan = _scan(cand, problem.face_area_m2, progress=_phase(progress, "scan"))
     demand = _demand(problem, cand, honour_weights, scan[0])
     state = _GainState(problem, cand, demand)
-    chosen = np.array(sorted(_greedy_lazy(state, scan)), dtype=np.int64)
+    chosen = np.array(sorted(_greedy_lazy(state, scan, progress=_phase(progress, "greedy"))), dtype=np.int64)
 
     direction = cand.cand_dir[chosen] if chosen.size else np.zeros((0, 3))
     if chosen.size:
@@ -510,6 +597,8 @@ def greedy_poses(
         camera=camera,
         honour_weights=honour_weights,
     )
+    if progress is not None:
+        progress(1.0)
     logger.info(
         "greedy poses: %d distinct path nodes, %d candidates, %d poses, %d faces not seeable "
         "under the pitch limits, %.3f s",

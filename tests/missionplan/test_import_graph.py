@@ -4,7 +4,7 @@ Two checks. The static one reads every module of missionplan, geo and exporters
 with the standard library's ``ast`` (imports inside functions included) and
 compares each import with the declared stage order::
 
-    base (errors, arrays, io, settings, _version, _lazy, interrupts, progress, _kernels)
+    base (errors, arrays, io, settings, _version, _lazy, interrupts, progress, workload, _kernels)
       -> structure -> space -> visibility -> optimise, poses -> planning -> report, sweep, testing
     site (the settings of every stage) -> planning;   cli -> anything;   nothing -> cli
     exporters -> geo only;   geo -> nothing
@@ -50,7 +50,7 @@ ALLOWED: dict[str, set[str]] = {
 PLAN_FILE = {"missionplan.planning.outputs", "missionplan.planning.result", "missionplan.planning.planfile"}
 BASE_MODULES = {"missionplan.errors", "missionplan.arrays", "missionplan.io", "missionplan.settings",
                 "missionplan._version", "missionplan._lazy", "missionplan.interrupts",
-                "missionplan.progress"}
+                "missionplan.progress", "missionplan.workload"}
 
 
 def stage_of(module: str) -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -415,3 +416,81 @@ def test_greedy_poses__bad_path_refused(path: np.ndarray, match: str) -> None:
     problem = _problem([[0, 0, 0], [1, 0, 0]], [[0], []], [[3, 0, 0]])
     with pytest.raises(PlannerError, match=match):
         greedy_poses(problem, path, CameraConfig())
+
+
+# ---------------------------------------------------------------- progress and the up-front estimate (issue 16 item 9)
+
+POSE_FIELDS = ("path_index", "node", "target_face", "position_m", "direction", "pitch_deg", "yaw_local_deg",
+               "faces_indptr", "faces", "not_seeable_faces")
+
+
+@pytest.fixture(scope="module")
+def mid_box() -> CoverageProblem:
+    """A mid-size case: 2,480 faces, 4 m visible distance (a few hundred faces per viewpoint)."""
+    return _box_problem(cell=0.2, visible_m=4.0, weight2_share=0.25)
+
+
+def test_greedy_poses__progress_during_the_work_and_the_same_poses(mid_box: CoverageProblem,
+                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    import missionplan.poses.greedy as greedy
+
+    path = _box_path(mid_box, 30, seed=5)
+    want = greedy_poses(mid_box, path, CameraConfig())
+    # count the view tests done between two reports (the work-bound, machine-independent cadence)
+    tests_done = [0]
+    view_matrix = greedy._view_matrix
+
+    def counting(camera, dirs, vectors):  # type: ignore[no-untyped-def]
+        tests_done[0] += len(dirs) * len(vectors)
+        return view_matrix(camera, dirs, vectors)
+
+    monkeypatch.setattr(greedy, "_view_matrix", counting)
+    monkeypatch.setattr(greedy, "_VIEW_BLOCK_ELEMENTS", 20_000)
+    calls: list[tuple[float, int]] = []
+    got = greedy_poses(mid_box, path, CameraConfig(), progress=lambda f: calls.append((f, tests_done[0])))
+    for name in POSE_FIELDS:
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+    fractions = [f for f, _ in calls]
+    assert fractions == sorted(fractions) and 0.0 < fractions[0] and fractions[-1] == 1.0
+    scan_total = greedy.pose_work(mid_box, path).work
+    assert scan_total > 10 * 20_000
+    # the scan reports after every block: never more than one block of view tests without a word
+    scan = [(f, n) for f, n in calls if 0.02 < f <= 0.42]
+    assert len(scan) >= scan_total / 20_000
+    assert max(b - a for (_, a), (_, b) in zip(scan[:-1], scan[1:])) <= 20_000
+    # the greedy reports as it goes, not only at the end
+    assert sum(1 for f in fractions if 0.42 < f < 1.0) >= 3
+    # without a callback: the same poses
+    again = greedy_poses(mid_box, path, CameraConfig(), progress=None)
+    np.testing.assert_array_equal(again.faces, want.faces)
+
+
+def test_greedy_poses__over_large_estimate_warned_before_the_work(mid_box: CoverageProblem,
+                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    import logging
+
+    import missionplan.poses.greedy as greedy
+
+    path = _box_path(mid_box, 10, seed=2)
+    events: list[str] = []
+
+    class Catch(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            if record.levelno >= logging.WARNING:
+                events.append(record.getMessage())
+
+    handler = Catch()
+    logging.getLogger("missionplan.poses.greedy").addHandler(handler)
+    try:
+        greedy_poses(mid_box, path, CameraConfig(), progress=lambda f: events.append("progress"))
+        assert "progress" in events and not [e for e in events if e != "progress"]   # an ordinary size: no word
+        events.clear()
+        # a machine 1e9 times slower: the same work is far beyond an hour
+        monkeypatch.setattr(greedy, "POSE_VIEW_TESTS_PER_S", greedy.POSE_VIEW_TESTS_PER_S * 1e-9)
+        greedy_poses(mid_box, path, CameraConfig(), progress=lambda f: events.append("progress"))
+    finally:
+        logging.getLogger("missionplan.poses.greedy").removeHandler(handler)
+    warning = events[0]
+    assert events[1:] and all(e == "progress" for e in events[1:])       # before any progress of the stage
+    assert re.search(r"the camera-pose stage is estimated to take about [\d.]+ (h|days)", warning), warning
+    assert "view tests" in warning and "visibility.visible_distance_m" in warning and "model.remesh_max_edge_m" in warning
