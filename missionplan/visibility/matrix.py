@@ -151,6 +151,7 @@ from missionplan.arrays import readonly
 from missionplan.space.spatial import SpatialHash, build_point_hash, build_triangle_hash
 from missionplan.structure.structure import Structure
 from missionplan.space.zones import Zone
+from missionplan.workload import WorkEstimate, announce_long_stage
 
 __all__ = [
     "VisibilityConfig",
@@ -165,6 +166,8 @@ __all__ = [
     "REASON_NO_FLY_ZONE",
     "REASON_NAMES",
     "embree_available",
+    "visibility_work",
+    "CANDIDATE_PAIRS_PER_S",
 ]
 
 logger = logging.getLogger(__name__)
@@ -968,6 +971,24 @@ def _pairs_pass(points: NDArray[np.float64], cand: _Candidates, caster: Any, tar
     return indptr, faces.astype(np.int32, copy=False), total_cand
 
 
+#: Candidate pairs (a viewpoint and a face within rules 1 and 2) that the whole stage decides per second, by
+#: backend, for the up-front estimate of :func:`visibility_work`. Measured as CPU seconds (time.process_time)
+#: of compute_visibility on the 2-core reference machine, rounded down: embree 7.8e5 per s on beamslab (78k
+#: faces, 5.0M pairs), 1.2e6 on the built-in bridge remeshed to 113k faces (6.4M pairs), 5.7e5 (wall) at 735k
+#: faces (42M pairs); exact 5.6e5 on beamslab, 2.2e5 at 113k faces.
+CANDIDATE_PAIRS_PER_S: dict[str, float] = {"embree": 5.0e5, "exact": 2.0e5}
+
+#: What shortens the visibility stage (the warning of an over-large estimate names it).
+_VIS_SETTINGS = ("lower visibility.visible_distance_m (the pairs grow with its cube), raise grid.interval_m "
+                 "(fewer viewpoints), or give the model fewer, larger faces (model.remesh_max_edge_m with "
+                 "model.remesh = \"uniform\")")
+
+
+def visibility_work(candidate_pairs: float, backend: str) -> WorkEstimate:
+    """The visibility stage's work, known before any ray is cast: its candidate pairs (estimated from a sample)."""
+    return WorkEstimate(candidate_pairs, "candidate sight lines", CANDIDATE_PAIRS_PER_S[backend])
+
+
 def _sample_rows(n: int, k: int) -> NDArray[np.int64]:
     """``k`` evenly spaced row ids of ``n`` (deterministic), ascending and distinct."""
     if n == 0:
@@ -1034,6 +1055,17 @@ def compute_visibility(
     nofly = np.ascontiguousarray(getattr(space, "nofly_points_m", np.zeros((0, 3))), np.float64).reshape(-1, 3)
     n = points.shape[0]
 
+    # ---- the work, from an evenly spaced sample of rows, before anything big is built -----
+    if progress is not None:
+        progress("visibility.rays", 0.0)
+    t0 = time.perf_counter()
+    cand = _Candidates(centroids, normals, rules)
+    srows = _sample_rows(n, _SAMPLE_ROWS)
+    scount = cand.counts(points[srows]) if srows.size else np.zeros(0, np.int64)
+    est_cand = float(scount.mean()) * n if srows.size else 0.0
+    announce_long_stage(logger, "the visibility stage", visibility_work(est_cand, backend), _VIS_SETTINGS)
+    seconds["estimate"] = time.perf_counter() - t0
+
     # ---- ray casters --------------------------------------------------------
     t0 = time.perf_counter()
     tris = np.ascontiguousarray(structure.all_triangles_m, np.float64)
@@ -1073,12 +1105,8 @@ def compute_visibility(
                        "tail_neighbours": int(tail[1].shape[0])}
     seconds["ray_setup"] = time.perf_counter() - t0
 
-    # ---- memory estimate from an evenly spaced sample of rows ----------------
+    # ---- memory estimate from the same sample of rows ------------------------
     t0 = time.perf_counter()
-    cand = _Candidates(centroids, normals, rules)
-    srows = _sample_rows(n, _SAMPLE_ROWS)
-    scount = cand.counts(points[srows]) if srows.size else np.zeros(0, np.int64)
-    est_cand = float(scount.mean()) * n if srows.size else 0.0
     est_vis = est_cand
     if scount.sum() > 0:
         step = int(math.ceil(scount.sum() / _SAMPLE_PAIRS))
@@ -1093,7 +1121,7 @@ def compute_visibility(
     budget.refuse(est_vis, 4 * _MIN_CHUNK_PAIRS * _WORK_BYTES_PER_PAIR, "an estimated")
     free = budget.budget - budget.need(est_vis, 0)
     chunk_pairs = int(np.clip(0.025 * free / _WORK_BYTES_PER_PAIR, _MIN_CHUNK_PAIRS, _MAX_CHUNK_PAIRS))
-    seconds["estimate"] = time.perf_counter() - t0
+    seconds["estimate"] += time.perf_counter() - t0
 
     # ---- rule 3 on every candidate pair ----------------------------------------
     cand_count = np.zeros(f, np.int64)

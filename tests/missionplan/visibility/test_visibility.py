@@ -233,3 +233,47 @@ def test_visibility_config__memory_budget_range_and_default() -> None:
 
     phys = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
     assert memory_budget_bytes(VisibilityConfig()) == int(0.5 * phys)
+
+
+def test_compute_visibility__over_large_estimate_warned_before_the_first_ray(box_bridge: Structure,
+                                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 16 item 9: the estimate (candidate pairs / the measured rate) is logged before anything is cast."""
+    import logging
+
+    import missionplan.visibility.matrix as v
+
+    b = box_bridge.target.bounds
+    vs = build_viewpoint_space(box_bridge, GridConfig(), [], np.array([b[0, 0] - 4.0, b[0, 1] - 4.0, 0.0]), 5.0)
+    events: list[str] = []
+    caster_built = v._ExactCaster.__init__
+
+    def note_caster(self, *a, **k):  # type: ignore[no-untyped-def]
+        events.append("ray casters")
+        caster_built(self, *a, **k)
+
+    class Record(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            if record.levelno >= logging.WARNING:
+                events.append(f"WARNING {record.getMessage()}")
+
+    def progress(stage: str, fraction: float) -> None:
+        events.append(f"{stage} {fraction:.2f}")
+
+    monkeypatch.setattr(v._ExactCaster, "__init__", note_caster)
+    logger = logging.getLogger("missionplan.visibility.matrix")
+    logger.addHandler(handler := Record())
+    try:
+        normal = compute_visibility(box_bridge, vs, VisibilityConfig(), progress=progress)
+        assert not [e for e in events if e.startswith("WARNING")]        # an ordinary size: no word
+        # a machine a billion times slower: the same work is far beyond an hour
+        monkeypatch.setattr(v, "CANDIDATE_PAIRS_PER_S", {k: r * 1e-9 for k, r in v.CANDIDATE_PAIRS_PER_S.items()})
+        events.clear()
+        slow = compute_visibility(box_bridge, vs, VisibilityConfig(), progress=progress)
+    finally:
+        logger.removeHandler(handler)
+    warning = next(e for e in events if e.startswith("WARNING"))
+    first_block = next(e for e in events if e.startswith("visibility.rays") and not e.endswith(" 0.00"))
+    assert events.index(warning) < events.index("ray casters") < events.index(first_block), events
+    assert "the visibility stage is estimated to take about" in warning and "candidate sight lines" in warning
+    assert "visibility.visible_distance_m" in warning and "grid.interval_m" in warning
+    np.testing.assert_array_equal(normal.faces, slow.faces)   # it only warns
