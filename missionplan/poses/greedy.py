@@ -572,6 +572,8 @@ def greedy_poses(
     direction = cand.cand_dir[chosen] if chosen.size else np.zeros((0, 3))
     if chosen.size:
         pitch_deg, yaw_local_deg = direction_pitch_yaw(direction)
+        # the directions were clamped into the range: only float noise (~1e-13 deg) can lie outside it
+        pitch_deg = np.clip(pitch_deg, camera.pitch_min_deg, camera.pitch_max_deg)
     else:
         pitch_deg = yaw_local_deg = np.zeros(0)
     lists = [cand.slot_face[cand.slots_of(int(c))] for c in chosen]

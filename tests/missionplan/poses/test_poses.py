@@ -220,15 +220,19 @@ def test_greedy_poses__pitch_limits_never_exceeded(seed: int, lo: float, span: f
     path = rng.integers(0, problem.n_nodes, 7).astype(np.int32)
     poses = greedy_poses(problem, path, cam)
     assert np.all(poses.pitch_deg >= lo) and np.all(poses.pitch_deg <= hi)
-    # seeable = seen by some candidate aimed at a face centroid within the limits (brute force)
+    # seeable = seen by some candidate aimed at a face centroid, its pitch clamped into the limits (yaw kept),
+    # by brute force: one float64 direction per (node, face)
     seeable: set[int] = set()
     for i in set(path.tolist()):
         p = problem.points_m[i]
         for j in problem.visible_faces(i).tolist():
             d = problem.face_centroid_m[j] - p
             pitch = math.degrees(math.atan2(d[2], math.hypot(d[0], d[1])))
-            if lo <= pitch <= hi:
-                seeable.update(pose_view_faces(problem, i, d, cam))
+            if not lo <= pitch <= hi:
+                yaw = math.atan2(d[1], d[0])
+                c = math.radians(min(hi, max(lo, pitch)))
+                d = np.array([math.cos(c) * math.cos(yaw), math.cos(c) * math.sin(yaw), math.sin(c)])
+            seeable.update(pose_view_faces(problem, i, d, cam))
     assert _union_faces(poses) == seeable
     assert set(poses.not_seeable_faces.tolist()) == _path_faces(problem, path) - seeable
 
