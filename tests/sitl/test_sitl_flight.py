@@ -17,29 +17,16 @@ seconds) only turns a hung flight into a failure.
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
 from e2e_util import describe, run_cli, to_toml, write_boxes_mesh
-from paths import ROOT
+from sitl_module import load_sitl
 
 
-def _load_sitl() -> Any:
-    spec = importlib.util.spec_from_file_location("missionplan_bench_sitl", ROOT / "benchmarks" / "_sitl.py")
-    assert spec is not None and spec.loader is not None
-    mod = sys.modules.get(spec.name)
-    if mod is None:                               # one copy for both SITL test modules
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[spec.name] = mod              # dataclasses look their module up there
-        spec.loader.exec_module(mod)
-    return mod
-
-
-sitl = _load_sitl()
+sitl = load_sitl()
 BINARY = sitl.sitl_binary()
 
 pytestmark = [

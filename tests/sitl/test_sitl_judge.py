@@ -8,28 +8,15 @@ flight that took every photo exactly where and how the mission says.
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 from typing import Any
 
 import numpy as np
 import pytest
-from paths import ROOT
+from sitl_module import load_sitl
 
 
-def _load_sitl() -> Any:
-    spec = importlib.util.spec_from_file_location("missionplan_bench_sitl", ROOT / "benchmarks" / "_sitl.py")
-    assert spec is not None and spec.loader is not None
-    mod = sys.modules.get(spec.name)
-    if mod is None:                               # one copy for both SITL test modules
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[spec.name] = mod              # dataclasses look their module up there
-        spec.loader.exec_module(mod)
-    return mod
-
-
-sitl = _load_sitl()
+sitl = load_sitl()
 
 
 def _q_pitch(deg: float) -> tuple[float, float, float, float]:
