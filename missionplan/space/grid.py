@@ -519,7 +519,10 @@ def build_viewpoint_space(
     thash = build_triangle_hash(tris, cell_m=h, radius_m=cap, bounds_m=hb)
     spheres = _geo.triangle_spheres(tris)
     clearance = np.empty(n_alloc, np.float64)
-    nchunk = max(1, min(32, n_alloc // 20_000))
+    # chunks of at most 2,000 points (1,024 chunks at most) so that progress comes every few seconds even when
+    # each point has many triangles near it (the bridge remeshed to 735k faces: 12k points took 4.5 s in one chunk);
+    # each point's clearance is its own, so the chunks change nothing else
+    nchunk = max(1, min(1024, -(-n_alloc // 2_000)))
     bnd = np.linspace(0, n_alloc, nchunk + 1).astype(np.int64)
     for c in range(nchunk):
         s, e = bnd[c], bnd[c + 1]

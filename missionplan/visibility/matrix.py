@@ -1020,7 +1020,9 @@ def compute_visibility(
         Accepted for symmetry with the other stages; the no-fly reason uses the
         grid points the viewpoint space already rejected for lying in zones.
     progress : callable(stage: str, fraction: float), optional
-        Stages ``"visibility.rays"``, ``"visibility.back_faces"``, ``"visibility.reasons"``.
+        Stages ``"visibility.setup"`` (the estimate and the ray casters, between
+        their parts), ``"visibility.rays"`` (after every block of rows),
+        ``"visibility.back_faces"``, ``"visibility.reasons"``.
     fov_half_vertical_deg : float
         Half the camera's vertical field of view, degrees [0, 90]: widens the pitch range.
     reorient_back_faces : bool
@@ -1055,9 +1057,12 @@ def compute_visibility(
     nofly = np.ascontiguousarray(getattr(space, "nofly_points_m", np.zeros((0, 3))), np.float64).reshape(-1, 3)
     n = points.shape[0]
 
+    def setup(fraction: float) -> None:
+        if progress is not None:
+            progress("visibility.setup", fraction)
+
     # ---- the work, from an evenly spaced sample of rows, before anything big is built -----
-    if progress is not None:
-        progress("visibility.rays", 0.0)
+    setup(0.0)
     t0 = time.perf_counter()
     cand = _Candidates(centroids, normals, rules)
     srows = _sample_rows(n, _SAMPLE_ROWS)
@@ -1065,8 +1070,9 @@ def compute_visibility(
     est_cand = float(scount.mean()) * n if srows.size else 0.0
     announce_long_stage(logger, "the visibility stage", visibility_work(est_cand, backend), _VIS_SETTINGS)
     seconds["estimate"] = time.perf_counter() - t0
+    setup(0.1)
 
-    # ---- ray casters --------------------------------------------------------
+    # ---- ray casters (shares of the set-up: its parts' times at 735k faces) ------
     t0 = time.perf_counter()
     tris = np.ascontiguousarray(structure.all_triangles_m, np.float64)
     allp = np.concatenate([points, nofly, centroids], axis=0)
@@ -1079,6 +1085,7 @@ def compute_visibility(
     mean_area = float(area.mean()) if f else D * D
     cell = min(max(math.sqrt(8.0 * mean_area), D / 8.0), D)
     exact = _ExactCaster(tris, bounds, cell)
+    setup(0.15)
     budget = _Budget(budget=memory_budget_bytes(cfg), fixed=int(exact.nbytes + 200 * (n + f + nofly.shape[0])),
                      auto=cfg.memory_budget_mb == 0)
     budget.refuse(0, 0, "")
@@ -1086,9 +1093,11 @@ def compute_visibility(
     guard_stats: dict[str, object] = {}
     if backend == "embree" and n and f:
         pieces, src, fat, fnormal, delta, tau, diam_bound, _coord = _build_guards(tris, lo, hi, D)
+        setup(0.25)
         budget.fixed += _guard_bytes(pieces.shape[0])
         budget.refuse(0, 0, "")
         guards = _make_guard_scene(pieces, src, fat, fnormal, delta, tau, 0.5 * (lo + hi), diam_bound)
+        setup(0.55)
         del pieces, src, fat, fnormal
         cos_cap = max(rules.cos_min, _COS_CAP)
         r_tail = delta / cos_cap + 3.0 * tau + 1e-9
@@ -1096,6 +1105,7 @@ def compute_visibility(
         th = build_triangle_hash(tris, cell_m=max(4.0 * r_tail, 0.25), radius_m=r_tail, bounds_m=bounds)
         tail = _geo.triangles_within_csr(centroids, np.arange(f, dtype=np.int64), tris, *th.kernel_args(), r_tail)
         del th
+        setup(0.85)
         caster = _GuardedEmbreeCaster(exact, guards, tail, rules.double_sided, cos_cap, r_head, bounds)
         guard_stats = {"guard_pieces": int(guards.n_pieces), "guard_triangles": int(guards.n_prims),
                        "guard_delta_m": float(delta), "guard_tau_m": float(tau),
@@ -1122,6 +1132,7 @@ def compute_visibility(
     free = budget.budget - budget.need(est_vis, 0)
     chunk_pairs = int(np.clip(0.025 * free / _WORK_BYTES_PER_PAIR, _MIN_CHUNK_PAIRS, _MAX_CHUNK_PAIRS))
     seconds["estimate"] += time.perf_counter() - t0
+    setup(1.0)
 
     # ---- rule 3 on every candidate pair ----------------------------------------
     cand_count = np.zeros(f, np.int64)

@@ -242,3 +242,15 @@ def test_build_viewpoint_space__memory_estimate_bounds_the_measured_peak() -> No
     assert got["n_alloc"] > 200_000
     per_point = got["grown_bytes"] / got["n_alloc"]
     assert per_point <= GRID_BYTES_PER_POINT, f"{per_point:.0f} B per grid point measured"
+
+
+def test_build_viewpoint_space__clearance_reports_every_2000_points(box_bridge: Structure) -> None:
+    """Issue 16 item 9: progress during the clearance pass, not once at its end (a dense mesh makes it long)."""
+    b = box_bridge.target.bounds
+    calls: list[tuple[str, float]] = []
+    vs = build_viewpoint_space(box_bridge, GridConfig(interval_m=0.5), [], np.array([b[0, 0] - 4.0, b[0, 1] - 4.0, 0.0]),
+                               5.0, progress=lambda stage, f: calls.append((stage, f)))
+    clearance = [f for stage, f in calls if stage == "grid.clearance"]
+    n_above = vs.stats.n_grid - vs.stats.rejected_below_min_height
+    assert len(clearance) == -(-n_above // 2_000) > 10
+    assert clearance == sorted(clearance) and clearance[-1] == 1.0

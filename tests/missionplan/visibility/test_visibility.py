@@ -272,7 +272,8 @@ def test_compute_visibility__over_large_estimate_warned_before_the_first_ray(box
     finally:
         logger.removeHandler(handler)
     warning = next(e for e in events if e.startswith("WARNING"))
-    first_block = next(e for e in events if e.startswith("visibility.rays") and not e.endswith(" 0.00"))
+    assert events[0] == "visibility.setup 0.00"
+    first_block = next(e for e in events if e.startswith("visibility.rays"))
     assert events.index(warning) < events.index("ray casters") < events.index(first_block), events
     assert "the visibility stage is estimated to take about" in warning and "candidate sight lines" in warning
     assert "visibility.visible_distance_m" in warning and "grid.interval_m" in warning
