@@ -380,6 +380,9 @@ def summary_notes(cfg: MissionConfig, *, max_pitch_deg: float | None = None, min
                          "-180 / 180); the vehicle heading follows WP_YAW_BEHAVIOR")
         elif cfg.gimbal == "pan_tilt":
             notes.append("pan-tilt gimbal: MNT1_YAW_MIN/MAX may be limited; the vehicle turns to each pose anyway")
+        elif cfg.pointing_mode == "approach":
+            notes.append("tilt-only gimbal: the camera yaw is the vehicle heading, which the ROI turns during each "
+                         "leg; what the leg leaves of the turn is waited out in the hold at the pose")
         else:
             notes.append("tilt-only gimbal: the camera yaw comes from the vehicle heading (CONDITION_YAW); the "
                          "settle after each turn grows with the turn (mission.turn_settle_factor)")
