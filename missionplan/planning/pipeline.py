@@ -162,11 +162,11 @@ def prepare(site: SiteConfig, progress: Progress | None = None, *, refuse_unreac
     clock = StageClock()
     warm_stage_kernels(["grid", "visibility", "safety"]
                        + (["visibility-exact"] if site.visibility.backend == "exact" else []), progress)
-    # the load and the grid's set-up report no fraction of their own: a line when each starts (and ends), so that
-    # a long read of a big mesh file is not silence
+    # a line as the load and the grid start, before their first step (reading a big mesh file is one long call)
     _start(progress, "load")
     with clock.stage("load"):
-        structure, load_report = load_structure(site.model, site.obstacles, site.focus_zones, site.base_dir)
+        structure, load_report = load_structure(site.model, site.obstacles, site.focus_zones, site.base_dir,
+                                                progress=progress)
     if progress is not None:
         progress("load", 1.0)
     takeoff = np.asarray(site.takeoff.position_m, float) if site.takeoff.position_m else default_takeoff_m(structure)

@@ -41,7 +41,7 @@ from __future__ import annotations
 import io
 import logging
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -859,7 +859,8 @@ def _resolve(source: str, base_dir: Path) -> Path:
 
 
 def load_structure(model: ModelConfig, obstacles: Sequence[ObstacleConfig] = (),
-                   focus_zones: Sequence[FocusZone] = (), base_dir: Path = Path(".")) -> tuple[Structure, LoadReport]:
+                   focus_zones: Sequence[FocusZone] = (), base_dir: Path = Path("."), *,
+                   progress: Callable[[str, float], None] | None = None) -> tuple[Structure, LoadReport]:
     """Load the structure to inspect, clean it and attach obstacles and face weights.
 
     Parameters
@@ -872,6 +873,10 @@ def load_structure(model: ModelConfig, obstacles: Sequence[ObstacleConfig] = (),
         The ``[[focus_zones]]`` entries.
     base_dir : Path
         Folder that relative ``source`` paths are resolved against (the site file's folder).
+    progress : callable(stage: str, fraction: float), optional
+        ``"load"`` after each step of a mesh file (read, cleaned, re-wound,
+        hidden shells dropped); ``"load.remesh"`` after each facet remeshed.
+        (Reading the file is one trimesh call: 12 s for a 750k-face OBJ.)
 
     Returns
     -------
@@ -890,6 +895,11 @@ def load_structure(model: ModelConfig, obstacles: Sequence[ObstacleConfig] = (),
     shells: list[ShellDrop] = []
     n_deg = n_dup = 0
     n_wound = 0
+
+    def step(stage: str, fraction: float) -> None:
+        if progress is not None:
+            progress(stage, fraction)
+
     if model.is_builtin:
         bridge = build_reference_bridge(model.bridge)
         target = bridge.target.copy()
@@ -911,19 +921,24 @@ def load_structure(model: ModelConfig, obstacles: Sequence[ObstacleConfig] = (),
                         max_extent_m=model.max_extent_m)
         faces_in = len(raw.faces)
         scale_applied = UNIT_TO_M[model.units] * model.scale
+        step("load", 0.4)
         target, n_deg, n_dup = _clean(raw, model.drop_degenerate, model.drop_duplicates)
         if len(target.faces) == 0:
             raise MeshError(f"model file {path}: no faces left after dropping degenerate and duplicate faces")
+        step("load", 0.6)
         if model.orient_normals != "none":
             wound, n_wound = orient_closed_shells(target.faces, target.vertices, outward=not model.drop_hidden_shells)
             if n_wound:
                 log.info("re-wound %d faces of closed shells to a consistent%s winding", n_wound,
                          "" if model.drop_hidden_shells else " outward")
                 target = trimesh.Trimesh(vertices=target.vertices, faces=wound, process=False)
+        step("load", 0.7)
         if model.drop_hidden_shells:
             target, shells = _hidden_shells(target, flip_inside_out=model.orient_normals != "none")
+        step("load", 0.9)
         if model.remesh_max_edge_m > 0 and model.remesh == "uniform":
-            rm = remesh_uniform(target.vertices, target.faces, model.remesh_max_edge_m)
+            rm = remesh_uniform(target.vertices, target.faces, model.remesh_max_edge_m,
+                                progress=None if progress is None else (lambda f: step("load.remesh", f)))
             target = trimesh.Trimesh(vertices=np.array(rm.vertices), faces=np.array(rm.faces), process=False)
         elif model.remesh_max_edge_m > 0:
             v, f = refine_to_edge_length(target.vertices, target.faces, model.remesh_max_edge_m)

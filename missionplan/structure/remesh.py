@@ -36,6 +36,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -514,7 +515,7 @@ def _tri_area(v: NDArray[np.float64], f: NDArray[np.int64]) -> NDArray[np.float6
 def remesh_uniform(vertices: NDArray[np.float64], faces: NDArray[np.int64], max_edge_m: float, *,
                    angle_tol_deg: float = 0.01, distance_tol_m: float | None = None,
                    max_strip_edge_m: float | None = None, max_faces: int = _DEFAULT_MAX_FACES,
-                   split_rounds: int = 2) -> RemeshResult:
+                   split_rounds: int = 2, progress: Callable[[float], None] | None = None) -> RemeshResult:
     """Re-triangulate every planar facet with near-uniform triangles of edges about ``max_edge_m``.
 
     Boundaries of facets are sampled at the lattice step
@@ -559,6 +560,9 @@ def remesh_uniform(vertices: NDArray[np.float64], faces: NDArray[np.int64], max_
         Refuse (MeshError) when the output would exceed this.
     split_rounds : int
         Rounds of midpoint splits of long inner edges, >= 0.
+    progress : callable(fraction), optional
+        Called before each facet is re-triangulated (the share of the area
+        done) and once at the end (1). It decides nothing.
 
     Returns
     -------
@@ -639,6 +643,7 @@ def remesh_uniform(vertices: NDArray[np.float64], faces: NDArray[np.int64], max_
     out_fac: list[NDArray[np.int64]] = []
     n_lat = n_rec = n_split = n_fb = 0
     n_out = 0
+    area_done, area_all = 0.0, float(fac_area.sum())
 
     def face_chain(fi: int, kk: int) -> NDArray[np.int64]:
         e = int(face_edge[fi, kk])
@@ -649,6 +654,9 @@ def remesh_uniform(vertices: NDArray[np.float64], faces: NDArray[np.int64], max_
         return ch if ch[0] == a else ch[::-1]
 
     for k in range(nfac):
+        if progress is not None:   # the share of the area done before this facet
+            progress(min(area_done / area_all, 1.0) if area_all > 0 else k / nfac)
+            area_done += float(fac_area[k])
         fk = order[starts[k]:starts[k + 1]]
         bmask = boundary[face_edge[fk]]
         # directed boundary segments, in the winding of the facet's faces (region on the left)
@@ -748,6 +756,8 @@ def remesh_uniform(vertices: NDArray[np.float64], faces: NDArray[np.int64], max_
                 f"remeshing to remesh_max_edge_m = {max_edge_m:g} m exceeded {max_faces} faces; "
                 "use a larger remesh_max_edge_m"
             )
+    if progress is not None:
+        progress(1.0)
     V = np.concatenate([vbase] + interior)
     F = np.concatenate(out_faces).astype(np.int64)
     FF = np.concatenate(out_fac).astype(np.int64)

@@ -212,3 +212,25 @@ def test_remesh__real_girder_bridges_face_count(name):
     assert o.is_watertight == m.is_watertight and o.volume == pytest.approx(m.volume, rel=1e-6)
     assert r.n_fallback_facets == 0
     assert el.max() <= 4 * E * 1.01
+
+
+def test_remesh__progress_per_facet_and_the_same_mesh() -> None:
+    """Issue 16 item 9: a long remesh reports as it goes (the share of the area done), and the mesh is unchanged."""
+    m = _shapes()["cylinder"]
+    want = remesh_uniform(m.vertices, m.faces, E)
+    calls: list[float] = []
+    got = remesh_uniform(m.vertices, m.faces, E, progress=calls.append)
+    np.testing.assert_array_equal(got.vertices, want.vertices)
+    np.testing.assert_array_equal(got.faces, want.faces)
+    assert len(calls) == 1 + got.n_facets and calls[0] == 0.0
+    assert calls == sorted(calls) and calls[-1] == pytest.approx(1.0)
+
+
+def test_load_structure__reports_its_steps_and_the_remesh(tmp_path: Path) -> None:
+    trimesh.creation.box((4.0, 2.0, 1.0)).export(tmp_path / "box.obj")
+    calls: list[tuple[str, float]] = []
+    load_structure(ModelConfig(source="box.obj", remesh_max_edge_m=0.6, ground=False), base_dir=tmp_path,
+                   progress=lambda stage, f: calls.append((stage, f)))
+    assert [f for s, f in calls if s == "load"] == [0.4, 0.6, 0.7, 0.9]
+    remesh = [f for s, f in calls if s == "load.remesh"]
+    assert len(remesh) == 7 and remesh[-1] == pytest.approx(1.0)     # the start and the box's six facets
