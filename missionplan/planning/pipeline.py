@@ -170,9 +170,12 @@ def prepare(site: SiteConfig, progress: Progress | None = None, *, refuse_unreac
     if progress is not None:
         progress("load", 1.0)
     takeoff = np.asarray(site.takeoff.position_m, float) if site.takeoff.position_m else default_takeoff_m(structure)
-    _start(progress, "grid.clearance")
+    _start(progress, "grid.forecast")
     with clock.stage("grid"):
-        refuse_unaffordable_grid(site, structure)
+        refuse_unaffordable_grid(site, structure)       # 6.5 s at 735k faces
+        if progress is not None:
+            progress("grid.forecast", 1.0)
+        _start(progress, "grid.clearance")
         space = build_viewpoint_space(
             structure, site.grid, site.no_fly_zones, takeoff, site.visibility.visible_distance_m, progress=progress
         )

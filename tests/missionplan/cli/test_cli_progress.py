@@ -26,7 +26,8 @@ def test_plan__stderr_a_pipe_gets_plain_progress_lines(tmp_path: Path) -> None:
     assert "\r" not in err, repr(err[:2000])
     lines = err.splitlines()
     stages = [ln.split()[0] for ln in lines if ln and "%" in ln]
-    for stage in ("load", "grid.clearance", "visibility.rays", "GA", "poses", "sorties"):
+    for stage in ("load", "grid.forecast", "grid.clearance", "visibility.setup", "visibility.rays", "GA", "poses",
+                  "sorties"):
         assert stage in stages, err
     # each stage: its first report, lines every few seconds, its completion (a tiny site: few lines)
     assert len(lines) < 60, err
