@@ -523,7 +523,7 @@ def test_plan__ctrl_c_writes_the_best_plan_so_far(tmp_path: Path) -> None:
 def test_plan__second_ctrl_c_aborts_and_writes_nothing(tmp_path: Path) -> None:
     import signal
 
-    from faults import GUARD_S, Stderr, hooked_cli, wait_for, wrap_hook
+    from faults import GUARD_S, Stderr, ended_at_exit, hooked_cli, wait_for, wrap_hook
 
     tiny_site(tmp_path)
     (tmp_path / "out").mkdir()
@@ -543,16 +543,12 @@ def test_plan__second_ctrl_c_aborts_and_writes_nothing(tmp_path: Path) -> None:
                        "optimizer.ga.generations=100000000", "--set", "optimizer.ga.population=30", "--set",
                        "optimizer.ga.tournament=4"], tmp_path, hook)
     err = Stderr(proc)
-    try:
+    with ended_at_exit(proc):
         wait_for(lambda: (tmp_path / "optimising").exists(), "the optimiser started", proc)
         proc.send_signal(signal.SIGINT)
         err.wait_for("Ctrl-C: stopping the optimiser")
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=GUARD_S)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
     text = err.finish()
     info = f"\nexit {proc.returncode}\n--- stderr ---\n{text[-3000:]}"
     assert "Traceback" not in text, info

@@ -25,7 +25,7 @@ from pathlib import Path
 import pytest
 
 from e2e_util import FAST_PLAN_SETS, describe, error_lines, run_cli, snapshot, tiny_site
-from faults import GUARD_S, Stderr, hidden_entries, hooked_cli, raise_signals, wait_for, wrap_hook
+from faults import GUARD_S, Stderr, ended_at_exit, hidden_entries, hooked_cli, raise_signals, wait_for, wrap_hook
 
 #: the plan of these tests (the tiny site, cover-and-tour: a few seconds), with or without its pictures
 PLAN = ["plan", "site.toml", "--out", "out", "-q", *FAST_PLAN_SETS, "--set", "coverage.target=0.55"]
@@ -219,15 +219,11 @@ def test_plan__ctrl_c_from_the_terminal_to_the_whole_process_group(project: Path
     proc = hooked_cli(["plan", "site.toml", "--out", "out", "--no-report", *_LONG_GA], project, _MARK_OPTIMISING,
                       start_new_session=True)
     err = Stderr(proc)
-    try:
+    with ended_at_exit(proc):
         wait_for(lambda: (project / "optimising").exists(), "the plan reached its optimiser", proc)
         os.killpg(proc.pid, signal.SIGINT)
         err.wait_for("Ctrl-C: stopping the optimiser")
         proc.wait(timeout=GUARD_S)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
     text = err.finish()
     out = proc.stdout.read() if proc.stdout else ""
     info = _info(proc.returncode, out, text)
