@@ -106,7 +106,8 @@ def optimise(prep, *, progress: Progress | None = None,  # type: ignore[no-untyp
     def cb2(stage: str, fraction: float, best_length_m: float) -> None:
         _tick(progress, f"optimise.{stage}", fraction, {"best_length_m": best_length_m})
 
-    res = solve_cover_tour(prep.problem, site.optimizer.cover_tour, rng, callback=cb2, should_stop=should_stop)
+    problem, objective = _objective_problem(prep, progress, should_stop)
+    res = solve_cover_tour(problem, site.optimizer.cover_tour, rng, callback=cb2, should_stop=should_stop)
     history = {"step": [str(s) for s, _ in res.history], "best_length_m": [float(x) for _, x in res.history]}
     lb = res.lower_bound
     lb_dict = dataclasses.asdict(lb) if dataclasses.is_dataclass(lb) else lb
@@ -114,9 +115,48 @@ def optimise(prep, *, progress: Progress | None = None,  # type: ignore[no-untyp
               "length_lower_bound_m": float(res.length_lower_bound_m),
               "deterministic": bool(res.deterministic), "timings_s": clean_for_json(dict(res.timings_s)),
               "limits_hit": [str(x) for x in getattr(res, "limits_hit", ())],
-              "move_evaluations": int(getattr(res, "move_evaluations", 0))}
+              "move_evaluations": int(getattr(res, "move_evaluations", 0)), **objective}
     return OptimiserOutcome("cover_tour", np.asarray(res.path, np.int32), history,
                             bool(getattr(res, "interrupted", False)), extras)
+
+
+def _objective_problem(prep, progress: Progress | None, should_stop: Callable[[], bool] | None
+                       ) -> tuple[Any, dict[str, Any]]:  # type: ignore[no-untyped-def]
+    """The problem the cover-and-tour solver minimises on, and what the plan records of its objective.
+
+    ``objective = "flight_time"``: the problem restricted to a camera-pose
+    cover (:mod:`missionplan.poses.cover`); ``"length"``, or a pose cover over
+    the work limit or short of the target: the prepared problem itself.
+    """
+    from missionplan.optimise.solver.cover import reachable_mask
+    from missionplan.poses.cover import pose_cover, pose_cover_view_tests, restrict_to_poses
+
+    site, problem = prep.site, prep.problem
+    cfg = site.optimizer.cover_tour
+    if cfg.objective == "length":
+        return problem, {"objective": "length"}
+    nodes = np.flatnonzero(reachable_mask(problem))
+    tests = pose_cover_view_tests(problem, nodes)
+    if tests > cfg.pose_cover_max_view_tests:
+        note = (f"the flight-time objective was not used: its pose cover needs {tests:.3g} view tests, more than "
+                f"optimizer.cover_tour.pose_cover_max_view_tests = {cfg.pose_cover_max_view_tests:.3g}; the path "
+                f"is the shortest one (objective \"length\"), with more poses. Raise the limit (about 4e6 tests "
+                f"a second), or lower visibility.visible_distance_m or give the model larger faces")
+        log.warning("%s", note)
+        return problem, {"objective": "length", "objective_note": note}
+    _tick(progress, "optimise.pose_cover", 0.0)
+    cover = pose_cover(problem, site.camera, nodes, direction_map=flown_direction_map(frame_of(site), site.mission),
+                       progress=None if progress is None else (lambda f: _tick(progress, "optimise.pose_cover", f)),
+                       should_stop=should_stop)
+    _tick(progress, "optimise.pose_cover", 1.0)
+    if not cover.reached:
+        why = "it was interrupted" if cover.interrupted else (
+            f"its poses reach {cover.coverage * 100:.2f} % of the target {cover.target * 100:.2f} %")
+        note = f"the flight-time objective was not used: {why}; the path is the shortest one (objective \"length\")"
+        log.info("%s", note)
+        return problem, {"objective": "length", "objective_note": note}
+    return restrict_to_poses(problem, cover), {"objective": "flight_time", "pose_cover_poses": cover.n_poses,
+                                               "pose_cover_coverage": cover.coverage}
 
 
 def flown_direction_map(frame, cfg):  # type: ignore[no-untyped-def]
@@ -183,8 +223,11 @@ def _plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]
     path = np.asarray(outcome.path, np.int32)
     t0 = time.perf_counter()
     _tick(progress, "poses", 0.0)
+    # the flight-time objective stops the poses at the target (each one is a stop); the paper's rule otherwise
+    target_share = problem.coverage_target if outcome.extras.get("objective") == "flight_time" else None
     poses = greedy_poses(problem, path, site.camera, direction_map=flown_direction_map(frame, mcfg),
-                         progress=None if progress is None else (lambda f: _tick(progress, "poses", f)))
+                         progress=None if progress is None else (lambda f: _tick(progress, "poses", f)),
+                         target_share=target_share)
     poses = order_poses_by_turn(poses)          # the same photos; the vehicle turns least at each stop
     timings["poses"] = time.perf_counter() - t0
     _tick(progress, "poses", 1.0)
@@ -229,7 +272,7 @@ def _plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]
     lengths["total"] = lengths["inspected"] + lengths["outbound"] + lengths["return"]
     takeoff_wgs = frame.to_wgs84(prep.takeoff_m[None, :])[0]
     anchor = frame.anchor
-    notes = [n for n in (transit_height_note(planner),) if n]
+    notes = [n for n in (transit_height_note(planner), outcome.extras.get("objective_note")) if n]
     target = float(problem.coverage_target)
     short = []
     requested = getattr(prep, "requested_target", None)

@@ -55,7 +55,7 @@ from missionplan.arrays import readonly
 from missionplan.visibility.problem import CoverageProblem
 from missionplan.workload import WorkEstimate, announce_long_stage
 
-__all__ = ["Poses", "greedy_poses", "validate_path", "DirectionMap", "clamp_to_pitch_range", "pose_work",
+__all__ = ["Poses", "greedy_poses", "target_area_m2", "validate_path", "DirectionMap", "clamp_to_pitch_range", "pose_work",
            "view_tests", "POSE_VIEW_TESTS_PER_S"]
 
 #: ``(c, 3) unit directions -> (c, 3) directions`` actually flown (see :func:`greedy_poses`).
@@ -384,6 +384,11 @@ class _GainState:
         #: views still wanted at the start, and views given so far (the greedy's progress)
         self.wanted = int(demand.sum())
         self.given = 0
+        # a face counts as covered (Eq. 2) once its views reach its weight: faces whose demand is met
+        # below their weight (too few nodes see them) never count
+        weight = problem.face_weight.astype(np.int64)
+        self.counts_when_done = demand >= weight
+        self.covered_m2 = float(self.area[weight <= 0].sum())
 
     def new_slots(self, c: int) -> tuple[NDArray[np.int64], NDArray[np.int32]]:
         """Slots of candidate ``c`` that still add a view, and their faces."""
@@ -403,6 +408,8 @@ class _GainState:
         self.slot_open[s] = False
         self.remaining[f] -= 1
         self.given += int(f.shape[0])
+        done = f[(self.remaining[f] == 0) & self.counts_when_done[f]]
+        self.covered_m2 += float(self.area[done].sum())
 
 
 #: the lazy greedy reports its progress every this many heap pops (a pop is one candidate's gain, O(its faces))
@@ -410,15 +417,16 @@ _POPS_PER_REPORT = 256
 
 
 def _greedy_lazy(state: _GainState, upper_bounds: tuple | None = None,
-                 progress: Callable[[float], None] | None = None) -> list[int]:
+                 progress: Callable[[float], None] | None = None, stop_area_m2: float | None = None) -> list[int]:
     """Lazy greedy: candidate ids in the order they are chosen (mutates ``state``).
 
     Heap keys are ``(-area, -count, candidate)``; a popped key is recomputed and
     taken only when it still beats the best stored (upper-bound) key, so the
     picks equal those of :func:`_greedy_eager_ref`. It stops as soon as every
     wanted view is given (the candidates left could only be popped and
-    dropped). ``progress(fraction)``, every :data:`_POPS_PER_REPORT` pops: the
-    share of the wanted views given so far.
+    dropped), or, with ``stop_area_m2``, as soon as the covered area reaches it.
+    ``progress(fraction)``, every :data:`_POPS_PER_REPORT` pops: the share of
+    the wanted views given so far.
     """
     cand = state.cand
     n_cand = cand.n
@@ -433,7 +441,10 @@ def _greedy_lazy(state: _GainState, upper_bounds: tuple | None = None,
         heapq.heapify(heap)
     chosen: list[int] = []
     pops = 0
-    while heap and state.given < state.wanted:   # every view given: no candidate can add anything more
+    def enough() -> bool:
+        return stop_area_m2 is not None and state.covered_m2 >= stop_area_m2
+
+    while heap and state.given < state.wanted and not enough():  # every view given: nothing can add more
         _, _, c = heapq.heappop(heap)
         pops += 1
         if progress is not None and pops % _POPS_PER_REPORT == 0:
@@ -448,6 +459,48 @@ def _greedy_lazy(state: _GainState, upper_bounds: tuple | None = None,
         state.take(c)
         chosen.append(c)
     return chosen
+
+
+#: a target share is met when the covered area is within this share of the total below it (the plan's test
+#: allows 1e-12; the running float sums are far more exact than either)
+_TARGET_SLACK = 1e-13
+
+
+def target_area_m2(problem: CoverageProblem, target_share: float) -> float:
+    """The covered area (m2) that meets ``target_share`` of the problem's total target area."""
+    return (float(target_share) - _TARGET_SLACK) * math.fsum(problem.face_area_m2.tolist())
+
+
+def _prune_to_target(problem: CoverageProblem, cand: _Candidates, picks: list[int], stop_area_m2: float) -> list[int]:
+    """``picks`` without the poses whose removal keeps the covered area at least ``stop_area_m2``.
+
+    Tried in reverse pick order (the greedy's last picks added least); a face
+    counts when ALL the faces in the poses' views give it ``face_weight``
+    distinct nodes, as :func:`missionplan.poses.coverage.coverage_by_poses` counts.
+    """
+    weight = problem.face_weight.astype(np.int64)
+    area = problem.face_area_m2
+    slots = [cand.slots_of(int(c)) for c in picks]
+    mult = np.zeros(cand.slot_face.shape[0], np.int64)
+    for sl in slots:
+        mult[sl] += 1
+    nodes_per_face = np.bincount(cand.slot_face[mult > 0], minlength=problem.n_faces).astype(np.int64)
+    covered = nodes_per_face >= weight
+    covered_m2 = float(area[covered].sum())
+    keep = [True] * len(picks)
+    for k in range(len(picks) - 1, -1, -1):
+        sl = slots[k]
+        only = sl[mult[sl] == 1]                 # (node, face) pairs no other kept pose sees
+        f = cand.slot_face[only]                 # distinct: one slot per (node, face)
+        lost = f[covered[f] & (nodes_per_face[f] - 1 < weight[f])]
+        loss = float(area[lost].sum())
+        if covered_m2 - loss >= stop_area_m2:
+            keep[k] = False
+            mult[sl] -= 1
+            nodes_per_face[f] -= 1
+            covered[lost] = False
+            covered_m2 -= loss
+    return [c for c, k in zip(picks, keep) if k]
 
 
 def _greedy_eager_ref(state: _GainState) -> list[int]:
@@ -523,6 +576,7 @@ def greedy_poses(
     honour_weights: bool = True,
     direction_map: DirectionMap | None = None,
     progress: Callable[[float], None] | None = None,
+    target_share: float | None = None,
 ) -> Poses:
     """Camera poses along a path by the greedy of Algorithm 2 (see module notes).
 
@@ -548,6 +602,12 @@ def greedy_poses(
         path node while building candidates, per block of at most 2 million
         view tests in the scan, every 256 candidates looked at by the greedy.
         It decides nothing: the poses are the same with or without it.
+    target_share : float, optional
+        Stop as soon as the poses cover this share of the total target area
+        (Eq. 2 counted on the poses), then drop every pose whose removal keeps
+        it (:func:`_prune_to_target`). None (the default): the paper's rule,
+        every face the path sees is seen by a pose. The flight-time objective
+        plans with the target, since each pose is a stop of the mission.
 
     Returns
     -------
@@ -567,7 +627,11 @@ def greedy_poses(
     scan = _scan(cand, problem.face_area_m2, progress=_phase(progress, "scan"))
     demand = _demand(problem, cand, honour_weights, scan[0])
     state = _GainState(problem, cand, demand)
-    chosen = np.array(sorted(_greedy_lazy(state, scan, progress=_phase(progress, "greedy"))), dtype=np.int64)
+    stop_m2 = None if target_share is None else target_area_m2(problem, target_share)
+    picks = _greedy_lazy(state, scan, progress=_phase(progress, "greedy"), stop_area_m2=stop_m2)
+    if stop_m2 is not None and state.covered_m2 >= stop_m2:
+        picks = _prune_to_target(problem, cand, picks, stop_m2)
+    chosen = np.array(sorted(picks), dtype=np.int64)
 
     direction = cand.cand_dir[chosen] if chosen.size else np.zeros((0, 3))
     if chosen.size:

@@ -22,7 +22,10 @@ from typing import Any, Mapping
 
 from missionplan.errors import ConfigError
 
-__all__ = ["CoverTourConfig"]
+__all__ = ["CoverTourConfig", "OBJECTIVES"]
+
+#: what the cover-and-tour solver minimises (``objective``)
+OBJECTIVES = ("flight_time", "length")
 
 _TABLE = "optimizer.cover_tour"
 
@@ -114,6 +117,22 @@ class CoverTourConfig:
     seed_covers : int
         Randomised greedy covers built besides the deterministic one (>= 0);
         each is toured cheaply and the shortest seeds the local search.
+    objective : {"flight_time", "length"}
+        ``"flight_time"`` (the default): the viewpoints are the nodes of a
+        camera-pose cover (:func:`missionplan.poses.cover.pose_cover`: the
+        fewest poses, each a stop of the mission, that see the target share
+        through the camera's field of view), toured and polished by length;
+        the poses along the path then stop at the target. A stop costs
+        several times what a metre of leg costs in the calibrated time model,
+        so fewer poses is most of the flight time. ``"length"``: the
+        viewpoints cover the target as points (any direction, the paper's
+        Eq. 2) with the shortest path, and the poses see everything the path
+        sees (the paper's rule).
+    pose_cover_max_view_tests : int
+        Work limit of the pose cover (>= 1): (candidate, face) view tests of
+        its scan over every reachable node. A larger problem (fine meshes at
+        long visible distances) is planned with the ``"length"`` objective,
+        with a warning that says so.
     """
 
     time_limit_s: float | None = None
@@ -133,6 +152,8 @@ class CoverTourConfig:
     lns_iterations: int = 150
     lns_max_remove: int = 4
     seed_covers: int = 2
+    objective: str = "flight_time"
+    pose_cover_max_view_tests: int = 2_000_000_000
 
     def __post_init__(self) -> None:
         _check_optional_positive("time_limit_s", self.time_limit_s)
@@ -154,6 +175,10 @@ class CoverTourConfig:
         _check_int("lns_iterations", self.lns_iterations, 0)
         _check_int("lns_max_remove", self.lns_max_remove, 1)
         _check_int("seed_covers", self.seed_covers, 0)
+        if self.objective not in OBJECTIVES:
+            raise ConfigError(f"{_TABLE}.objective must be one of {', '.join(map(repr, OBJECTIVES))}, "
+                              f"got {self.objective!r}")
+        _check_int("pose_cover_max_view_tests", self.pose_cover_max_view_tests, 1)
 
     @classmethod
     def from_dict(cls, table: Mapping[str, Any]) -> "CoverTourConfig":
