@@ -4,13 +4,15 @@ Run::
 
     /work/venv/bin/python benchmarks/bench_flight_time.py [--sites bridge beamslab] [--json FILE]
 
-For each site it prepares and optimises ONCE (default settings, the site's seed), then builds the
+For each site it prepares ONCE and optimises once per solver objective (``flight_time``, the default,
+and ``length``, the length-only baseline; default settings otherwise, the site's seed), then builds the
 poses, sorties and missions for every combination of ``mission.pointing`` (stop, approach) and
-``mission.gimbal`` (tilt, pan_tilt) from that same path, and prints per combination: estimated
+``mission.gimbal`` (tilt, pan_tilt) (one path per objective and gimbal: the flight-time objective prices a
+pose by the gimbal), and prints per combination: estimated
 time, sorties, flown length, mission items, stops (waypoints with a hold: poses and held corners),
-the mean hold a pose, and the time split between holds and legs (``exporters.timing.item_times_s``). The baseline
-is the first row (stop, tilt: the default); the ratio column is time / baseline time. beamslab
-takes several minutes to optimise on two cores.
+the mean hold a pose, and the time split between holds and legs (``exporters.timing.item_times_s``). The
+"vs length" column is time / the time of the length objective at the same pointing and gimbal (the gain of
+the flight-time objective). beamslab takes several minutes to optimise on two cores.
 
 Coverage by poses is the same in every row (the poses do not depend on the pattern): it is printed
 once per site.
@@ -28,6 +30,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SITES = {"bridge": None, "beamslab": ROOT / "examples" / "beamslab.toml", "truss": ROOT / "examples" / "truss.toml"}
 COMBOS = [("stop", "tilt"), ("approach", "tilt"), ("stop", "pan_tilt"), ("approach", "pan_tilt")]
+#: the solver's objectives: the issue's (flight time) and the length-only baseline it is measured against
+OBJECTIVES = ("flight_time", "length")
 
 
 def _breakdown(plan) -> dict:  # type: ignore[no-untyped-def]
@@ -51,31 +55,44 @@ def _breakdown(plan) -> dict:  # type: ignore[no-untyped-def]
     return {"hold_s": hold, "legs_s": legs, "photos": photos, "stops": stops}
 
 
+def _with_objective(site, objective: str):  # type: ignore[no-untyped-def]
+    opt = site.optimizer
+    return dataclasses.replace(site, optimizer=dataclasses.replace(
+        opt, cover_tour=dataclasses.replace(opt.cover_tour, objective=objective)))
+
+
 def run_site(name: str) -> list[dict]:
     import missionplan
     from missionplan.planning.pipeline import prepare
     from missionplan.planning.run import build_plan, frame_of, optimise
 
-    site = missionplan.load_site(SITES[name])
-    t0 = time.perf_counter()
-    prep = prepare(site)
-    outcome = optimise(prep)
-    t_opt = time.perf_counter() - t0
-    frame = frame_of(site)
+    site0 = missionplan.load_site(SITES[name])
+    prep0 = prepare(site0)
+    frame = frame_of(site0)
     rows = []
-    for pointing, gimbal in COMBOS:
-        mcfg = dataclasses.replace(site.mission, pointing=pointing, gimbal=gimbal)
-        site2 = dataclasses.replace(site, mission=mcfg)
-        prep2 = dataclasses.replace(prep, site=site2)
-        t1 = time.perf_counter()
-        plan = build_plan(prep2, outcome, frame, {})
-        sm, L = plan.summary, plan.lengths
-        b = _breakdown(plan)
-        rows.append({"site": name, "pointing": pointing, "gimbal": gimbal, "minutes": sm.estimated_flight_time_s / 60,
-                     "sorties": sm.n_sorties, "flown_m": L.total, "inspection_m": L.inspection,
-                     "items": sm.mission_items, "poses": sm.n_poses, "stops": b["stops"], "hold_s": b["hold_s"], "legs_s": b["legs_s"],
-                     "coverage_by_poses": plan.coverage.achieved_by_poses, "build_s": time.perf_counter() - t1,
-                     "optimise_s": t_opt})
+    for objective in OBJECTIVES:
+        site = _with_objective(site0, objective)
+        outcomes = {}
+        for pointing, gimbal in COMBOS:
+            mcfg = dataclasses.replace(site.mission, pointing=pointing, gimbal=gimbal)
+            if gimbal not in outcomes:         # the pose prices depend on the gimbal: one path per gimbal
+                t0 = time.perf_counter()
+                site_g = dataclasses.replace(site, mission=mcfg)
+                outcomes[gimbal] = (optimise(dataclasses.replace(prep0, site=site_g)), time.perf_counter() - t0)
+            outcome, t_opt = outcomes[gimbal]
+            prep = dataclasses.replace(prep0, site=site)
+            site2 = dataclasses.replace(site, mission=mcfg)
+            prep2 = dataclasses.replace(prep, site=site2)
+            t1 = time.perf_counter()
+            plan = build_plan(prep2, outcome, frame, {})
+            sm, L = plan.summary, plan.lengths
+            b = _breakdown(plan)
+            rows.append({"site": name, "objective": objective, "pointing": pointing, "gimbal": gimbal,
+                         "minutes": sm.estimated_flight_time_s / 60, "sorties": sm.n_sorties, "flown_m": L.total,
+                         "inspection_m": L.inspection, "items": sm.mission_items, "poses": sm.n_poses,
+                         "stops": b["stops"], "hold_s": b["hold_s"], "legs_s": b["legs_s"],
+                         "coverage_by_poses": plan.coverage.achieved_by_poses, "build_s": time.perf_counter() - t1,
+                         "optimise_s": t_opt})
     return rows
 
 
@@ -88,15 +105,18 @@ def main(argv: list[str] | None = None) -> int:
     for name in args.sites:
         rows = run_site(name)
         every += rows
-        base = rows[0]["minutes"]
-        print(f"\n== {name}: optimised once in {rows[0]['optimise_s']:.0f} s; coverage by poses "
-              f"{rows[0]['coverage_by_poses'] * 100:.2f} %, {rows[0]['poses']} poses, inspection path "
-              f"{rows[0]['inspection_m']:.1f} m")
-        print("   pointing  gimbal     min  ratio  sorties  flown m  items  stops  hold/pose s  holds min  legs min")
-        for r in rows:
-            print(f"   {r['pointing']:<9} {r['gimbal']:<8} {r['minutes']:5.1f}  {r['minutes'] / base:5.2f}  "
-                  f"{r['sorties']:7d}  {r['flown_m']:7.1f}  {r['items']:5d}  {r['stops']:5d}  {r['hold_s'] / max(r['poses'], 1):11.2f}  "
-                  f"{r['hold_s'] / 60:9.1f}  {r['legs_s'] / 60:8.1f}")
+        base = {(r["pointing"], r["gimbal"]): r["minutes"] for r in rows if r["objective"] == "length"}
+        for objective in OBJECTIVES:
+            sub = [r for r in rows if r["objective"] == objective]
+            print(f"\n== {name}, objective {objective}: optimised in {sub[0]['optimise_s']:.0f} s a gimbal")
+            print("   pointing  gimbal     min  vs length  sorties  flown m  items  poses  stops  hold/pose s  holds min  "
+                  "legs min  insp m  by poses")
+            for r in sub:
+                print(f"   {r['pointing']:<9} {r['gimbal']:<8} {r['minutes']:5.1f}  "
+                      f"{r['minutes'] / base[(r['pointing'], r['gimbal'])]:9.2f}  "
+                      f"{r['sorties']:7d}  {r['flown_m']:7.1f}  {r['items']:5d}  {r['poses']:5d}  {r['stops']:5d}  "
+                      f"{r['hold_s'] / max(r['poses'], 1):11.2f}  {r['hold_s'] / 60:9.1f}  {r['legs_s'] / 60:8.1f}  "
+                      f"{r['inspection_m']:6.1f}  {r['coverage_by_poses'] * 100:7.2f}%")
     if args.json:
         args.json.write_text(json.dumps(every, indent=1))
     return 0

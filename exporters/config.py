@@ -1,11 +1,15 @@
 """``[mission]`` settings: firmware, gimbal, speeds, holds, limits, altitude mode.
 
 Speeds (defaults, justified): ``cruise_speed_m_s = 3.0`` on the transit legs
-(takeoff -> path, path -> landing) and ``hover_speed_m_s = 2.0`` along the
-inspection path.  Inspection legs are 1-grid-interval steps (about 1 m) that
-run a safety distance (0.5 m by default) from the surface: at 2 m/s the
-stopping distance with ArduPilot's default WPNAV_ACCEL (2.5 m/s^2) is
-v^2 / 2a = 0.8 m and most 1 m legs never reach the speed anyway; transit legs
+(takeoff -> path, path -> landing) and ``hover_speed_m_s = 1.5`` along the
+inspection path.  Inspection legs run from pose to pose (1 to 7 m) a safety
+distance (0.5 m by default) from the surface: at 1.5 m/s the stopping
+distance with ArduPilot's default WPNAV_ACCEL (2.5 m/s^2) is v^2 / 2a =
+0.45 m, legs shorter than about 4.5 m never reach the speed anyway (WPNAV_JERK
+1 m/s^3), and an arrival at 1.5 m/s or less needs no more hold than the
+settle (:data:`FAST_ARRIVAL_M_S`). With ``settle_s = 1.0`` the built-in
+bridge's 119 photos flew in ArduCopter SITL within 0.094 m (the longest legs
+worst: 0.084 to 0.094 m after 5 to 7 m) and 1.09 deg of their poses; transit legs
 are longer and usually farther from the structure, so 3 m/s (1.8 m stopping
 distance) trades little safety for time.  Both are well below the firmware
 defaults (ArduPilot WPNAV_SPEED 10 m/s, PX4 MPC_XY_CRUISE 5 m/s).  Photos are
@@ -145,9 +149,9 @@ class MissionConfig:
     gimbal: Gimbal = "tilt"
     pointing: Pointing | None = None
     cruise_speed_m_s: float = 3.0
-    hover_speed_m_s: float = 2.0
+    hover_speed_m_s: float = 1.5
     takeoff_alt_m: float | None = None
-    settle_s: float = 1.5
+    settle_s: float = 1.0
     turn_settle_factor: float = 1.0
     hold_s: float | None = None
     yaw_rate_deg_s: float = 60.0

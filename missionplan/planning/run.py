@@ -120,6 +120,29 @@ def optimise(prep, *, progress: Progress | None = None,  # type: ignore[no-untyp
                             bool(getattr(res, "interrupted", False)), extras)
 
 
+#: the pose-to-pose leg the pose prices assume, m: the mean leg of the built-in bridge's flight-time plans (2.6 to 2.9 m)
+TYPICAL_POSE_LEG_M = 2.5
+
+
+def pose_prices_s(mcfg) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """(first_s, more_s): seconds of a pose at a new node and at a node that has one, by the calibrated time model.
+
+    ``more_s`` is the hold at the pose (the settle in whole seconds, at least
+    1 s, as the builder writes it) plus, for a tilt-only gimbal, 1 s for the
+    vehicle's turn to the next yaw that no leg absorbs; ``first_s`` adds a
+    stop-to-stop leg of :data:`TYPICAL_POSE_LEG_M` at the inspection speed
+    (jerk-limited S-curve) and the calibrated stop overhead.
+    """
+    import math
+
+    from exporters.timing import DEFAULT_TIME_MODEL as M, leg_time_s
+
+    hold = max(1.0, math.ceil(float(mcfg.settle_s) - 1e-9))
+    more = hold + (1.0 if mcfg.gimbal == "tilt" else 0.0)
+    leg = leg_time_s(TYPICAL_POSE_LEG_M, float(mcfg.hover_speed_m_s), M.accel_m_s2, jerk_m_s3=M.jerk_m_s3)
+    return hold + leg + M.stop_overhead_s, more
+
+
 def _objective_problem(prep, progress: Progress | None, should_stop: Callable[[], bool] | None
                        ) -> tuple[Any, dict[str, Any]]:  # type: ignore[no-untyped-def]
     """The problem the cover-and-tour solver minimises on, and what the plan records of its objective.
@@ -147,7 +170,7 @@ def _objective_problem(prep, progress: Progress | None, should_stop: Callable[[]
     _tick(progress, "optimise.pose_cover", 0.0)
     cover = pose_cover(problem, site.camera, nodes, direction_map=flown_direction_map(frame_of(site), site.mission),
                        progress=None if progress is None else (lambda f: _tick(progress, "optimise.pose_cover", f)),
-                       should_stop=should_stop)
+                       should_stop=should_stop, price_s=pose_prices_s(site.mission))
     _tick(progress, "optimise.pose_cover", 1.0)
     if not cover.reached:
         why = "it was interrupted" if cover.interrupted else (

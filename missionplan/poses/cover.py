@@ -24,19 +24,22 @@ candidates include these).
 
 Decisions
 ---------
-* Every pose is priced alike: the greedy maximises area per pose. Legs are
-  priced by the tour that follows (length), and heading changes by
-  :func:`missionplan.poses.order.order_poses_by_turn` and the builder. A
-  greedy by area per second (a pose at a node that already has one costs
-  only its hold, 2.5 s against 6.7 s) was tried on the built-in bridge: 122
-  to 127 poses and 17.1 to 17.6 min against 119 poses and 17.2 min, so it is
-  not used.
+* Priced poses (``price_s``): a pose at a node without one costs its leg,
+  stop and hold, one at a node that has one only its hold (no leg), and the
+  greedy takes the most area per second. The prices come from the calibrated
+  time model (:func:`missionplan.planning.run.pose_prices_s`); the tour that
+  follows prices the legs by length, and heading changes are left to
+  :func:`missionplan.poses.order.order_poses_by_turn` and the builder. On the
+  built-in bridge the prices give 127 poses and 12.7 min with a pan-tilt
+  gimbal against 119 poses and 13.3 min by area per pose; tilt-only 14.1 to
+  14.3 min either way.
 * Weights: a face of weight ``w`` needs poses at ``w`` distinct nodes, as in
   the greedy of the path.
 """
 
 from __future__ import annotations
 
+import heapq
 import logging
 import time
 from dataclasses import dataclass, replace
@@ -129,6 +132,7 @@ def pose_cover(
     honour_weights: bool = True,
     progress: Callable[[float], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    price_s: tuple[float, float] | None = None,
 ) -> PoseCover:
     """Few camera poses at ``nodes`` that see ``target_share`` of the target area (module notes).
 
@@ -151,6 +155,11 @@ def pose_cover(
     should_stop : callable() -> bool, optional
         Polled every 256 candidates looked at by the greedy; True ends it with
         the poses so far (``interrupted``).
+    price_s : (first_s, more_s), optional
+        Seconds a pose costs at a node without a pose yet (its leg, stop and
+        hold) and at a node that has one (its hold alone): the greedy then
+        takes the most area per second (:func:`_greedy_priced`). None: the most
+        area per pose.
 
     Returns
     -------
@@ -175,7 +184,10 @@ def pose_cover(
             raise _Stop
 
     try:
-        picks = _greedy_lazy(state, scan, progress=report, stop_area_m2=stop_m2)
+        if price_s is None:
+            picks = _greedy_lazy(state, scan, progress=report, stop_area_m2=stop_m2)
+        else:
+            picks = _greedy_priced(state, scan, price_s[0], price_s[1], stop_m2, report)
     except _Stop:
         picks = []
     if state.covered_m2 >= stop_m2:
@@ -194,6 +206,70 @@ def pose_cover(
                 node_ids.shape[0], cand.n, out.n_poses, np.unique(out.node).shape[0], coverage, target,
                 time.perf_counter() - t0)
     return out
+
+
+def _greedy_priced(state: _GainState, upper_bounds: tuple, first_s: float, more_s: float, stop_area_m2: float,
+                   report: Callable[[float], None] | None = None) -> list[int]:
+    """Lazy greedy by area per second: a pose at a node without one costs ``first_s``, at one with, ``more_s``.
+
+    Keys ``(-area / cost, -count, candidate)``. Gains only fall, but a cost
+    falls once its node gets a pose: then every candidate of that node is
+    pushed again with its exact new key, so every stored key stays an upper
+    bound and the picks equal those of :func:`_greedy_priced_eager_ref`.
+    """
+    cand = state.cand
+    _, area_ub, count_ub = upper_bounds
+    area_ub = area_ub * (1.0 + 1e-9) + 1e-300
+    has_pose = np.zeros(cand.nodes.shape[0], dtype=bool)
+    heap = [(-a / first_s, -n, c) for c, (a, n) in enumerate(zip(area_ub.tolist(), count_ub.tolist())) if n > 0]
+    heapq.heapify(heap)
+    chosen: list[int] = []
+    pops = 0
+    while heap and state.given < state.wanted and state.covered_m2 < stop_area_m2:
+        _, _, c = heapq.heappop(heap)
+        pops += 1
+        if report is not None and pops % 256 == 0:
+            report(state.given / max(state.wanted, 1))
+        g_area, g_count = state.gain(c)
+        if g_count == 0:
+            continue
+        t = int(cand.cand_node[c])
+        key = (-g_area / (more_s if has_pose[t] else first_s), -g_count, c)
+        if heap and heap[0] < key:
+            heapq.heappush(heap, key)
+            continue
+        state.take(c)
+        chosen.append(c)
+        if not has_pose[t]:
+            has_pose[t] = True
+            for c2 in range(int(cand.cand_start[t]), int(cand.cand_start[t + 1])):
+                a2, n2 = state.gain(c2)
+                if n2:
+                    heapq.heappush(heap, (-a2 / more_s, -n2, c2))
+    return chosen
+
+
+def _greedy_priced_eager_ref(state: _GainState, first_s: float, more_s: float, stop_area_m2: float) -> list[int]:
+    """Plain (every gain recomputed every round) reference of :func:`_greedy_priced`."""
+    cand = state.cand
+    has_pose = np.zeros(cand.nodes.shape[0], dtype=bool)
+    chosen: list[int] = []
+    while state.given < state.wanted and state.covered_m2 < stop_area_m2:
+        best = None
+        for c in range(cand.n):
+            g_area, g_count = state.gain(c)
+            if g_count == 0:
+                continue
+            t = int(cand.cand_node[c])
+            key = (-g_area / (more_s if has_pose[t] else first_s), -g_count, c)
+            if best is None or key < best:
+                best = key
+        if best is None:
+            break
+        state.take(best[2])
+        chosen.append(best[2])
+        has_pose[int(cand.cand_node[best[2]])] = True
+    return chosen
 
 
 class _Stop(Exception):

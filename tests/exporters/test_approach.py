@@ -21,7 +21,8 @@ from exporters.validate import validate_mission
 from missionplan.testing import mission_photos
 from test_build import BoxChecker, item_local, tiny_frame, tiny_plan
 
-APPROACH = MissionConfig(pointing="approach")
+#: the settings the hand-worked values below were worked with (the defaults before issue 15's flight-time work)
+APPROACH = MissionConfig(pointing="approach", settle_s=1.5, hover_speed_m_s=2.0)
 
 
 def _photo_chains(m):  # type: ignore[no-untyped-def]
@@ -44,7 +45,7 @@ def test_approach_hold__hand_worked_values() -> None:
     assert APPROACH.approach_hold_s(-270.0, 1.0) == 4.0
     assert APPROACH.approach_hold_s(180.0, 0.0) == 8.0
     # pan-tilt: the gimbal pans during the leg, whatever the turn
-    pan = MissionConfig(pointing="approach", gimbal="pan_tilt")
+    pan = MissionConfig(pointing="approach", gimbal="pan_tilt", settle_s=1.5)
     assert pan.approach_hold_s(180.0, 0.0) == 2.0
     # never below 1 s (a hold-0 waypoint is flown through), also when the user sets hold_s
     assert MissionConfig(pointing="approach", gimbal="pan_tilt", settle_s=0.0).approach_hold_s(0.0, 5.0) == 1.0
@@ -157,6 +158,21 @@ def test_approach__validator_refuses_an_roi_that_points_outside_the_gimbal_range
     bad = [(i, r) for i, r in rep.problems if "the ROI makes the camera look at pitch" in r]
     assert len(bad) == 1 and bad[0][0] == rois[3]
     assert "31" in bad[0][1] and "camera.pitch_max_deg" in bad[0][1]
+
+
+def test_approach_hold__default_settle_is_one_second() -> None:
+    cfg = MissionConfig(pointing="approach")
+    assert cfg.settle_s == 1.0 and cfg.hover_speed_m_s == 1.5
+    # no turn, or a turn the leg absorbs: the 1 s settle; a 90 deg turn with a 1 s approach:
+    # 1.0 + (0.5 + 1.5 + 1.5 - 1.0) = 3.5 -> 4 whole seconds
+    assert cfg.approach_hold_s(0.0, 0.0) == 1.0
+    assert cfg.approach_hold_s(90.0, 30.0) == 1.0
+    assert cfg.approach_hold_s(90.0, 1.0) == 4.0
+    # an inspection leg at the default 1.5 m/s is not a fast arrival
+    from exporters.config import FAST_ARRIVAL_M_S
+
+    assert cfg.hover_speed_m_s <= FAST_ARRIVAL_M_S
+    assert cfg.approach_hold_s(0.0, 5.0, cfg.hover_speed_m_s) == 1.0
 
 
 def test_approach__a_fast_arrival_holds_longer() -> None:

@@ -134,3 +134,32 @@ def test_greedy_poses__pruned_on_random_problems(seed: int) -> None:
     assert coverage_by_poses(problem, poses, CameraConfig(fov_deg=60.0))[0] >= target - 1e-12
     for k in range(poses.n_poses):
         assert coverage_by_poses(problem, _without(poses, k))[0] < target - 1e-12
+
+
+@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("price", [(6.0, 2.0), (6.0, 1.0), (1.0, 1.0), (2.0, 5.0)])
+def test_greedy_priced__same_picks_as_eager_reference(seed: int, price: tuple[float, float]) -> None:
+    from missionplan.poses.cover import _greedy_priced, _greedy_priced_eager_ref
+    from missionplan.poses.greedy import _build_candidates, _demand, _GainState, _scan, target_area_m2
+
+    problem = _random_problem(np.random.default_rng(seed), n_nodes=7, n_faces=40, p_vis=0.5)
+    cand = _build_candidates(problem, np.arange(problem.n_nodes, dtype=np.int32), CameraConfig(fov_deg=50.0))
+    scan = _scan(cand, problem.face_area_m2)
+    stop = target_area_m2(problem, 0.7)
+
+    def state():  # type: ignore[no-untyped-def]
+        return _GainState(problem, cand, _demand(problem, cand, True, scan[0]))
+
+    lazy = _greedy_priced(state(), scan, *price, stop)
+    assert lazy == _greedy_priced_eager_ref(state(), *price, stop)
+
+
+def test_pose_cover__priced_poses_share_nodes_more(box) -> None:  # type: ignore[no-untyped-def]
+    nodes = _all_nodes(box)
+    plain = pose_cover(box, CAM, nodes, target_share=0.9)
+    priced = pose_cover(box, CAM, nodes, target_share=0.9, price_s=(6.0, 1.0))
+    assert priced.reached and plain.reached
+    per_node = lambda c: c.n_poses / np.unique(c.node).shape[0]  # noqa: E731
+    assert per_node(priced) > per_node(plain)
+    assert coverage_by_points(restrict_to_poses(box, priced), np.unique(priced.node))[0] == pytest.approx(
+        priced.coverage, abs=1e-12)
