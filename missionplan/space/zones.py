@@ -132,8 +132,10 @@ def _segments_cross_2d(p: NDArray[np.float64], q: NDArray[np.float64],
     o3 = _orient(a[..., 0], a[..., 1], b[..., 0], b[..., 1], p[..., 0], p[..., 1])
     o4 = _orient(a[..., 0], a[..., 1], b[..., 0], b[..., 1], q[..., 0], q[..., 1])
     general = (np.sign(o1) * np.sign(o2) <= 0) & (np.sign(o3) * np.sign(o4) <= 0)
-    col = (o1 == 0) & (o2 == 0)
-    # collinear: overlap of the bounding boxes decides
+    # all four points on one line: overlap of the bounding boxes decides. A zero-length p -> q (a hold at a
+    # waypoint) has o1 = o2 = 0 against every edge, so the edge's own test (o3, o4) must also be 0: with only
+    # o1 = o2 = 0, a point anywhere in an edge's bounding box counted as touching the prism
+    col = (o1 == 0) & (o2 == 0) & (o3 == 0) & (o4 == 0)
     ov = ((np.maximum(np.minimum(p[..., 0], q[..., 0]), np.minimum(a[..., 0], b[..., 0]))
            <= np.minimum(np.maximum(p[..., 0], q[..., 0]), np.maximum(a[..., 0], b[..., 0])))
           & (np.maximum(np.minimum(p[..., 1], q[..., 1]), np.minimum(a[..., 1], b[..., 1]))

@@ -58,6 +58,24 @@ def test_segments_hit_zones__touching_and_vertical_and_degenerate() -> None:
     assert prism.hit_by(a, b).tolist() == [True, True, True, True, False]
 
 
+@pytest.mark.parametrize("winding", [1, -1])
+def test_segments_hit_zones__zero_length_leg_hits_only_from_inside(rng: np.random.Generator, winding: int) -> None:
+    """A hold at a waypoint is a zero-length leg: it touches a zone exactly when its point is in the closed zone.
+
+    Found on a random scene: a waypoint 0.31 m beside a slanted prism wall, inside that wall's bounding box, was
+    refused as "enters a no-fly zone".
+    """
+    slanted = np.array([[9.5735, -0.6010], [8.5939, -0.5832], [7.9546, -2.8040], [9.4793, -2.1906]])
+    zones = [PrismZone(polygon_m=np.array(L_SHAPE, float)[::winding], z_min_m=-1.0, z_max_m=1.0),
+             PrismZone(polygon_m=slanted[::winding], z_min_m=0.0, z_max_m=7.5),
+             BoxZone(center_m=[0.0, 0.0, 0.0], size_m=[2.0, 1.0, 1.5], yaw_deg=30.0)]
+    p = np.concatenate([rng.uniform(-2, 4.5, size=(3000, 3)), rng.uniform([7.5, -3.2, 0.0], [10.0, 0.0, 8.0], (3000, 3)),
+                        [[8.00603333, -1.51890823, 1.99999167]]])
+    for z in zones:
+        assert np.array_equal(z.hit_by(p, p.copy()), z.contains(p))
+    assert not segments_hit_zones(zones, p[-1:], p[-1:].copy())[0]
+
+
 def test_points_in_zones__empty_zones_all_false(rng: np.random.Generator) -> None:
     p = rng.normal(size=(10, 3))
     assert not points_in_zones([], p).any()
