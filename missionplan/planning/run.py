@@ -124,23 +124,27 @@ def optimise(prep, *, progress: Progress | None = None,  # type: ignore[no-untyp
 TYPICAL_POSE_LEG_M = 2.5
 
 
-def pose_prices_s(mcfg) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+def pose_prices_s(mcfg) -> tuple[float, float] | None:  # type: ignore[no-untyped-def]
     """(first_s, more_s): seconds of a pose at a new node and at a node that has one, by the calibrated time model.
 
-    ``more_s`` is the hold at the pose (the settle in whole seconds, at least
-    1 s, as the builder writes it) plus, for a tilt-only gimbal, 1 s for the
-    vehicle's turn to the next yaw that no leg absorbs; ``first_s`` adds a
-    stop-to-stop leg of :data:`TYPICAL_POSE_LEG_M` at the inspection speed
-    (jerk-limited S-curve) and the calibrated stop overhead.
+    Pan-tilt gimbals only: ``more_s`` is the hold at the pose (the settle in
+    whole seconds, at least 1 s, as the builder writes it) and ``first_s``
+    adds a stop-to-stop leg of :data:`TYPICAL_POSE_LEG_M` at the inspection
+    speed (jerk-limited S-curve) and the calibrated stop overhead. Tilt-only
+    gimbals get None (area per pose): a second pose at a node is a turn in
+    place there, priced at +1 s it gave no gain on the built-in bridge (14.29
+    against 14.26 min) and more in-place turns (SITL: axis error up to 1.46
+    deg against 1.09 deg).
     """
     import math
 
     from exporters.timing import DEFAULT_TIME_MODEL as M, leg_time_s
 
+    if mcfg.gimbal == "tilt":
+        return None
     hold = max(1.0, math.ceil(float(mcfg.settle_s) - 1e-9))
-    more = hold + (1.0 if mcfg.gimbal == "tilt" else 0.0)
     leg = leg_time_s(TYPICAL_POSE_LEG_M, float(mcfg.hover_speed_m_s), M.accel_m_s2, jerk_m_s3=M.jerk_m_s3)
-    return hold + leg + M.stop_overhead_s, more
+    return hold + leg + M.stop_overhead_s, hold
 
 
 def _objective_problem(prep, progress: Progress | None, should_stop: Callable[[], bool] | None

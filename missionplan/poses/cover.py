@@ -30,9 +30,10 @@ Decisions
   time model (:func:`missionplan.planning.run.pose_prices_s`); the tour that
   follows prices the legs by length, and heading changes are left to
   :func:`missionplan.poses.order.order_poses_by_turn` and the builder. On the
-  built-in bridge the prices give 127 poses and 12.7 min with a pan-tilt
-  gimbal against 119 poses and 13.3 min by area per pose; tilt-only 14.1 to
-  14.3 min either way.
+  built-in bridge the prices give 128 poses and 12.7 min with a pan-tilt
+  gimbal against 119 poses and 13.3 min by area per pose; tilt-only gimbals
+  are not priced (a second pose at a node is a turn in place: 14.1 to 14.3
+  min either way, and larger heading errors in SITL).
 * Weights: a face of weight ``w`` needs poses at ``w`` distinct nodes, as in
   the greedy of the path.
 """

@@ -205,14 +205,14 @@ def test_build__merge_refused_when_checker_rejects_the_merged_leg():
 
 
 def test_build__hold_and_settle_sized_from_heading_change():
-    cfg = MissionConfig(pointing="stop", gimbal="pan_tilt")
+    cfg = MissionConfig(pointing="stop", settle_s=1.5, gimbal="pan_tilt")
     # pan-tilt: 0.5 + 90/60 + 1.5 + 1 = 4.5 s, rounded UP to whole seconds (Copter stores the hold as integer seconds)
     assert cfg.hold_for_turn_s(90.0) == 5.0
     assert cfg.hold_for_turn_s(-270.0) == 5.0      # shortest turn is 90 deg
     assert cfg.hold_for_turn_s(0.0) == 3.0
-    assert MissionConfig(pointing="stop", hold_s=2.2).hold_for_turn_s(0.0) == 3.0
-    assert MissionConfig(pointing="stop", hold_s=6.0).hold_for_turn_s(10.0) == 6.0
-    for cfg in (MissionConfig(pointing="stop", gimbal="pan_tilt"), MissionConfig(pointing="stop", gimbal="tilt")):
+    assert MissionConfig(pointing="stop", settle_s=1.5, hold_s=2.2).hold_for_turn_s(0.0) == 3.0
+    assert MissionConfig(pointing="stop", settle_s=1.5, hold_s=6.0).hold_for_turn_s(10.0) == 6.0
+    for cfg in (MissionConfig(pointing="stop", settle_s=1.5, gimbal="pan_tilt"), MissionConfig(pointing="stop", settle_s=1.5, gimbal="tilt")):
         m = build_mission(tiny_plan(), tiny_frame(), cfg)
         holds = [it.param1 for it in m if it.command == 16 and it.param1 > 0 and "pose" in it.label]
         settles = [it.param1 for it in m if it.command == CMD.CONDITION_DELAY]

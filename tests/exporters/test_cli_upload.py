@@ -136,7 +136,9 @@ def test_cli_upload__every_sortie_of_the_builtin_bridge_fits_a_stock_ardupilot(t
     assert proc.returncode == 0, describe(proc)
     plan = json.loads((tmp_path / "out" / "plan.json").read_text())
     n = len(plan["sorties"])
-    assert n >= 2
+    # issue 15 acceptance: one battery (15 min usable at the default 20 min and 25 % reserve) since the flight-time
+    # objective; three sorties before it
+    assert n == 1 and plan["summary"]["estimated_flight_time_s"] <= 900.0
     for k in range(1, n + 1):
         wpl = (tmp_path / "out" / f"mission_sortie{k}of{n}.waypoints").read_text().splitlines()
         assert len(wpl) - 1 <= 650                   # rows after the header, home included

@@ -96,7 +96,7 @@ def test_pose_items__write_the_flown_angles_and_gimbal_yaw_equals_vehicle_yaw():
         _pose(ARDUPILOT, 25.0, 0.0, cfg=MissionConfig(pointing="stop", pitch_max_deg=20.0))
 
 
-# --- settle sized from the turn -------------------------------------------------------------
+# --- settle sized from the turn (hand-worked at settle_s = 1.5 s, the default before issue 15) ---------
 
 @pytest.mark.parametrize(("turn", "settle", "hold"), [
     # settle = 1.5 + turn / 60 rounded up to 0.1 s; hold = ceil(0.5 + turn / 60 + settle + 1)
@@ -109,7 +109,7 @@ def test_pose_items__write_the_flown_angles_and_gimbal_yaw_equals_vehicle_yaw():
     (180.0, 4.5, 9.0),
 ])
 def test_settle_for_turn__tilt_only_grows_with_the_turn(turn, settle, hold):
-    cfg = MissionConfig(pointing="stop")                       # gimbal = "tilt"
+    cfg = MissionConfig(pointing="stop", settle_s=1.5)                       # gimbal = "tilt"
     assert cfg.settle_for_turn_s(turn) == settle
     assert cfg.hold_for_turn_s(turn) == hold
     t = abs((turn + 180.0) % 360.0 - 180.0)
@@ -117,22 +117,22 @@ def test_settle_for_turn__tilt_only_grows_with_the_turn(turn, settle, hold):
 
 
 def test_settle_for_turn__pan_tilt_and_factor_zero_keep_the_plain_settle():
-    pan = MissionConfig(pointing="stop", gimbal="pan_tilt")
+    pan = MissionConfig(pointing="stop", settle_s=1.5, gimbal="pan_tilt")
     assert [pan.settle_for_turn_s(t) for t in (0.0, 74.0, 180.0)] == [1.5, 1.5, 1.5]
     assert pan.hold_for_turn_s(90.0) == 5.0                  # 0.5 + 1.5 + 1.5 + 1 = 4.5 -> 5
-    flat = MissionConfig(pointing="stop", turn_settle_factor=0.0)
+    flat = MissionConfig(pointing="stop", settle_s=1.5, turn_settle_factor=0.0)
     assert flat.settle_for_turn_s(180.0) == 1.5
-    double = MissionConfig(pointing="stop", turn_settle_factor=2.0, yaw_rate_deg_s=30.0)
+    double = MissionConfig(pointing="stop", settle_s=1.5, turn_settle_factor=2.0, yaw_rate_deg_s=30.0)
     assert double.settle_for_turn_s(45.0) == 4.5            # 1.5 + 2 * 45 / 30
     with pytest.raises(ExportError, match="heading change nan deg must be a finite number"):
-        MissionConfig(pointing="stop").settle_for_turn_s(math.nan)
+        MissionConfig(pointing="stop", settle_s=1.5).settle_for_turn_s(math.nan)
     from exporters.errors import ExportConfigError
     with pytest.raises(ExportConfigError, match=r"mission.turn_settle_factor = -1 is out of range"):
-        MissionConfig(pointing="stop", turn_settle_factor=-1)
+        MissionConfig(pointing="stop", settle_s=1.5, turn_settle_factor=-1)
 
 
 def test_pose_items__settle_from_the_turn_and_always_inside_the_hold():
-    cfg = MissionConfig(pointing="stop")
+    cfg = MissionConfig(pointing="stop", settle_s=1.5)
     for turn in (0.0, 10.0, 30.0, 58.0, 74.0, 120.0, 180.0):
         hold = cfg.hold_for_turn_s(turn)
         exact = _pose(ARDUPILOT, -10.0, 0.0, cfg=cfg, hold_s=hold, heading_change_deg=turn)
@@ -142,7 +142,7 @@ def test_pose_items__settle_from_the_turn_and_always_inside_the_hold():
         inferred = _pose(ARDUPILOT, -10.0, 0.0, cfg=cfg, hold_s=hold)[3].param1
         assert cfg.settle_for_turn_s(turn) <= inferred
         assert 0.5 + turn / 60.0 + inferred + 1.0 <= hold
-    fixed = MissionConfig(pointing="stop", hold_s=6.0)
+    fixed = MissionConfig(pointing="stop", settle_s=1.5, hold_s=6.0)
     assert _pose(ARDUPILOT, 0.0, 0.0, cfg=fixed, hold_s=6.0)[3].param1 == 1.5
     assert _pose(ARDUPILOT, 0.0, 0.0, cfg=fixed, hold_s=6.0, heading_change_deg=90.0)[3].param1 == 3.0
 

@@ -87,7 +87,7 @@ def test_plan__layout_matches_the_safe_recipe():
     assert d["rallyPoints"] == {"points": [], "version": 2}
     mi = d["mission"]
     assert (mi["version"], mi["firmwareType"], mi["vehicleType"], mi["globalPlanAltitudeMode"]) == (2, 3, 2, 1)
-    assert (mi["cruiseSpeed"], mi["hoverSpeed"]) == (3, 2)
+    assert (mi["cruiseSpeed"], mi["hoverSpeed"]) == (3, 1.5)
     assert mi["plannedHomePosition"] == [m.home.lat_deg, m.home.lon_deg, m.home.alt_amsl_m]
     assert [it["doJumpId"] for it in mi["items"]] == list(range(1, len(m) + 1))
     for it, src in zip(mi["items"], m):

@@ -72,7 +72,7 @@ RUNS: dict[str, list[str]] = {
     "ga-2": _plan("ga"),
     "exact": _plan("ga", extra=("--set", 'visibility.backend="exact"')),
     "check-builtin": ["check", "-q", "--out", "out"],
-    "split": _plan("cover_tour", extra=("--set", "mission.max_items=25")),
+    "split": _plan("cover_tour", extra=("--set", "mission.max_items=18")),
     # the 2 m cube's faces need two distinct views
     "focus": _plan("ga", extra=("--set", "focus_zones=[{min_m = [2.4, -0.6, -0.1], max_m = [4.6, 1.6, 2.1], weight = 2}]",
                                 "--set", "coverage.target=0.3")),

@@ -76,7 +76,7 @@ def _plan(d: Path, *extra: str) -> "object":
 
 def test_replan__a_used_folder_holds_only_the_new_result(tmp_path: Path) -> None:
     tiny_site(tmp_path)
-    p = _plan(tmp_path, "--set", "mission.max_items=40")
+    p = _plan(tmp_path, "--set", "mission.max_items=18")
     assert p.returncode == 0, describe(p)
     out = tmp_path / "out"
     first = sorted(x.name for x in out.glob("mission_sortie*"))

@@ -116,7 +116,7 @@ def _core(site, prep, path, frame):  # type: ignore[no-untyped-def]
 def test_sorties__each_flies_its_own_share_with_two_transits(tiny):  # type: ignore[no-untyped-def]
     site, prep, path, frame, checker = tiny
     # a small battery forces several sorties
-    cfg = dataclasses.replace(site.mission, battery_time_s=150.0, battery_reserve=0.2, battery_swap_s=0.0)
+    cfg = dataclasses.replace(site.mission, battery_time_s=100.0, battery_reserve=0.2, battery_swap_s=0.0)
     core = _core(site, prep, path, frame)
     tp = TransitPlanner(prep.problem, prep.space, checker, prep.takeoff_m, cfg.transit_height_m)
     sp = plan_sorties(core, path, tp, frame, cfg, checker=checker)
