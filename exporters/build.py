@@ -149,6 +149,7 @@ class _Sortie:
     end: int                          # inclusive
     outbound: NDArray[np.float64]     # takeoff point, climb top, ..., path[start]
     ret: NDArray[np.float64]          # path[end], ..., descent top, takeoff point
+    takeoff: NDArray[np.float64]      # its launch point (the plan's takeoff, or one of its launch_points)
 
     @property
     def climb_top(self) -> NDArray[np.float64]:
@@ -166,6 +167,11 @@ class _Plan:
         if not isinstance(plan, Mapping):
             raise ExportError(f"plan must be a dict (plan.json), got {type(plan).__name__}")
         self.takeoff = _points(plan, "takeoff", "local_m")[0]
+        # several launch points ([[takeoff]]): each sortie names the one it flies from (plan.json "launch")
+        raw_launch = plan.get("launch_points")
+        self.launches = ([self.takeoff] if not raw_launch else
+                         [_points({"x": [lp.get("local_m") if isinstance(lp, Mapping) else lp]}, "x")[0]
+                          for lp in raw_launch])
         self.path = _points(plan, "path", "local_m")
         self.poses = _parse_poses(plan, len(self.path), cfg)
         self.sorties: list[_Sortie] = []
@@ -197,24 +203,30 @@ class _Plan:
                 raise ExportError(f"plan {name} is missing outbound_local_m / return_local_m")
             o_name = "transit.outbound_local_m" if sp.get("_keys") else f"sorties[{k}].outbound_local_m"
             r_name = "transit.return_local_m" if sp.get("_keys") else f"sorties[{k}].return_local_m"
-            checks = [(f"{o_name}[0]", out[0], self.takeoff, "the takeoff point"),
+            launch = sp.get("launch", 0)
+            if isinstance(launch, bool) or not isinstance(launch, int) or not 0 <= launch < len(self.launches):
+                raise ExportError(f"plan {name}.launch = {launch!r} is not a launch point index in "
+                                  f"[0, {len(self.launches)}) (plan launch_points)")
+            takeoff = self.launches[launch]
+            where_t = "the takeoff point" if len(self.launches) == 1 else f"launch point {launch}"
+            checks = [(f"{o_name}[0]", out[0], takeoff, where_t),
                       (f"{o_name}[-1]", out[-1], self.path[start], f"path.local_m[{start}]"),
                       (f"{r_name}[0]", ret[0], self.path[end], f"path.local_m[{end}]"),
-                      (f"{r_name}[-1]", ret[-1], self.takeoff, "the takeoff point")]
+                      (f"{r_name}[-1]", ret[-1], takeoff, where_t)]
             for what, a, b, where in checks:
                 if np.linalg.norm(a - b) > ENDPOINT_TOL_M:
                     raise ExportError(f"plan {what} = {a.tolist()} is not at {where} {b.tolist()}")
             if len(out) < 2 or len(ret) < 2:
                 raise ExportError(f"plan {name}: transit legs need at least the ground point and the climb top")
             top = out[1]
-            if _horizontal(top, self.takeoff) > ENDPOINT_TOL_M or top[2] <= self.takeoff[2]:
-                raise ExportError(f"plan {o_name}[1] = {top.tolist()} is not the top of a vertical climb from the "
-                                  f"takeoff point {self.takeoff.tolist()}")
+            if _horizontal(top, takeoff) > ENDPOINT_TOL_M or top[2] <= takeoff[2]:
+                raise ExportError(f"plan {o_name}[1] = {top.tolist()} is not the top of a vertical climb from "
+                                  f"{where_t} {takeoff.tolist()}")
             down = ret[-2]
-            if _horizontal(down, self.takeoff) > ENDPOINT_TOL_M or down[2] <= self.takeoff[2]:
-                raise ExportError(f"plan {r_name}[-2] = {down.tolist()} is not above the takeoff point "
-                                  f"{self.takeoff.tolist()} (the landing must be a vertical descent)")
-            self.sorties.append(_Sortie(start, end, out, ret))
+            if _horizontal(down, takeoff) > ENDPOINT_TOL_M or down[2] <= takeoff[2]:
+                raise ExportError(f"plan {r_name}[-2] = {down.tolist()} is not above {where_t} "
+                                  f"{takeoff.tolist()} (the landing must be a vertical descent)")
+            self.sorties.append(_Sortie(start, end, out, ret, takeoff))
 
     def inspection_points(self, start: int, stop: int) -> list[_Pt]:
         pts = []
@@ -316,9 +328,13 @@ class _Emitter:
                  checker: Any | None = None) -> None:
         self.plan, self.frame, self.cfg, self.profile = plan, frame, cfg, profile
         self.checker = checker
-        home = frame.to_wgs84(plan.takeoff[None])[0]
-        self.home = HomePosition(lat_deg=float(home[0]), lon_deg=float(home[1]), alt_amsl_m=float(home[2]))
+        self.set_home(plan.takeoff)
         self.pos_frame = FRAME.GLOBAL_RELATIVE_ALT if cfg.alt_mode == "relative" else FRAME.GLOBAL
+
+    def set_home(self, takeoff_m: NDArray[np.float64]) -> None:
+        """The home of the missions emitted next: their launch point (altitudes are relative to it)."""
+        home = self.frame.to_wgs84(np.asarray(takeoff_m, np.float64)[None])[0]
+        self.home = HomePosition(lat_deg=float(home[0]), lon_deg=float(home[1]), alt_amsl_m=float(home[2]))
 
     def _geo(self, p: NDArray[np.float64]) -> dict[str, float]:
         lat, lon, amsl = self.frame.to_wgs84(p[None])[0]
@@ -425,8 +441,9 @@ class _Emitter:
             flight = _merge(flight, self.checker)
         if cfg.pointing_mode == "approach" and self.checker is not None:
             flight = _shortcut(flight, self.checker)
-        climb_h = float(sortie.climb_top[2] - plan.takeoff[2])
-        takeoff_geo = self._geo(plan.takeoff)
+        self.set_home(sortie.takeoff)
+        climb_h = float(sortie.climb_top[2] - sortie.takeoff[2])
+        takeoff_geo = self._geo(sortie.takeoff)
         first_heading = self._leg_heading(flight[0].p, flight[1].p, None) if len(flight) > 1 else None
         top_geo = self._geo(sortie.climb_top)
         takeoff_alt = climb_h if cfg.takeoff_alt_m is None else float(cfg.takeoff_alt_m)
@@ -438,7 +455,7 @@ class _Emitter:
                               frame=self.pos_frame, yaw_deg=first_heading or 0.0,
                               label=f"takeoff, climb {takeoff_alt:.2f} m"),
                  prof.change_speed(cfg.cruise_speed_m_s, label=f"cruise speed {cfg.cruise_speed_m_s:g} m/s")]
-        prev = plan.takeoff
+        prev = sortie.takeoff
         if flight and not flight[0].poses and takeoff_alt >= climb_h - 1e-6:
             prev = flight[0].p          # the takeoff itself reaches the climb top
             flight = flight[1:]

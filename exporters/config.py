@@ -125,6 +125,12 @@ class MissionConfig:
         the flown time plus this per extra sortie, so a plan is not cut into more
         flights to save less flight time than a battery swap costs (0: flown
         time alone).
+    relocation_s : float
+        Ground time to move the crew from one launch point to another (land,
+        pack, drive along the bridge, set up), s, [0, 86400]; default 600.
+        Only with several launch points (``[[takeoff]]``): the sortie split
+        picks each sortie's launch point so that the flown time plus
+        ``battery_swap_s`` per extra sortie plus this per move is least.
     transit_height_m : float
         Height above the takeoff point at which transits fly where the structure
         allows, m, [0, 500]; default 5 (clear of people and vegetation).  The
@@ -160,6 +166,7 @@ class MissionConfig:
     battery_time_s: float = 1200.0
     battery_reserve: float = 0.25
     battery_swap_s: float = 120.0
+    relocation_s: float = 600.0
     transit_height_m: float = 5.0
     min_height_m: float = 2.0
     pitch_min_deg: float = -90.0
@@ -181,7 +188,8 @@ class MissionConfig:
                                      ("yaw_rate_deg_s", 0.0, 360.0, True),
                                      ("min_height_m", 0.0, 500.0, False), ("pitch_min_deg", -90.0, 90.0, False),
                                      ("pitch_max_deg", -90.0, 90.0, False), ("battery_time_s", 0.0, 36000.0, True),
-                                     ("transit_height_m", 0.0, 500.0, False), ("battery_swap_s", 0.0, 3600.0, False)):
+                                     ("transit_height_m", 0.0, 500.0, False), ("battery_swap_s", 0.0, 3600.0, False),
+                                     ("relocation_s", 0.0, 86400.0, False)):
             self._check_range(key, getattr(self, key), lo, hi, lo_open)
         r = self.battery_reserve
         if isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(r) or not 0.0 <= r < 1.0:

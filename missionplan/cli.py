@@ -364,11 +364,16 @@ def _print_plan_summary(plan: Any, written: list[Path], timings: dict[str, float
         ("battery", f"{sm.battery_time_s / 60:g} min, {sm.battery_reserve * 100:g} % reserve: at most "
                     f"{sm.sortie_time_limit_s / 60:.1f} min and {sm.sortie_item_limit} items per sortie"),
     ]
+    several = len(plan.launches_m) > 1
+    if several:
+        rows.append(("launch points", f"{len(plan.launches_m)} ([[takeoff]]); {sm.relocations} move(s) between them "
+                                      f"at mission.relocation_s = {plan.site.mission.relocation_s:g} s each"))
     for so in plan.sorties:
         Ls = so.lengths
+        where = f", from launch point {so.launch + 1} {[round(float(x), 2) for x in so.takeoff_m]}" if several else ""
         rows.append((f"sortie {so.index} of {so.of}",
                      f"{so.time_s / 60:.1f} min ({so.battery_share * 100:.0f} % of a battery), {Ls.total:.1f} m "
-                     f"(transits {Ls.outbound:.1f} + {Ls.return_:.1f} m), {so.items} items, {so.photos} photos"))
+                     f"(transits {Ls.outbound:.1f} + {Ls.return_:.1f} m), {so.items} items, {so.photos} photos{where}"))
     import math
 
     if exported and math.isfinite(sm.min_rtl_alt_m):

@@ -55,7 +55,10 @@ class TakeoffConfig:
     """``[takeoff]``: the home / takeoff point, a ground point in the local frame.
 
     ``position_m`` empty (the default) puts it on the ground 6 m before the
-    structure's start on its main axis, centred across it.
+    structure's start on its main axis, centred across it. ``[[takeoff]]``
+    (an array of tables) lists several launch points, each with its
+    ``position_m``: every sortie then takes off and lands at one of them,
+    chosen with the split (``mission.relocation_s`` per move between them).
     """
 
     position_m: tuple[float, ...] = ()
@@ -148,6 +151,8 @@ class SiteConfig:
     focus_zones: tuple[FocusZone, ...] = ()
     no_fly_zones: tuple[Any, ...] = ()
     takeoff: TakeoffConfig = field(default_factory=TakeoffConfig)
+    #: further launch points when the site file lists several (``[[takeoff]]``); ``takeoff`` is the first
+    more_takeoffs: tuple[TakeoffConfig, ...] = ()
     geo: GeoConfig = field(default_factory=GeoConfig)
     grid: GridConfig = field(default_factory=GridConfig)
     visibility: VisibilityConfig = field(default_factory=VisibilityConfig)
@@ -208,6 +213,24 @@ class SiteConfig:
                              ("pitch_max_deg", "camera.pitch_max_deg")):
                 if k in mis:
                     raise ConfigError(f"mission.{k}: set it once, as {where}; the mission export uses the same value")
+        if isinstance(data.get("takeoff"), list):
+            points = data.pop("takeoff")
+            if not points:
+                raise ConfigError("takeoff: [[takeoff]] lists no point; give at least one position_m, or use a "
+                                  "single [takeoff] table")
+            parsed_list = []
+            for i, t in enumerate(points):
+                try:
+                    parsed_list.append(from_table(TakeoffConfig, t, f"takeoff[{i}]"))
+                except ConfigError as exc:       # name the point: "takeoff.position_m" -> "takeoff[1].position_m"
+                    raise ConfigError(str(exc).replace("takeoff.", f"takeoff[{i}].", 1)) from None
+            parsed = tuple(parsed_list)
+            if len(parsed) > 1:
+                for i, t in enumerate(parsed):
+                    if not t.position_m:
+                        raise ConfigError(f"takeoff[{i}].position_m: each of several launch points ([[takeoff]]) "
+                                          "needs its position [x, y, z] in metres")
+            kw["takeoff"], kw["more_takeoffs"] = parsed[0], parsed[1:]
         for key, tp in types.items():
             if key in data:
                 kw[key] = from_table(tp, data[key], key)
@@ -236,6 +259,8 @@ class SiteConfig:
             out["preset"] = self.preset
         for key in self._TABLES:
             out[key] = to_table(getattr(self, key))
+        if self.more_takeoffs:
+            out["takeoff"] = [out["takeoff"], *(to_table(t) for t in self.more_takeoffs)]
         for k in ("min_height_m", "pitch_min_deg", "pitch_max_deg"):  # derived from grid / camera
             out["mission"].pop(k, None)
         for k in ("pitch_min_deg", "pitch_max_deg"):  # derived from camera

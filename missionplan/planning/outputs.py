@@ -163,8 +163,8 @@ def checked_missions(plan: Plan, *, firmware: str | None = None, checker: Any | 
     checker = checker if checker is not None else plan_checker(plan)
     frame = plan.frame
     missions = build_missions(plan.mission_input(), frame, cfg, checker=checker)
-    for m in missions:
-        require_valid(validate_mission(m, frame, checker, cfg, plan.takeoff_m))
+    for m, so in zip(missions, plan.sorties):
+        require_valid(validate_mission(m, frame, checker, cfg, so.takeoff_m))     # at its own launch point
     return missions, cfg
 
 

@@ -177,7 +177,8 @@ def prepare(site: SiteConfig, progress: Progress | None = None, *, refuse_unreac
             progress("grid.forecast", 1.0)
         _start(progress, "grid.clearance")
         space = build_viewpoint_space(
-            structure, site.grid, site.no_fly_zones, takeoff, site.visibility.visible_distance_m, progress=progress
+            structure, site.grid, site.no_fly_zones, takeoff, site.visibility.visible_distance_m, progress=progress,
+            more_takeoffs_m=[np.asarray(t.position_m, float) for t in site.more_takeoffs],
         )
     with clock.stage("visibility"):
         vis = compute_visibility(

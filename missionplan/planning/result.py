@@ -246,6 +246,8 @@ class PlanSortie:
         Estimated flight time and its share of one battery.
     items, photos : int
         Mission items (home excluded) and photos.
+    launch : int
+        Launch point it takes off from and lands at (index into ``Plan.launch_points_m``; 0 = the takeoff).
     """
 
     index: int
@@ -263,6 +265,12 @@ class PlanSortie:
     battery_share: float
     items: int
     photos: int
+    launch: int = 0
+
+    @property
+    def takeoff_m(self) -> NDArray[np.float64]:
+        """(3,) Its takeoff and landing ground point, local metres (the first outbound point)."""
+        return self.outbound_m[0]
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], k: int) -> "PlanSortie":
@@ -279,7 +287,8 @@ class PlanSortie:
                        outbound_route_points=int(d.get("outbound_route_points", 0)),
                        return_route_points=int(d.get("return_route_points", 0)),
                        lengths=lengths, time_s=_f(d.get("time_s")), battery_share=_f(d.get("battery_share")),
-                       items=int(d.get("items", -1)), photos=int(d.get("photos", -1)))
+                       items=int(d.get("items", -1)), photos=int(d.get("photos", -1)),
+                       launch=int(d.get("launch", 0)))
         except (KeyError, TypeError, ValueError) as exc:
             raise PlanFileError(f"plan.json sorties[{k}] is malformed: {exc!r}") from None
 
@@ -292,7 +301,7 @@ class PlanSortie:
                 "lengths_m": {"outbound": self.lengths.outbound, "inspection": self.lengths.inspection,
                               "return": self.lengths.return_, "total": self.lengths.total},
                 "time_s": self.time_s, "battery_share": self.battery_share, "items": self.items,
-                "photos": self.photos}
+                "photos": self.photos, "launch": self.launch, "takeoff_local_m": self.outbound_m[0].tolist()}
 
 
 @dataclass(frozen=True)
@@ -381,6 +390,7 @@ class PlanSummary:
     sortie_item_limit: int
     min_rtl_alt_m: float = math.nan
     notes: tuple[str, ...] = ()
+    relocations: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -388,7 +398,7 @@ class PlanSummary:
             "n_sorties": self.n_sorties, "estimated_flight_time_s": self.estimated_flight_time_s,
             "mission_items": self.mission_items, "battery_time_s": self.battery_time_s,
             "battery_reserve": self.battery_reserve, "sortie_time_limit_s": self.sortie_time_limit_s,
-            "sortie_item_limit": self.sortie_item_limit, "notes": list(self.notes)}
+            "sortie_item_limit": self.sortie_item_limit, "relocations": self.relocations, "notes": list(self.notes)}
         if math.isfinite(self.min_rtl_alt_m):
             out["min_rtl_alt_m"] = self.min_rtl_alt_m
         return out
@@ -401,7 +411,7 @@ class PlanSummary:
                    mission_items=int(d.get("mission_items", 0)), battery_time_s=_f(d.get("battery_time_s")),
                    battery_reserve=_f(d.get("battery_reserve")), sortie_time_limit_s=_f(d.get("sortie_time_limit_s")),
                    sortie_item_limit=int(d.get("sortie_item_limit", 0)), min_rtl_alt_m=_f(d.get("min_rtl_alt_m")),
-                   notes=tuple(str(n) for n in d.get("notes") or ()))
+                   notes=tuple(str(n) for n in d.get("notes") or ()), relocations=int(d.get("relocations", 0)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -466,6 +476,15 @@ class Plan:
     timings_s: Mapping[str, float]
     package_version: str
     site_file: str | None
+    #: (k, 3) every launch point, the takeoff first (None: the takeoff alone)
+    launch_points_m: NDArray[np.float64] | None = None
+
+    @property
+    def launches_m(self) -> NDArray[np.float64]:
+        """(k, 3) launch points, local metres: ``[[takeoff]]``'s points, or the takeoff alone."""
+        if self.launch_points_m is None or len(self.launch_points_m) == 0:
+            return self.takeoff_m[None, :]
+        return self.launch_points_m
 
     # ------------------------------------------------------------------ geo
     @property
@@ -492,6 +511,8 @@ class Plan:
                        "heading_deg": anchor.heading_deg},
             "takeoff": {"local_m": self.takeoff_m.tolist(), "lat_deg": float(self.takeoff_wgs84[0]),
                         "lon_deg": float(self.takeoff_wgs84[1]), "alt_amsl_m": float(self.takeoff_wgs84[2])},
+            "launch_points": [{"local_m": p.tolist(), "wgs84": w.tolist()}
+                              for p, w in zip(self.launches_m, self.frame.to_wgs84(self.launches_m))],
             "no_fly_zones": settings["no_fly_zones"],
             "path": {"nodes": self.path_nodes.tolist(), "local_m": self.path_m.tolist(),
                      "wgs84": self.path_wgs84.tolist()},
@@ -594,13 +615,16 @@ class Plan:
             complete=bool(d.get("complete", True)), incomplete_reason=d.get("incomplete_reason"),
             history=_frozen_map({k: tuple(v) for k, v in (d.get("history") or {}).items()}),
             optimiser=_frozen_map(d.get("optimiser")), timings_s=_frozen_map(d.get("timings_s")),
-            package_version=str(d.get("package_version", "?")), site_file=site_file)
+            package_version=str(d.get("package_version", "?")), site_file=site_file,
+            launch_points_m=(_arr([lp.get("local_m") for lp in d["launch_points"]], np.float64, (3,), "launch_points")
+                             if d.get("launch_points") else None))
 
     # ------------------------------------------------------------------ missions
     def mission_input(self) -> dict[str, Any]:
         """What :func:`exporters.build_missions` reads (takeoff, path, poses, sorties; plan.json's schema)."""
         return {"takeoff": {"local_m": self.takeoff_m.tolist()}, "path": {"local_m": self.path_m.tolist()},
-                "poses": self.poses.rows(), "sorties": [so.to_dict() for so in self.sorties]}
+                "poses": self.poses.rows(), "sorties": [so.to_dict() for so in self.sorties],
+                "launch_points": [{"local_m": p.tolist()} for p in self.launches_m]}
 
     def missions(self, firmware: str | None = None) -> list["Mission"]:
         """One validated :class:`exporters.Mission` per sortie.

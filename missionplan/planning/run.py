@@ -232,6 +232,7 @@ def _sortie_entries(sp, frame, problem_path_len: int) -> list[dict[str, Any]]:  
             "outbound_waypoints": int(len(s.outbound_m) - 2), "return_waypoints": int(len(s.return_m) - 2),
             "lengths_m": dict(s.lengths_m), "time_s": s.time_s, "battery_share": s.battery_share,
             "items": s.items, "photos": s.photos,
+            "launch": int(s.launch), "takeoff_local_m": s.outbound_m[0],
         })
     return out
 
@@ -279,10 +280,13 @@ def _plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]
         })
     t0 = time.perf_counter()
     _tick(progress, "sorties", 0.0)
-    planner = TransitPlanner(problem, prep.space, checker, prep.takeoff_m, mcfg.transit_height_m,
-                             zones=site.no_fly_zones)
-    core = {"takeoff": {"local_m": prep.takeoff_m}, "path": {"local_m": pts}, "poses": pose_list}
-    sp = plan_sorties(core, path, planner, frame, mcfg, checker=checker)
+    launches = prep.space.launch_points()
+    planners = [TransitPlanner(problem, prep.space, checker, lp.takeoff_m, mcfg.transit_height_m,
+                               zones=site.no_fly_zones, launch=k) for k, lp in enumerate(launches)]
+    planner = planners[0]
+    core = {"takeoff": {"local_m": prep.takeoff_m}, "path": {"local_m": pts}, "poses": pose_list,
+            "launch_points": [{"local_m": lp.takeoff_m} for lp in launches]}
+    sp = plan_sorties(core, path, planners, frame, mcfg, checker=checker)
     timings["sorties"] = time.perf_counter() - t0
     _tick(progress, "sorties", 1.0)
     for i, sortie in enumerate(sp.sorties):
@@ -327,6 +331,8 @@ def _plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]
                    "heading_deg": anchor.heading_deg},
         "takeoff": {"local_m": prep.takeoff_m, "lat_deg": takeoff_wgs[0], "lon_deg": takeoff_wgs[1],
                     "alt_amsl_m": takeoff_wgs[2]},
+        "launch_points": [{"local_m": lp.takeoff_m, "wgs84": frame.to_wgs84(np.asarray(lp.takeoff_m)[None])[0]}
+                          for lp in launches],
         "no_fly_zones": site.to_dict()["no_fly_zones"],
         "path": {"nodes": path, "local_m": pts, "wgs84": wgs_path},
         "sorties": _sortie_entries(sp, frame, len(path)),
@@ -351,7 +357,7 @@ def _plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]
                     "mission_items": int(sum(x.items for x in sp.sorties)),
                     "battery_time_s": float(mcfg.battery_time_s), "battery_reserve": float(mcfg.battery_reserve),
                     "sortie_time_limit_s": float(sp.time_limit_s), "sortie_item_limit": int(sp.item_limit),
-                    "notes": notes},
+                    "relocations": int(sp.relocations), "notes": notes},
     }
     return clean_for_json(plan)
 

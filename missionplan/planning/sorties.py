@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -75,6 +75,9 @@ class Sortie:
         Photos taken.
     battery_share : float
         ``time_s / battery_time_s``.
+    launch : int
+        The launch point it takes off from and lands at (0: ``[takeoff]`` or the
+        first ``[[takeoff]]``); ``outbound_m[0]`` and ``return_m[-1]`` are on it.
     """
 
     path_start: int
@@ -88,6 +91,7 @@ class Sortie:
     items: int
     photos: int
     battery_share: float
+    launch: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,6 +111,11 @@ class SortiePlan:
     @property
     def flown_length_m(self) -> float:
         return float(sum(s.lengths_m["total"] for s in self.sorties))
+
+    @property
+    def relocations(self) -> int:
+        """Moves of the crew between launch points (consecutive sorties from different points)."""
+        return int(sum(a.launch != b.launch for a, b in zip(self.sorties, self.sorties[1:])))
 
 
 def _length(p: NDArray[np.float64]) -> float:
@@ -131,8 +140,9 @@ def _transit_cost(tr: Transit, cfg: Any, model: Any) -> tuple[float, float, int,
     return t_out, t_ret, items_out, items_ret
 
 
-def plan_sorties(plan: Mapping[str, Any], path_nodes: NDArray[np.integer], planner: TransitPlanner, frame: Any,
-                 cfg: Any, *, checker: Any | None = None,
+def plan_sorties(plan: Mapping[str, Any], path_nodes: NDArray[np.integer],
+                 planner: TransitPlanner | Sequence[TransitPlanner], frame: Any, cfg: Any, *,
+                 checker: Any | None = None,
                  measure: Callable[[list[Sortie]], list[tuple[int, float, int]]] | None = None) -> SortiePlan:
     """Split the plan's inspection into sorties (see the module notes).
 
@@ -142,8 +152,10 @@ def plan_sorties(plan: Mapping[str, Any], path_nodes: NDArray[np.integer], plann
         ``takeoff.local_m``, ``path.local_m`` and ``poses`` as in plan.json.
     path_nodes : (n,) int
         Graph node of each path point.
-    planner : TransitPlanner
-        Transits from the takeoff point.
+    planner : TransitPlanner or sequence of TransitPlanner
+        Transits from the takeoff point, or one planner per launch point
+        (``[[takeoff]]``): each sortie then flies from the one that makes the
+        total least, with ``cfg.relocation_s`` per move between two points.
     frame : geo.LocalFrame
     cfg : exporters.MissionConfig
         Speeds, firmware capacity, battery.
@@ -161,12 +173,14 @@ def plan_sorties(plan: Mapping[str, Any], path_nodes: NDArray[np.integer], plann
     Raises
     ------
     InfeasiblePlanError
-        A single pose with its two transits exceeds the battery or the capacity.
+        A single pose with its two transits exceeds the battery or the capacity
+        (from every launch point).
     """
     from exporters.build import inspection_profile
     from exporters.profiles import get_profile
     from exporters.timing import DEFAULT_TIME_MODEL
 
+    planners = [planner] if isinstance(planner, TransitPlanner) or not isinstance(planner, Sequence) else list(planner)
     model = DEFAULT_TIME_MODEL
     budget_s = float(cfg.battery_time_s) * (1.0 - float(cfg.battery_reserve))
     cap = int(get_profile(cfg.firmware).max_mission_items(cfg))
@@ -177,17 +191,20 @@ def plan_sorties(plan: Mapping[str, Any], path_nodes: NDArray[np.integer], plann
     if vps.size == 0:
         vps = np.array([0, len(path) - 1]) if len(path) > 1 else np.array([0])
     m = int(vps.size)
-    # per candidate viewpoint: transit costs
-    t_out = np.zeros(m)
-    t_ret = np.zeros(m)
-    i_out = np.zeros(m, np.int64)
-    i_ret = np.zeros(m, np.int64)
-    transits: list[Transit] = []
-    for k, v in enumerate(vps):
-        tr = planner.transit_to(int(nodes[v]))
-        tr = _snap(tr, path[v])
-        transits.append(tr)
-        t_out[k], t_ret[k], i_out[k], i_ret[k] = _transit_cost(tr, cfg, model)
+    n_launch = len(planners)
+    # per launch point and candidate viewpoint: transit costs
+    t_out = np.zeros((n_launch, m))
+    t_ret = np.zeros((n_launch, m))
+    i_out = np.zeros((n_launch, m), np.int64)
+    i_ret = np.zeros((n_launch, m), np.int64)
+    transits: list[list[Transit]] = []
+    for L, pl in enumerate(planners):
+        row: list[Transit] = []
+        for k, v in enumerate(vps):
+            tr = _snap(pl.transit_to(int(nodes[v])), path[v])
+            row.append(tr)
+            t_out[L, k], t_ret[L, k], i_out[L, k], i_ret[L, k] = _transit_cost(tr, cfg, model)
+        transits.append(row)
     # prefix sums over path points: items and time of the share s..e = item[s..e], dwell[s] + (leg+dwell)[s+1..e]
     c_items = np.concatenate([[0], np.cumsum(prof.items)])
     c_time = np.concatenate([[0.0], np.cumsum(prof.leg_s + prof.dwell_s)])
@@ -198,12 +215,12 @@ def plan_sorties(plan: Mapping[str, Any], path_nodes: NDArray[np.integer], plann
         secs = float(c_time[e + 1] - c_time[s + 1] + prof.dwell_s[s])
         return items, secs
 
-    # a single pose must fit on its own
+    # a single pose must fit on its own, from some launch point
     worst_t, worst_i = -1.0, -1
     for a in range(m):
         it, t = share(a, a)
-        tt = t_out[a] + t + t_ret[a]
-        ii = i_out[a] + it + i_ret[a]
+        tt = float((t_out[:, a] + t + t_ret[:, a]).min())
+        ii = int((i_out[:, a] + it + i_ret[:, a]).min())
         if tt > budget_s and tt > worst_t:
             worst_t = tt
             wt = a
@@ -224,9 +241,10 @@ def plan_sorties(plan: Mapping[str, Any], path_nodes: NDArray[np.integer], plann
     time_limit, item_limit = budget_s, cap
     notes: list[str] = []
     for rnd in range(1, _ROUNDS + 1):
-        cuts = _split(m, share, t_out, t_ret, i_out, i_ret, time_limit, item_limit, float(cfg.battery_swap_s))
-        sorties = [_make_sortie(a, b, vps, transits, path, share, t_out, t_ret, i_out, i_ret, cfg)
-                   for a, b in cuts]
+        cuts = _split(m, share, t_out, t_ret, i_out, i_ret, time_limit, item_limit, float(cfg.battery_swap_s),
+                      float(getattr(cfg, "relocation_s", 0.0)))
+        sorties = [_make_sortie(a, b, L, vps, transits, path, share, t_out, t_ret, i_out, i_ret, cfg)
+                   for a, b, L in cuts]
         exact = (measure or _default_measure(plan, frame, cfg, checker))(sorties)
         sorties = [_with_exact(s, items, secs, cfg, photos) for s, (items, secs, photos) in zip(sorties, exact)]
         over_t = max(s.time_s - budget_s for s in sorties)
@@ -252,59 +270,73 @@ def _snap(tr: Transit, end_m: NDArray[np.float64]) -> Transit:
 
 def _split(m: int, share: Callable[[int, int], tuple[int, float]], t_out: NDArray[np.float64],
            t_ret: NDArray[np.float64], i_out: NDArray[np.int64], i_ret: NDArray[np.int64], time_limit: float,
-           item_limit: int, swap_s: float = 0.0) -> list[tuple[int, int]]:
-    """Optimal contiguous split of ``m`` viewpoints: minimum total time (+ ``swap_s`` per sortie), then fewest sorties."""
+           item_limit: int, swap_s: float = 0.0, move_s: float = 0.0) -> list[tuple[int, int, int]]:
+    """Optimal contiguous split of ``m`` viewpoints with a launch point per sortie: ``(first, last, launch)`` each.
+
+    ``t_out``, ``t_ret``, ``i_out``, ``i_ret`` are ``(launch points, m)``. The
+    objective is the total time, plus ``swap_s`` per sortie and ``move_s`` per
+    change of launch point between consecutive sorties (the first sortie may
+    use any point); ties go to fewer sorties, then the earlier launch point.
+    """
     INF = float("inf")
-    best = np.full(m + 1, INF)
-    count = np.zeros(m + 1, np.int64)
-    prev = np.full(m + 1, -1, np.int64)
-    best[0] = 0.0
+    t_out, t_ret = np.atleast_2d(t_out), np.atleast_2d(t_ret)
+    i_out, i_ret = np.atleast_2d(i_out), np.atleast_2d(i_ret)
+    n_launch = t_out.shape[0]
+    best = np.full((m + 1, n_launch), INF)      # best[a, L]: viewpoints 0..a-1 done, the crew at L
+    count = np.zeros((m + 1, n_launch), np.int64)
+    prev = np.full((m + 1, n_launch, 2), -1, np.int64)
+    best[0, :] = 0.0
     for b in range(m):
         for a in range(b, -1, -1):
             items, secs = share(a, b)
             if secs > time_limit or items > item_limit:     # the share alone is over: longer ones are too
                 break
-            if not np.isfinite(best[a]):
-                continue
-            tt = t_out[a] + secs + t_ret[b]
-            ii = i_out[a] + items + i_ret[b]
-            if tt > time_limit or ii > item_limit:
-                continue
-            cand = best[a] + tt + swap_s
-            if cand < best[b + 1] - 1e-9 or (abs(cand - best[b + 1]) <= 1e-9 and count[a] + 1 < count[b + 1]):
-                best[b + 1], count[b + 1], prev[b + 1] = cand, count[a] + 1, a
-    if not np.isfinite(best[m]):
+            for L in range(n_launch):
+                tt = t_out[L, a] + secs + t_ret[L, b]
+                ii = i_out[L, a] + items + i_ret[L, b]
+                if tt > time_limit or ii > item_limit:
+                    continue
+                for Lp in range(n_launch):
+                    if not np.isfinite(best[a, Lp]):
+                        continue
+                    cand = best[a, Lp] + tt + swap_s + (move_s if a > 0 and Lp != L else 0.0)
+                    c_new = count[a, Lp] + 1
+                    if cand < best[b + 1, L] - 1e-9 or (abs(cand - best[b + 1, L]) <= 1e-9 and c_new < count[b + 1, L]):
+                        best[b + 1, L], count[b + 1, L] = cand, c_new
+                        prev[b + 1, L] = (a, Lp)
+    if not np.isfinite(best[m]).any():
         raise InfeasiblePlanError("no split of the inspection fits the battery and the item capacity; raise "
                                   "mission.battery_time_s or mission.max_items")
+    L = min(range(n_launch), key=lambda k: (best[m, k], count[m, k], k))
     cuts = []
     b = m
     while b > 0:
-        a = int(prev[b])
-        cuts.append((a, b - 1))
-        b = a
+        a, Lp = (int(x) for x in prev[b, L])
+        cuts.append((a, b - 1, L))
+        b, L = a, Lp
     return cuts[::-1]
 
 
-def _make_sortie(a: int, b: int, vps: NDArray[np.int64], transits: list[Transit], path: NDArray[np.float64],
-                 share: Callable[[int, int], tuple[int, float]], t_out: NDArray[np.float64],
+def _make_sortie(a: int, b: int, L: int, vps: NDArray[np.int64], transits: list[list[Transit]],
+                 path: NDArray[np.float64], share: Callable[[int, int], tuple[int, float]], t_out: NDArray[np.float64],
                  t_ret: NDArray[np.float64], i_out: NDArray[np.int64], i_ret: NDArray[np.int64], cfg: Any) -> Sortie:
     s, e = int(vps[a]), int(vps[b])
-    out = transits[a].points_m
-    ret = transits[b].points_m[::-1].copy()
+    out = transits[L][a].points_m
+    ret = transits[L][b].points_m[::-1].copy()
     items, secs = share(a, b)
     lengths = {"outbound": _length(out), "inspection": _length(path[s:e + 1]), "return": _length(ret)}
     lengths["total"] = lengths["outbound"] + lengths["inspection"] + lengths["return"]
-    t = float(t_out[a] + secs + t_ret[b])
+    t = float(t_out[L, a] + secs + t_ret[L, b])
     return Sortie(path_start=s, path_end=e, outbound_m=out, return_m=ret,
-                  outbound_route_points=transits[a].route_points, return_route_points=transits[b].route_points,
-                  lengths_m=lengths, time_s=t, items=int(i_out[a] + items + i_ret[b]), photos=0,
-                  battery_share=t / float(cfg.battery_time_s))
+                  outbound_route_points=transits[L][a].route_points, return_route_points=transits[L][b].route_points,
+                  lengths_m=lengths, time_s=t, items=int(i_out[L, a] + items + i_ret[L, b]), photos=0,
+                  battery_share=t / float(cfg.battery_time_s), launch=int(L))
 
 
 def sortie_dicts(sorties: list[Sortie] | tuple[Sortie, ...]) -> list[dict[str, Any]]:
     """The ``sorties`` entries of a plan dict (local frame; the builder's input)."""
     return [{"path_start": s.path_start, "path_end": s.path_end, "outbound_local_m": s.outbound_m,
-             "return_local_m": s.return_m} for s in sorties]
+             "return_local_m": s.return_m, "launch": s.launch} for s in sorties]
 
 
 def _default_measure(plan: Mapping[str, Any], frame: Any, cfg: Any, checker: Any | None

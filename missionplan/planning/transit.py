@@ -92,11 +92,12 @@ class TransitPlanner:
     problem : CoverageProblem
         Graph and node positions.
     space : ViewpointSpace
-        For the checked lift-off climb (``climb_m``) and the takeoff node.
+        For the checked lift-off climb and the first node of the launch point
+        ``launch`` (:meth:`ViewpointSpace.launch_points`; 0, the takeoff, by default).
     checker : missionplan.space.safety.SafetyChecker
         Exact clearance and zone tests; its ``safety_distance_m`` is the user's.
     takeoff_m : (3,) float64
-        Takeoff ground point, local metres.
+        Takeoff ground point, local metres (the launch point's).
     transit_height_m : float
         Wanted transit height above the takeoff point, metres (>= 0).
 
@@ -104,17 +105,23 @@ class TransitPlanner:
     ------
     ConfigError
         The climb to the transit height enters a no-fly zone.
+
+    Other Parameters
+    ----------------
+    launch : int
+        Which launch point of ``space`` this planner flies from.
     """
 
     def __init__(self, problem: CoverageProblem, space: ViewpointSpace, checker, takeoff_m: NDArray[np.float64],  # type: ignore[no-untyped-def]
-                 transit_height_m: float, *, zones: Sequence[Zone] = ()) -> None:
+                 transit_height_m: float, *, zones: Sequence[Zone] = (), launch: int = 0) -> None:
         self.problem = problem
         self.checker = checker
         self.zones = tuple(zones) if zones else tuple(getattr(checker, "zones", ()))
         self.takeoff = np.asarray(takeoff_m, np.float64).reshape(3)
         self.clearance_m = float(checker.safety_distance_m) + PLANNING_MARGIN_M
         self.transit_height_m = float(transit_height_m)
-        climb = np.asarray(space.climb_m, np.float64)
+        self._launch = space.launch_points()[launch]
+        climb = np.asarray(self._launch.climb_m, np.float64)
         self._lift_top = climb[1] if len(climb) > 1 else climb[0]
         self.z_transit = float(self.takeoff[2] + self.transit_height_m)
         self.climb_top, self.entry_node = self._climb(space)
@@ -164,7 +171,7 @@ class TransitPlanner:
         # nothing reachable from the raised climb top: fall back to the checked lift-off climb
         log.warning("no viewpoint is reachable in a straight safe leg from the climb top at %.2f m; transits start "
                     "from the lowest grid layer", top[2] - self.takeoff[2])
-        return self._lift_top.copy(), int(space.takeoff_node)
+        return self._lift_top.copy(), int(self._launch.node)
 
     # ------------------------------------------------------------------ route
     def _route_tree(self) -> tuple[NDArray[np.float64], NDArray[np.int32]]:

@@ -18,7 +18,10 @@ __all__ = ["validate_mission_file", "validate_mission_against_site", "site_check
 
 
 def site_checker(site: "SiteConfig"):  # type: ignore[no-untyped-def]
-    """(checker, takeoff_m) of a site: its structure loaded from the model file, its zones and safety distance."""
+    """(checker, takeoff_m) of a site: its structure loaded from the model file, its zones and safety distance.
+
+    ``takeoff_m`` is (3,), or (k, 3) when the site lists several launch points (``[[takeoff]]``).
+    """
     from missionplan.planning.pipeline import default_takeoff_m, prepare_structure_only
     from missionplan.space.safety import SafetyChecker
 
@@ -26,6 +29,8 @@ def site_checker(site: "SiteConfig"):  # type: ignore[no-untyped-def]
     checker = SafetyChecker.from_structure(structure, site.no_fly_zones, site.grid.safety_distance_m)
     takeoff = (np.asarray(site.takeoff.position_m, float) if site.takeoff.position_m
                else default_takeoff_m(structure))
+    if site.more_takeoffs:
+        takeoff = np.vstack([takeoff, *(np.asarray(t.position_m, float) for t in site.more_takeoffs)])
     return checker, takeoff
 
 
@@ -46,7 +51,13 @@ def validate_mission_against_site(mission: "Mission", site: "SiteConfig", *, fir
 
     cfg = site.mission if firmware is None else dataclasses.replace(site.mission, firmware=firmware)
     chk, takeoff = site_checker(site) if checker is None else (checker[0], checker[1])
-    return validate_mission(mission, frame_of(site), chk, cfg, takeoff)
+    frame = frame_of(site)
+    points = np.atleast_2d(np.asarray(takeoff, float))
+    if len(points) > 1:
+        # several launch points: the mission is judged at the one its home is on (the nearest)
+        home = frame.from_wgs84([[mission.home.lat_deg, mission.home.lon_deg, mission.home.alt_amsl_m]])[0]
+        points = points[[int(np.argmin(np.linalg.norm(points - home, axis=1)))]]
+    return validate_mission(mission, frame, chk, cfg, points[0])
 
 
 def validate_mission_file(path: str | Path, site: "SiteConfig", *, firmware: str | None = None

@@ -411,9 +411,11 @@ def build_figure(folder: OutputFolder, *, max_display_faces: int = 150_000,
             legendgroup=f"sortie{so.index}" if len(folder.sorties) > 1 else "transit",
             showlegend=len(folder.sorties) == 1,      # with several sorties, the sortie's path entry toggles both
             hovertemplate=f"sortie {so.index} transit<br>%{{x:.1f}}, %{{y:.1f}}, %{{z:.1f}} m<extra></extra>"))
-    t = folder.takeoff_m
+    # the takeoff and every launch point a sortie flies from ([[takeoff]] with several points)
+    t = np.unique(np.vstack([np.asarray(folder.takeoff_m, float)[None]]
+                            + [np.asarray(so.outbound_m, float)[:1] for so in folder.sorties]), axis=0).T
     fig.add_trace(go.Scatter3d(
-        x=[t[0]], y=[t[1]], z=[t[2]], mode="markers",
+        x=t[0], y=t[1], z=t[2], mode="markers",
         marker={"symbol": "diamond", "size": 9, "color": "#000000"}, name="takeoff / landing",
         legendgroup="takeoff", hovertemplate="takeoff<br>%{x:.1f}, %{y:.1f}, %{z:.1f} m<extra></extra>"))
     if folder.n_poses:

@@ -50,7 +50,7 @@ from missionplan.space.spatial import SolidTester, build_triangle_hash
 from missionplan.structure.structure import Structure
 from missionplan.space.zones import Zone, points_in_zones, segments_hit_zones
 
-__all__ = ["GridConfig", "GridStats", "ViewpointSpace", "build_viewpoint_space", "NEIGHBOUR_OFFSETS",
+__all__ = ["GridConfig", "GridStats", "Launch", "ViewpointSpace", "build_viewpoint_space", "NEIGHBOUR_OFFSETS",
            "PLANNING_MARGIN_M", "SAFETY_FLOOR_M", "Lattice", "LatticeSample", "grid_lattice", "refuse_oversized_grid",
            "memory_budget_bytes", "sample_free_points", "GRID_BYTES_PER_POINT"]
 
@@ -162,6 +162,25 @@ class GridStats:
 
 
 @dataclass(frozen=True, eq=False)
+class Launch:
+    """One launch point: where a sortie takes off and lands, and its checked climb into the graph.
+
+    Attributes
+    ----------
+    takeoff_m : (3,) float64
+        The ground point, local metres.
+    climb_m : (k, 3) float64
+        Checked polyline: takeoff point, top of the vertical climb, ``node``'s point (repeats dropped).
+    node : int
+        Node reached first after the climb.
+    """
+
+    takeoff_m: NDArray[np.float64]
+    climb_m: NDArray[np.float64]
+    node: int
+
+
+@dataclass(frozen=True, eq=False)
 class ViewpointSpace:
     """Free viewpoints, their safe graph and the takeoff climb (read-only arrays).
 
@@ -198,6 +217,9 @@ class ViewpointSpace:
         meshes, outside them, above the minimum height); for visibility's reasons.
     stats : GridStats
         Counts and timings.
+    launches : tuple of Launch
+        Every launch point, the takeoff first (``launches[0]`` is ``climb_m`` /
+        ``takeoff_node``); one entry per ``[[takeoff]]`` point.
     """
 
     points_m: NDArray[np.float64]
@@ -214,6 +236,14 @@ class ViewpointSpace:
     clearance_cap_m: float
     nofly_points_m: NDArray[np.float64]
     stats: GridStats
+    launches: tuple["Launch", ...] = ()
+
+    def launch_points(self) -> tuple["Launch", ...]:
+        """:attr:`launches`, or the takeoff alone for a space built without them."""
+        if self.launches:
+            return self.launches
+        climb = np.asarray(self.climb_m, np.float64)
+        return (Launch(takeoff_m=climb[0], climb_m=climb, node=int(self.takeoff_node)),)
 
     @property
     def n_nodes(self) -> int:
@@ -449,6 +479,7 @@ def build_viewpoint_space(
     takeoff_m: NDArray[np.float64],
     visible_distance_m: float,
     progress: Progress | None = None,
+    more_takeoffs_m: Sequence[NDArray[np.float64]] = (),
 ) -> ViewpointSpace:
     """Build the viewpoint space (see the module notes for the exact rules).
 
@@ -466,6 +497,10 @@ def build_viewpoint_space(
         Margin of the grid box when ``cfg.margin_m`` is None, metres.
     progress : callable(stage: str, fraction: float), optional
         Called with stage names ``"grid.clearance"``, ``"grid.edges"`` and fractions in [0, 1].
+    more_takeoffs_m : sequence of (3,) float64, optional
+        Further launch points: each is checked like the takeoff (open ground, a
+        safe vertical climb, a safe leg into the graph) and must reach the
+        takeoff's part of the graph (:attr:`ViewpointSpace.launches`).
 
     Returns
     -------
@@ -487,6 +522,7 @@ def build_viewpoint_space(
     takeoff = np.asarray(takeoff_m, np.float64).reshape(-1)
     if takeoff.shape != (3,) or not np.all(np.isfinite(takeoff)):
         raise GridError(f"takeoff point must be 3 finite numbers (x, y, z metres), got {takeoff_m!r}")
+    more_takeoffs = [np.asarray(t, np.float64).reshape(3) for t in more_takeoffs_m]
 
     lat = grid_lattice(structure, cfg, visible_distance_m)
     lo, hi = lat.origin_m, lat.top_m
@@ -598,72 +634,84 @@ def build_viewpoint_space(
                           shape=(n_free0, n_free0)).tocsr()
     seconds["edges"] = time.perf_counter() - t0
 
-    # ---- takeoff ------------------------------------------------------------
+    # ---- takeoff (and further launch points) -------------------------------
     t0 = time.perf_counter()
-    if bool(solids.contains(takeoff[None, :])[0]):
-        raise GridError(f"takeoff point {takeoff.tolist()} is inside the structure or an obstacle; "
-                        "move [takeoff] onto open ground")
-    if len(zones) and bool(points_in_zones(zones, takeoff[None, :])[0]):
-        raise GridError(f"takeoff point {takeoff.tolist()} is inside a no-fly zone; move [takeoff] out of it")
-    # the climb top: the lowest layer at least the lift-off (safety distance + margin) above the takeoff point
-    k_top = max(k_first, int(math.ceil((takeoff[2] + safety - lo[2]) / h - 1e-9)))
-    top = np.array([takeoff[0], takeoff[1], lo[2] + k_top * h])
-    lift = takeoff.copy()
-    lift[2] = min(takeoff[2] + safety, top[2])
-    climb_ok = bool(_geo.segments_keep_clearance(lift[None, :], top[None, :], tris, spheres, *thash.kernel_args(),
-                                                 thash.radius_m, safety)[0])
-    if climb_ok and lift[2] > takeoff[2]:
-        # The lift-off part (the first safety distance) is exempt from the GROUND only: every other
-        # triangle (a kerb, a wall, the structure) must keep the safety distance from it too.
-        gz = float(structure.ground_z_m)
-        on_ground = np.all(np.abs(tris[:, :, 2] - gz) <= 1e-9, axis=1)
-        reach = safety + float(np.linalg.norm(lift - takeoff))
-        lo_b = tris.min(axis=1)
-        hi_b = tris.max(axis=1)
-        near = (~on_ground & np.all(lo_b <= np.maximum(takeoff, lift) + reach, axis=1)
-                & np.all(hi_b >= np.minimum(takeoff, lift) - reach, axis=1))
-        if near.any():
-            cand = np.ascontiguousarray(tris[near])
-            k = cand.shape[0]
-            d = _geo.segment_triangle_distance(np.repeat(takeoff[None, :], k, axis=0),
-                                               np.repeat(lift[None, :], k, axis=0), cand)
-            if float(d.min()) < safety:
-                climb_ok = False
-    if climb_ok and len(zones):
-        climb_ok = not bool(segments_hit_zones(zones, takeoff[None, :], top[None, :])[0])
-    if not climb_ok:
-        d = float(_geo.segments_mesh_distance(lift[None, :], top[None, :], tris, spheres, *thash.kernel_args(),
-                                              thash.radius_m, np.inf)[0])
-        raise GridError(
-            f"no safe vertical climb from the takeoff point {takeoff.tolist()} to z = {top[2]:.2f} m "
-            f"(clearance {d:.2f} m, safety distance {cfg.safety_distance_m} m + {PLANNING_MARGIN_M} m rounding margin"
-            f"{', or it crosses a no-fly zone' if len(zones) else ''}); move [takeoff] into the open")
-    order = np.argsort(np.linalg.norm(fpts - top, axis=1), kind="stable")
-    node = -1
-    batch = 64
-    for s in range(0, order.size, batch):
-        cand_nodes = order[s:s + batch]
-        a = np.broadcast_to(top, (cand_nodes.size, 3)).copy()
-        b = fpts[cand_nodes]
-        ok = _geo.segments_keep_clearance(a, b, tris, spheres, *thash.kernel_args(), thash.radius_m, safety)
-        if len(zones):
-            ok &= ~segments_hit_zones(zones, a, b)
-        if ok.any():
-            node = int(cand_nodes[int(np.argmax(ok))])
-            break
-        if s >= 64 * batch:
-            break
-    if node < 0:
-        raise GridError(
-            f"no free viewpoint can be reached by a straight safe leg from the top of the climb at the takeoff point "
-            f"{top.tolist()}: every leg towards the nearest ones comes closer than the safety distance to a mesh"
-            f"{' or crosses a no-fly zone' if len(zones) else ''}; move the takeoff point ([takeoff] position_m) "
-            f"into the open{', away from the no-fly zones' if len(zones) else ''}, or lower grid.safety_distance_m")
-    climb = [takeoff, top, fpts[node]]
-    climb_pts = [climb[0]]
-    for p in climb[1:]:
-        if not np.array_equal(p, climb_pts[-1]):
-            climb_pts.append(p)
+
+    def launch_climb(takeoff: NDArray[np.float64]) -> tuple[list[NDArray[np.float64]], int]:
+        """Checked climb (takeoff point, climb top, first node; repeats dropped) and its first node."""
+        if bool(solids.contains(takeoff[None, :])[0]):
+            raise GridError(f"takeoff point {takeoff.tolist()} is inside the structure or an obstacle; "
+                            "move [takeoff] onto open ground")
+        if len(zones) and bool(points_in_zones(zones, takeoff[None, :])[0]):
+            raise GridError(f"takeoff point {takeoff.tolist()} is inside a no-fly zone; move [takeoff] out of it")
+        # the climb top: the lowest layer at least the lift-off (safety distance + margin) above the takeoff point
+        k_top = max(k_first, int(math.ceil((takeoff[2] + safety - lo[2]) / h - 1e-9)))
+        top = np.array([takeoff[0], takeoff[1], lo[2] + k_top * h])
+        lift = takeoff.copy()
+        lift[2] = min(takeoff[2] + safety, top[2])
+        climb_ok = bool(_geo.segments_keep_clearance(lift[None, :], top[None, :], tris, spheres, *thash.kernel_args(),
+                                                     thash.radius_m, safety)[0])
+        if climb_ok and lift[2] > takeoff[2]:
+            # The lift-off part (the first safety distance) is exempt from the GROUND only: every other
+            # triangle (a kerb, a wall, the structure) must keep the safety distance from it too.
+            gz = float(structure.ground_z_m)
+            on_ground = np.all(np.abs(tris[:, :, 2] - gz) <= 1e-9, axis=1)
+            reach = safety + float(np.linalg.norm(lift - takeoff))
+            lo_b = tris.min(axis=1)
+            hi_b = tris.max(axis=1)
+            near = (~on_ground & np.all(lo_b <= np.maximum(takeoff, lift) + reach, axis=1)
+                    & np.all(hi_b >= np.minimum(takeoff, lift) - reach, axis=1))
+            if near.any():
+                cand = np.ascontiguousarray(tris[near])
+                k = cand.shape[0]
+                d = _geo.segment_triangle_distance(np.repeat(takeoff[None, :], k, axis=0),
+                                                   np.repeat(lift[None, :], k, axis=0), cand)
+                if float(d.min()) < safety:
+                    climb_ok = False
+        if climb_ok and len(zones):
+            climb_ok = not bool(segments_hit_zones(zones, takeoff[None, :], top[None, :])[0])
+        if not climb_ok:
+            d = float(_geo.segments_mesh_distance(lift[None, :], top[None, :], tris, spheres, *thash.kernel_args(),
+                                                  thash.radius_m, np.inf)[0])
+            raise GridError(
+                f"no safe vertical climb from the takeoff point {takeoff.tolist()} to z = {top[2]:.2f} m "
+                f"(clearance {d:.2f} m, safety distance {cfg.safety_distance_m} m + {PLANNING_MARGIN_M} m rounding margin"
+                f"{', or it crosses a no-fly zone' if len(zones) else ''}); move [takeoff] into the open")
+        order = np.argsort(np.linalg.norm(fpts - top, axis=1), kind="stable")
+        node = -1
+        batch = 64
+        for s in range(0, order.size, batch):
+            cand_nodes = order[s:s + batch]
+            a = np.broadcast_to(top, (cand_nodes.size, 3)).copy()
+            b = fpts[cand_nodes]
+            ok = _geo.segments_keep_clearance(a, b, tris, spheres, *thash.kernel_args(), thash.radius_m, safety)
+            if len(zones):
+                ok &= ~segments_hit_zones(zones, a, b)
+            if ok.any():
+                node = int(cand_nodes[int(np.argmax(ok))])
+                break
+            if s >= 64 * batch:
+                break
+        if node < 0:
+            raise GridError(
+                f"no free viewpoint can be reached by a straight safe leg from the top of the climb at the takeoff point "
+                f"{top.tolist()}: every leg towards the nearest ones comes closer than the safety distance to a mesh"
+                f"{' or crosses a no-fly zone' if len(zones) else ''}; move the takeoff point ([takeoff] position_m) "
+                f"into the open{', away from the no-fly zones' if len(zones) else ''}, or lower grid.safety_distance_m")
+        climb = [takeoff, top, fpts[node]]
+        climb_pts = [climb[0]]
+        for p in climb[1:]:
+            if not np.array_equal(p, climb_pts[-1]):
+                climb_pts.append(p)
+        return climb_pts, node
+
+    climb_pts, node = launch_climb(takeoff)
+    more_climbs = []
+    for k, extra in enumerate(more_takeoffs, start=1):
+        try:
+            more_climbs.append(launch_climb(extra))
+        except GridError as exc:
+            raise GridError(f"takeoff[{k}]: {exc}") from None
     seconds["takeoff"] = time.perf_counter() - t0
 
     # ---- reachability ---------------------------------------------------------
@@ -674,6 +722,15 @@ def build_viewpoint_space(
     sub.sort_indices()
     new_id = np.cumsum(keep) - 1
     takeoff_node = int(new_id[node])
+    launches = [Launch(takeoff_m=readonly(np.array(climb_pts[0], np.float64)),
+                       climb_m=readonly(np.array(climb_pts, np.float64)), node=takeoff_node)]
+    for k, (pts_k, node_k) in enumerate(more_climbs, start=1):
+        if not keep[node_k]:
+            raise GridError(f"takeoff[{k}]: the launch point {np.asarray(pts_k[0]).tolist()} reaches no viewpoint "
+                            f"connected to the first one's (the safe graph is cut between them, by the structure or "
+                            f"a no-fly zone); move it, or list it in a site of its own")
+        launches.append(Launch(takeoff_m=readonly(np.array(pts_k[0], np.float64)),
+                               climb_m=readonly(np.array(pts_k, np.float64)), node=int(new_id[node_k])))
     indptr = sub.indptr.astype(np.int64)
     indices = sub.indices.astype(np.int32)
     seconds["reachability"] = time.perf_counter() - t0
@@ -710,4 +767,5 @@ def build_viewpoint_space(
         clearance_cap_m=float(cap),
         nofly_points_m=readonly(nofly_pts.astype(np.float64)),
         stats=stats,
+        launches=tuple(launches),
     )

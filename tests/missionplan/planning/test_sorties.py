@@ -8,6 +8,8 @@ import dataclasses
 import itertools
 from pathlib import Path
 
+import math
+
 import numpy as np
 import pytest
 
@@ -68,9 +70,51 @@ def test_split__optimal_against_every_split(seed: int) -> None:
     il = int(max(i_out[a] + items[a] + i_ret[a] for a in range(m)) + rng.integers(0, 60))
     total, n, segs = _brute(m, share, t_out, t_ret, i_out, i_ret, tl, il, swap)
     got = _split(m, share, t_out, t_ret, i_out, i_ret, tl, il, swap)
-    got_total = sum(t_out[a] + share(a, b)[1] + t_ret[b] + swap for a, b in got)
+    assert all(L == 0 for _, _, L in got)
+    got_total = sum(t_out[a] + share(a, b)[1] + t_ret[b] + swap for a, b, _ in got)
     assert got_total == pytest.approx(total, abs=1e-6)
     assert len(got) == n
+    assert got[0][0] == 0 and got[-1][1] == m - 1
+    assert all(got[k][1] + 1 == got[k + 1][0] for k in range(len(got) - 1))
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_split__launch_points_optimal_against_every_split_and_assignment(seed: int) -> None:
+    """Two or three launch points: the DP's total (flown + swaps + moves) equals the brute-force optimum."""
+    import itertools
+
+    rng = np.random.default_rng(100 + seed)
+    m = int(rng.integers(2, 7))
+    n_launch = int(rng.integers(2, 4))
+    dwell, leg, items = rng.uniform(5, 60, m), rng.uniform(1, 40, m), rng.integers(5, 40, m)
+    t_out, t_ret = rng.uniform(10, 120, (n_launch, m)), rng.uniform(10, 120, (n_launch, m))
+    i_out, i_ret = rng.integers(3, 8, (n_launch, m)), rng.integers(3, 8, (n_launch, m))
+    swap, move = float(rng.choice([0.0, 30.0])), float(rng.choice([0.0, 20.0, 200.0]))
+
+    def share(a: int, b: int) -> tuple[int, float]:
+        return int(items[a:b + 1].sum()), float(dwell[a] + (leg + dwell)[a + 1:b + 1].sum())
+
+    one = max(min(t_out[L, a] + share(a, a)[1] + t_ret[L, a] for L in range(n_launch)) for a in range(m))
+    tl = float(rng.uniform(one, one + dwell.sum() + leg.sum()))
+    il = int(max(i_out[:, a].max() + items[a] + i_ret[:, a].max() for a in range(m)) + rng.integers(0, 60))
+    best = math.inf
+    for mask in range(1 << (m - 1)):
+        cuts = [0] + [k + 1 for k in range(m - 1) if mask >> k & 1] + [m]
+        segs = [(cuts[k], cuts[k + 1] - 1) for k in range(len(cuts) - 1)]
+        for ls in itertools.product(range(n_launch), repeat=len(segs)):
+            total = 0.0
+            for k, ((a, b), L) in enumerate(zip(segs, ls)):
+                it, secs = share(a, b)
+                tt, ii = t_out[L, a] + secs + t_ret[L, b], i_out[L, a] + it + i_ret[L, b]
+                if tt > tl or ii > il:
+                    break
+                total += tt + swap + (move if k and ls[k - 1] != L else 0.0)
+            else:
+                best = min(best, total)
+    got = _split(m, share, t_out, t_ret, i_out, i_ret, tl, il, swap, move)
+    got_total = sum(t_out[L, a] + share(a, b)[1] + t_ret[L, b] + swap for a, b, L in got)
+    got_total += move * sum(got[k][2] != got[k + 1][2] for k in range(len(got) - 1))
+    assert got_total == pytest.approx(best, abs=1e-6)
     assert got[0][0] == 0 and got[-1][1] == m - 1
     assert all(got[k][1] + 1 == got[k + 1][0] for k in range(len(got) - 1))
 
