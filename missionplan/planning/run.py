@@ -389,7 +389,9 @@ def build_plan(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]
 
     checker = checker if checker is not None else checker_of(prep)
     d = _plan_dict(prep, outcome, frame, timings, checker, progress)
-    d["summary"]["min_rtl_alt_m"] = float(min_rtl_alt_m(prep.structure.top_z_m, prep.takeoff_m))
+    # RTL_ALT is relative to home: the lowest launch point needs the most
+    d["summary"]["min_rtl_alt_m"] = max(float(min_rtl_alt_m(prep.structure.top_z_m, lp.takeoff_m))
+                                        for lp in prep.space.launch_points())
     scene = _scene_of(prep.structure)
     d["scene_sha256"] = scene.digest()
     return Plan.from_dict(clean_for_json(d), scene, base_dir=prep.site.base_dir)
