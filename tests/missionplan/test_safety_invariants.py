@@ -84,7 +84,7 @@ def check_output_folder(out: Path, truth: Truth) -> list[str]:
     plan = load_plan(out)
     bad: list[str] = []
     path = np.asarray(plan["path"]["local_m"], float)
-    takeoff = np.asarray(plan["takeoff"]["local_m"], float)
+    launches = [np.asarray(lp["local_m"], float) for lp in plan.get("launch_points") or [plan["takeoff"]]]
     assert len(path) >= 1
     # plan.json: points and legs of every sortie's share and transits (the first outbound leg and
     # the last return leg are the vertical ones at the takeoff point)
@@ -93,6 +93,7 @@ def check_output_folder(out: Path, truth: Truth) -> list[str]:
         bad.append("plan.json has no sorties")
     for so in sorties:
         k, a, b = so["index"], so["path_start"], so["path_end"]
+        takeoff = launches[int(so.get("launch", 0))]        # the sortie's own launch point
         share = path[a:b + 1]
         bad += violations_points(truth, share, f"sortie {k} path point")
         bad += violations_legs(truth, share[:-1], share[1:], f"sortie {k} path leg")
@@ -123,7 +124,8 @@ def check_output_folder(out: Path, truth: Truth) -> list[str]:
         share = path[so["path_start"]:so["path_end"] + 1]
         # the flight passes through every point of its share (merged points lie on the merged legs; with
         # pointing 'approach' every pose-bearing point: check_flown_mission)
-        bad += [f"{wp.name}: {m}" for m in check_flown_mission(wp, plan, truth, path_m=share)]
+        bad += [f"{wp.name}: {m}" for m in check_flown_mission(wp, plan, truth, path_m=share,
+                                                                 takeoff_m=launches[int(so.get("launch", 0))])]
     flown = [i for i in pose_pts for so in sorties if so["path_start"] <= i <= so["path_end"]]
     if flown != pose_pts:
         bad.append("not every viewpoint with a pose is flown by exactly one sortie")
@@ -145,6 +147,7 @@ class RandomScene:
 
     safety_m: float = 0.5
     open_parts: list[np.ndarray] = field(default_factory=list)   # (k, 3, 3) triangle soups: thin plates, open boxes
+    more_takeoffs_m: list[tuple[float, float, float]] = field(default_factory=list)   # further launch points
 
     @classmethod
     def generate(cls, seed: int, method: str = "cover_tour") -> "RandomScene":
@@ -192,8 +195,19 @@ class RandomScene:
         takeoff = (float(lo[0] - rng.uniform(3.5, 5.0)), float(rng.uniform(-2, 2)), 0.0)
         # every third scene at the smallest safety distance the planner accepts (the floor)
         safety = float(rng.uniform(SAFETY_FLOOR_M, 1.0))
-        return cls(seed, boxes, obstacles, zones, takeoff, method, SAFETY_FLOOR_M if seed % 3 == 0 else safety,
-                   _open_parts(np.random.default_rng([seed, 7]), lo, hi))
+        scene = cls(seed, boxes, obstacles, zones, takeoff, method, SAFETY_FLOOR_M if seed % 3 == 0 else safety,
+                    _open_parts(np.random.default_rng([seed, 7]), lo, hi))
+        # in half the scenes a second launch point past the far end, outside every zone (moves between them free,
+        # a small battery: several sorties)
+        r2 = np.random.default_rng([seed, 11])
+        if r2.random() < 0.5:
+            from missionplan.space.zones import points_in_zones, zone_from_dict
+
+            p2 = (float(hi[0] + r2.uniform(3.0, 6.0)), float(r2.uniform(-6, 6)), 0.0)
+            zs = [zone_from_dict(z, "zone") for z in zones]
+            if not zs or not bool(points_in_zones(zs, np.array([p2]))[0]):
+                scene.more_takeoffs_m = [p2]
+        return scene
 
     def write(self, folder: Path) -> Path:
         from e2e_util import write_boxes_mesh
@@ -211,12 +225,16 @@ class RandomScene:
             "name": f"random scene {self.seed}",
             "seed": self.seed,
             "model": {"source": "target.obj", "remesh_max_edge_m": 0.8, "segments": 2},
-            "takeoff": {"position_m": list(self.takeoff_m)},
+            "takeoff": ([{"position_m": list(p)} for p in [self.takeoff_m, *self.more_takeoffs_m]]
+                        if self.more_takeoffs_m else {"position_m": list(self.takeoff_m)}),
             "grid": {"interval_m": 1.0, "safety_distance_m": self.safety_m},
             "coverage": {"target": 0.6, "mode": "relative"},
             "optimizer": {"method": self.method},
             "no_fly_zones": self.zones,
         }
+        if self.more_takeoffs_m:
+            # several short sorties, free moves: the split has reasons to fly some from the second point
+            data["mission"] = {"relocation_s": 0.0, "battery_time_s": 150.0}
         if self.obstacle_boxes:
             write_boxes_mesh(folder / "pole.stl", self.obstacle_boxes)
             data["obstacles"] = [{"source": "pole.stl"}]

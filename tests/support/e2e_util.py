@@ -974,13 +974,15 @@ def flies_past_poseless_points(plan: Mapping[str, Any]) -> bool:
     return pointing == "approach"
 
 
-def check_flown_mission(wp: Path, plan: Mapping[str, Any], truth: "Truth", path_m: NDArray[np.float64] | None = None) -> list[str]:
+def check_flown_mission(wp: Path, plan: Mapping[str, Any], truth: "Truth", path_m: NDArray[np.float64] | None = None,
+                        takeoff_m: NDArray[np.float64] | None = None) -> list[str]:
     """Safety violations of one mission file as flown (see tests/test_safety_invariants.py for the rules).
 
     ``path_m``: inspection points the mission must pass through (within 1 cm); None skips that check.
+    ``takeoff_m``: the sortie's launch point (default: the plan's takeoff).
     """
     bad: list[str] = []
-    takeoff = np.asarray(plan["takeoff"]["local_m"], float)
+    takeoff = np.asarray(plan["takeoff"]["local_m"] if takeoff_m is None else takeoff_m, float)
     fm = read_flown_mission(wp, frame_of_plan(plan))
     nav = [c for c in fm.commands if c in (16, 17, 18, 19, 20, 21, 22, 82)]
     if not nav or nav[0] != 22:
