@@ -184,10 +184,9 @@ def validate_path(problem: CoverageProblem, path: object) -> NDArray[np.int32]:
 _VIEW_BLOCK_ELEMENTS = 2_000_000
 #: view rows kept for re-use by the greedy (candidate -> face slots), in slot entries
 _VIEW_CACHE_ENTRIES = 20_000_000
-#: the scan keeps every candidate's view when they total at most this many slot entries (4 bytes each: 200 MB);
-#: the built-in bridge's pose cover over every reachable node has 33.1 M (it then runs in half the time), the
-#: poses of a path far fewer
-_VIEW_ROWS_MAX_ENTRIES = 50_000_000
+#: the scan keeps every candidate's view, one bit a view test, when that takes at most this many bytes: the
+#: built-in bridge's pose cover over every reachable node takes 8.1 MB (and then runs in half the time)
+_VIEW_BITS_MAX_BYTES = 512 * 2**20
 
 
 class _Candidates:
@@ -214,7 +213,7 @@ class _Candidates:
                           if nodes.size else np.zeros(0, np.int32))
         self._cache: dict[int, NDArray[np.int64]] = {}
         self._cached = 0
-        self._rows: tuple[NDArray[np.int64], NDArray[np.int32]] | None = None
+        self._bits: tuple[NDArray[np.int64], NDArray[np.uint8]] | None = None
 
     @property
     def n(self) -> int:
@@ -229,15 +228,19 @@ class _Candidates:
         """(c1 - c0, m_t) bool: which of node ``t``'s faces candidates ``c0 .. c1`` see."""
         return _view_matrix(self.camera, self.cand_dir[c0:c1], self._vectors(t))
 
-    def keep_rows(self, indptr: NDArray[np.int64], slots: NDArray[np.int32]) -> None:
-        """Store every candidate's view (CSR of slot ids, as :meth:`slots_of` gives them) from the scan."""
-        self._rows = (indptr, slots)
+    def keep_bits(self, bits_at: NDArray[np.int64], bits: NDArray[np.uint8]) -> None:
+        """Store every candidate's view from the scan: candidate ``c``'s row of its node's slots, packed
+        (``np.packbits``) in ``bits[bits_at[c]:bits_at[c + 1]]``."""
+        self._bits = (bits_at, bits)
 
     def slots_of(self, c: int) -> NDArray[np.int64]:
         """Slot ids candidate ``c`` sees (ascending)."""
-        if self._rows is not None:
-            indptr, slots = self._rows
-            return slots[indptr[c]:indptr[c + 1]]
+        if self._bits is not None:
+            bits_at, bits = self._bits
+            t = int(self.cand_node[c])
+            s0 = int(self.slot_start[t])
+            row = np.unpackbits(bits[bits_at[c]:bits_at[c + 1]], count=int(self.slot_start[t + 1]) - s0)
+            return np.flatnonzero(row) + s0
         hit = self._cache.get(c)
         if hit is not None:
             return hit
@@ -363,29 +366,26 @@ def _scan(cand: _Candidates, area: NDArray[np.float64], progress: Callable[[floa
     count = np.zeros(cand.n, np.int64)
     total = view_tests(np.diff(cand.cand_start), np.diff(cand.slot_start))
     done = 0
-    # every candidate's view, kept while it fits (slot ids as int32)
-    rows: list[NDArray[np.int32]] | None = [] if cand.slot_face.shape[0] < 2**31 else None
-    kept = 0
+    # every candidate's view as bits over its node's slots, kept when they fit (a view test is one bit)
+    m_per_node = np.diff(cand.slot_start)
+    row_bytes = (m_per_node + 7) // 8
+    cand_bytes = row_bytes[cand.cand_node] if cand.n else np.zeros(0, np.int64)
+    bits_at = np.zeros(cand.n + 1, np.int64)
+    np.cumsum(cand_bytes, out=bits_at[1:])
+    bits = np.zeros(int(bits_at[-1]), np.uint8) if bits_at[-1] <= _VIEW_BITS_MAX_BYTES else None
     for t, c0, c1, seen in _blocks(cand):
         s0, s1 = int(cand.slot_start[t]), int(cand.slot_start[t + 1])
         seen_slot[s0:s1] |= seen.any(axis=0)
         face_area = area[cand.slot_face[s0:s1]]
         area_sum[c0:c1] = np.where(seen, face_area[None, :], 0.0).sum(axis=1)
         count[c0:c1] = seen.sum(axis=1)
-        if rows is not None:
-            _, col = np.nonzero(seen)                  # row-major: each candidate's slots ascending
-            kept += col.size
-            if kept > _VIEW_ROWS_MAX_ENTRIES:
-                rows = None                            # too many: the greedy recomputes views on demand
-            else:
-                rows.append((col + s0).astype(np.int32))
+        if bits is not None:
+            bits[bits_at[c0]:bits_at[c1]] = np.packbits(seen, axis=1).ravel()
         if progress is not None:
             done += seen.size
             progress(done / total)
-    if rows is not None:
-        indptr = np.zeros(cand.n + 1, np.int64)
-        np.cumsum(count, out=indptr[1:])
-        cand.keep_rows(indptr, np.concatenate(rows) if rows else np.zeros(0, np.int32))
+    if bits is not None:
+        cand.keep_bits(bits_at, bits)
     return seen_slot, area_sum, count
 
 
