@@ -20,7 +20,7 @@ from typing import Any, Callable
 import numpy as np
 
 from missionplan.visibility.camera import half_vertical_fov_deg
-from missionplan.errors import InfeasiblePlanError
+from missionplan.errors import ConfigError, InfeasiblePlanError
 from missionplan.space.grid import ViewpointSpace, build_viewpoint_space
 from missionplan.structure.model import LoadReport, load_structure
 from missionplan.visibility.problem import CoverageProblem
@@ -169,6 +169,9 @@ def prepare(site: SiteConfig, progress: Progress | None = None, *, refuse_unreac
                                                 progress=progress)
     if progress is not None:
         progress("load", 1.0)
+    if site.more_takeoffs and not site.takeoff.position_m:
+        raise ConfigError("takeoff[0].position_m: with several launch points each needs its position [x, y, z] in "
+                          "metres (the default takeoff is for a single [takeoff] only)")
     takeoff = np.asarray(site.takeoff.position_m, float) if site.takeoff.position_m else default_takeoff_m(structure)
     _start(progress, "grid.forecast")
     with clock.stage("grid"):
