@@ -656,13 +656,15 @@ def fly_output_folder(output_dir: str | os.PathLike[str], *, binary: str | os.Pa
             raise SitlError(f"sortie {n}: the folder has sorties 1..{len(files)}")
         path = files[n - 1]
         mission = read_waypoints(path, firmware=cfg.firmware)
-        h, t = mission.home, plan.takeoff_wgs84
-        off = float(np.linalg.norm(frame.from_wgs84([[h.lat_deg, h.lon_deg, h.alt_amsl_m]])[0] - plan.takeoff_m))
+        h = mission.home
+        launch_m = plan.sorties[n - 1].takeoff_m if n <= len(plan.sorties) else plan.takeoff_m   # its launch point
+        t = frame.to_wgs84(np.asarray(launch_m, float)[None])[0]
+        off = float(np.linalg.norm(frame.from_wgs84([[h.lat_deg, h.lon_deg, h.alt_amsl_m]])[0] - launch_m))
         est = float(estimated_flight_time_s(mission, cfg, frame=frame))
         guard = max(600.0, 3.0 * est)
         echo(f"sortie {n}/{len(files)}: {path.name}, {len(mission)} items, estimate {est:.1f} s, gimbal {gimbal}, "
              f"speedup {speedup:g}, guard {guard:.0f} simulated s"
-             + (f"; NOTE home row is {off:.2f} m from the plan's takeoff ({t[0]:.7f}, {t[1]:.7f})" if off > 0.05
+             + (f"; NOTE home row is {off:.2f} m from the sortie's launch point ({t[0]:.7f}, {t[1]:.7f})" if off > 0.05
                 else ""))
         flight = fly(path, binary=binary, gimbal=gimbal, speedup=speedup, guard_s=guard, echo=echo, **fly_kw)
         res = judge(flight, mission, frame, cfg, estimate_s=est)
