@@ -45,13 +45,13 @@ LANDING_MAX_M = 0.5
 TIME_TOL = 0.10
 
 
-def _plan(folder: Path, pointing: str, gimbal: str) -> Path:
+def _plan(folder: Path, pointing: str, gimbal: str, **extra: Any) -> Path:
     write_boxes_mesh(folder / "table.obj", TABLE)
     data = {"name": "table", "seed": 5,
             "model": {"source": "table.obj", "units": "m", "remesh_max_edge_m": 0.7, "segments": 1},
             "takeoff": {"position_m": [-8.0, 0.0, 0.0]}, "grid": {"interval_m": 1.0, "min_height_m": 0.5},
             "coverage": {"target": 0.6}, "optimizer": {"method": "cover_tour"},
-            "mission": {"pointing": pointing, "gimbal": gimbal}}
+            "mission": {"pointing": pointing, "gimbal": gimbal, **extra.pop("mission", {})}, **extra}
     (folder / "site.toml").write_text(to_toml(data), encoding="utf-8")
     out = folder / "out"
     proc = run_cli(["plan", "site.toml", "--out", out, "--quiet", "--no-report"], cwd=folder)
@@ -86,3 +86,20 @@ def test_sitl_flight__photos_pointing_time_landing(tmp_path: Path, pointing: str
         assert r["axis_err_max_deg"] <= AXIS_MAX_DEG, s
         assert r["landing_m"] <= LANDING_MAX_M, s
         assert abs(r["time_ratio"] - 1.0) <= TIME_TOL, s
+
+
+def test_sitl_flight__sorties_from_a_second_launch_point(tmp_path: Path) -> None:
+    """[[takeoff]] with two points (the first 22 m farther), free moves, a 2 min battery: three sorties fly from the
+    near one, each homed, climbing and landing there."""
+    out = _plan(tmp_path, "approach", "tilt", takeoff=[{"position_m": [-30.0, 0.0, 0.0]}, {"position_m": [8.0, 0.0, 0.0]}],
+                mission={"relocation_s": 0.0, "battery_time_s": 120.0})
+    plan = json.loads((out / "plan.json").read_text())
+    assert len(plan["sorties"]) >= 2 and {so["launch"] for so in plan["sorties"]} == {1}
+    results = sitl.fly_output_folder(out, binary=BINARY, gimbal="tilt", speedup=SPEEDUP)
+    assert len(results) == len(plan["sorties"])
+    for r in results:
+        s = _summary(r)
+        assert r["ok"], f"sortie {r['sortie']} did not fly, land and disarm: {r['failure']}\n{s}"
+        assert r["photos"] == r["expected"] > 0 and not r["missing_items"] and not r["extra_photos"], s
+        assert r["pos_err_max_m"] <= POS_MAX_M and r["axis_err_max_deg"] <= AXIS_MAX_DEG, s
+        assert r["landing_m"] <= LANDING_MAX_M and abs(r["time_ratio"] - 1.0) <= TIME_TOL, s
