@@ -23,6 +23,11 @@ and at cruise speed its S-curve would cut a corner that the planner placed a
 safety distance from the structure; with a hold it stops there and every leg is
 flown as the straight segment that was checked.
 
+Inspection points without a pose are flown through (no hold) where the corner
+rounding provably keeps the safety distance (:mod:`exporters.corners`), and get
+the same 1 s hold otherwise (:meth:`_Emitter.stop_at_unclear_corners`, with a
+checker; :func:`exporters.validate.validate_mission` refuses an unproven one).
+
 RTL is never used (its straight line ignores the structure).  The speed item
 comes right after the takeoff rather than before it: DO items act when the NAV
 item before them completes (research/mavlink.md section 7), and after NAV_TAKEOFF
@@ -41,6 +46,7 @@ A plan without ``sorties`` (a hand-made dict with ``transit.outbound_local_m`` /
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass
@@ -53,6 +59,7 @@ from exporters.config import MissionConfig
 from exporters.errors import ExportError
 from exporters.mission import HomePosition, Mission, MissionItem
 from exporters.profiles import CMD, FRAME, NAV_COMMANDS, FirmwareProfile, get_profile
+from exporters.raw import ROUNDING_MARGIN_M
 from geo import LocalFrame
 
 __all__ = ["build_mission", "build_missions", "inspection_profile", "InspectionProfile", "COLLINEAR_TOL_M",
@@ -272,9 +279,9 @@ def _shortcut(points: list[_Pt], checker: Any) -> list[_Pt]:
     From each kept point the leg is stretched over the following pose-less path
     points for as long as the straight leg to the point after them keeps the safety
     distance and enters no zone (the checker's exact test, as for every leg).  A
-    pose-less point that stays is a corner the direct leg would cut too close, so
-    it gets a stop (:data:`TRANSIT_CORNER_HOLD_S`): ArduCopter's S-curve would
-    round it otherwise, and only the stop makes the flown corner the checked one.
+    pose-less point that stays is a corner the direct leg would cut too close; it
+    is flown through where its rounding is provably clear and gets a stop
+    (:data:`TRANSIT_CORNER_HOLD_S`) otherwise (:meth:`_Emitter.stop_at_unclear_corners`).
     """
     if len(points) < 3:
         return points
@@ -285,10 +292,7 @@ def _shortcut(points: list[_Pt], checker: Any) -> list[_Pt]:
         while (j + 1 < len(points) and points[j].mergeable and points[j].path_index >= 0
                and _leg_ok(checker, kept[-1].p, points[j + 1].p)):
             j += 1
-        q = points[j]
-        if q.mergeable and q.path_index >= 0 and j + 1 < len(points):
-            q = _Pt(q.p, q.label, q.poses, q.mergeable, q.path_index, max(q.hold_s, TRANSIT_CORNER_HOLD_S))
-        kept.append(q)
+        kept.append(points[j])
         i = j
     return kept
 
@@ -358,6 +362,11 @@ class _Emitter:
         order = [(k, pk, pose) for k, q in enumerate(flight) for pk, pose in q.poses]
         rois = [self._roi(flight[k].p, pose, f"viewpoint {flight[k].path_index} pose {pk}") if approach else None
                 for k, pk, pose in order]
+        fly = self._fly_through(flight, prev, heading, order, rois) if approach else {}
+        # speed of the leg INTO each point: the inspection speed, lower next to a pose flown through
+        leg_speed = {k: min([cfg.hover_speed_m_s] + [fly[i] for i in (k - 1, k) if i in fly])
+                     for k in range(len(flight))}
+        cur_speed = cfg.cruise_speed_m_s if speed_changes else cfg.hover_speed_m_s
         j = 0                        # next pose in ``order``
         roi_on = False               # an ROI is active (set, not yet cleared)
         since_m = 0.0                # flown distance since the current pointing started
@@ -379,7 +388,9 @@ class _Emitter:
                 yaw = float(pose["yaw_north_deg"])
                 turn = 180.0 if heading is None else yaw - heading
                 label = f"viewpoint {q.path_index} pose {pose_k}"
-                if rois[j] is not None:
+                if k in fly:
+                    items += prof.fly_through_pose_items(**geo, speed_m_s=leg_speed[k], cfg=cfg, label=label)
+                elif rois[j] is not None:
                     # the leg into this pose (none for a second pose at the same viewpoint), at the speed in force
                     speed = cfg.cruise_speed_m_s if k <= first_vp or first_vp < 0 else cfg.hover_speed_m_s
                     hold = cfg.approach_hold_s(turn, self._approach_s(since_m),
@@ -398,9 +409,15 @@ class _Emitter:
                 elif roi_on:
                     items.append(prof.roi_none(label=f"{label} ROI off"))
                     roi_on = False
-            if k == first_vp and speed_changes:
-                items.append(prof.change_speed(cfg.hover_speed_m_s,
-                                               label=f"inspection speed {cfg.hover_speed_m_s:g} m/s"))
+            if speed_changes and k == first_vp:
+                want = leg_speed[k + 1] if k + 1 < len(flight) and k != last_vp else cfg.hover_speed_m_s
+                items.append(self._speed_item(want))
+                cur_speed = want
+            elif (not speed_changes or first_vp < k < last_vp) and k + 1 < len(flight):
+                want = leg_speed[k + 1]           # a pose flown through ahead or just passed sets it
+                if abs(want - cur_speed) > 1e-9:
+                    items.append(self._speed_item(want))
+                    cur_speed = want
             if k == last_vp and speed_changes:
                 items.append(prof.change_speed(cfg.cruise_speed_m_s,
                                                label=f"cruise speed {cfg.cruise_speed_m_s:g} m/s"))
@@ -408,6 +425,73 @@ class _Emitter:
                 owners += [q.path_index] * (len(items) - n0)
             prev = q.p
         return items, heading
+
+    def _speed_item(self, speed_m_s: float) -> MissionItem:
+        """DO_CHANGE_SPEED to the inspection speed, or to a lower one next to a pose flown through."""
+        if speed_m_s == self.cfg.hover_speed_m_s:
+            return self.profile.change_speed(speed_m_s, label=f"inspection speed {speed_m_s:g} m/s")
+        return self.profile.change_speed(speed_m_s, label=f"fly-through speed {speed_m_s:.2f} m/s")
+
+    def _fly_through(self, flight: list[_Pt], prev: NDArray[np.float64], heading: float | None,
+                     order: list[tuple[int, int, Mapping[str, Any]]], rois: list[MissionItem | None]
+                     ) -> dict[int, float]:
+        """Flight indices whose pose is photographed in motion -> the pose's speed (``mission.capture``).
+
+        A pose the plan marks ``capture = "fly_through"`` (with its ``speed_m_s``,
+        :mod:`missionplan.planning.fly_through`) is flown through when it is the only
+        pose at its viewpoint, an ROI points it, the vehicle comes from and goes on
+        to other positions, its corner is provably clear (:mod:`exporters.corners`,
+        with a checker only), and the leg since the previous pose, flown at the
+        inspection speed (the fastest it can be), leaves time for the turn and the
+        settle (:meth:`MissionConfig.approach_hold_s`'s terms); otherwise it is a stop.
+        """
+        from exporters.corners import SAME_POSITION_M, corner_radius_m
+
+        cfg = self.cfg
+        if cfg.capture != "fly_through" or self.checker is None:
+            return {}
+        out: dict[int, float] = {}
+        safety = float(self.checker.safety_distance_m)
+        pos = {k: j for j, (k, _, _) in enumerate(order)}
+        since_m, last = 0.0, prev
+        for k, q in enumerate(flight):
+            since_m += float(np.linalg.norm(q.p - last))
+            last = q.p
+            if not q.poses:
+                continue
+            j = pos[k]
+            pose = order[j][2]
+            yaw = float(pose["yaw_north_deg"])
+            before = heading
+            heading = yaw
+            approach_m, since_m = since_m, 0.0
+            if len(q.poses) != 1 or pose.get("capture") != "fly_through" or rois[j] is None:
+                continue
+            a = flight[k - 1].p if k > 0 else prev
+            if k + 1 >= len(flight) or min(np.linalg.norm(q.p - a), np.linalg.norm(flight[k + 1].p - q.p)) \
+                    < SAME_POSITION_M:
+                continue
+            radius = corner_radius_m(a, q.p, flight[k + 1].p)
+            clear = float(np.asarray(self.checker.segment_clearance_m(q.p[None], q.p[None]))[0])
+            zone = float(np.asarray(self.checker.zone_distance_m(q.p[None]))[0])
+            if clear < safety + radius + ROUNDING_MARGIN_M or zone <= radius + ROUNDING_MARGIN_M:
+                continue
+            need = float(cfg.settle_s)
+            turn = cfg._turn_deg(180.0 if before is None else yaw - before)
+            if cfg.gimbal == "tilt" and turn > 0.0:
+                need += 0.5 + turn / cfg.yaw_rate_deg_s + (cfg.settle_for_turn_s(turn) - cfg.settle_s)
+            if self._approach_s(approach_m) < need:
+                continue
+            try:
+                speed = float(pose.get("speed_m_s"))
+            except (TypeError, ValueError):
+                raise ExportError(f"pose {order[j][1]} is marked capture = 'fly_through' without a numeric "
+                                  "speed_m_s (plan it again with mission.capture = 'fly_through')") from None
+            if not (math.isfinite(speed) and speed > 0.0):
+                raise ExportError(f"pose {order[j][1]} has speed_m_s = {speed!r}; a pose flown through needs a "
+                                  "positive speed")
+            out[k] = min(speed, float(cfg.hover_speed_m_s))
+        return out
 
     def _roi(self, p: NDArray[np.float64], pose: Mapping[str, Any], label: str) -> MissionItem | None:
         """The DO_SET_ROI_LOCATION that points the camera of ``pose`` from ``p``; None for a near-vertical pose."""
@@ -464,7 +548,31 @@ class _Emitter:
         items.append(prof.land(lat_deg=takeoff_geo["lat_deg"], lon_deg=takeoff_geo["lon_deg"],
                                alt_m=takeoff_geo["alt_m"], frame=self.pos_frame, yaw_deg=heading or 0.0,
                                label="land at the takeoff point"))
-        return items
+        return self.stop_at_unclear_corners(items, sortie.takeoff)
+
+    def stop_at_unclear_corners(self, items: list[MissionItem], start_m: NDArray[np.float64]) -> list[MissionItem]:
+        """Give a hold to every pass-through waypoint whose rounded corner is not provably clear (exporters.corners).
+
+        ArduPilot only (the bound is derived from ArduCopter's S-curves); without a checker nothing changes
+        (the validator then reports such corners). ``start_m`` is where the vehicle is before ``items``.
+        """
+        if self.checker is None or self.profile.name != "ardupilot":
+            return items
+        from exporters.corners import unclear_corners
+        from exporters.validate import _position_local
+
+        nav = [(k, it) for k, it in enumerate(items) if it.command in NAV_COMMANDS]
+        if len(nav) < 2:
+            return items
+        pos = _position_local(self.mission(items), self.frame, nav)
+        out = list(items)
+        for j, radius_m, clear_m in unclear_corners([it for _, it in nav], pos, start_m, self.checker):
+            k, it = nav[j]
+            out[k] = dataclasses.replace(
+                it, param1=TRANSIT_CORNER_HOLD_S,
+                label=f"{it.label} (stop: the rounded corner may come within {radius_m:.2f} m of it, "
+                      f"{clear_m:.2f} m from the structure)")
+        return out
 
     def mission(self, items: list[MissionItem]) -> Mission:
         return Mission(home=self.home, items=tuple(items), firmware=self.profile.name,
@@ -598,6 +706,7 @@ def inspection_profile(plan: Mapping[str, Any], frame: LocalFrame, cfg: MissionC
         pts = _shortcut(pts, checker)
     owners: list[int] = []
     body, _ = em.body(pts, plan_.path[0], None, owners, speed_changes=False)
+    body = em.stop_at_unclear_corners(body, plan_.path[0])
     n = len(plan_.path)
     mission = em.mission([em.profile.change_speed(cfg.hover_speed_m_s, label="inspection speed")] + body)
     t = item_times_s(mission, cfg, model=model or DEFAULT_TIME_MODEL, frame=frame)[1:]

@@ -47,6 +47,7 @@ Firmware = Literal["ardupilot", "px4"]
 Gimbal = Literal["tilt", "pan_tilt"]
 AltMode = Literal["relative", "amsl"]
 Pointing = Literal["stop", "approach"]
+Capture = Literal["stop", "fly_through"]
 
 
 def _bad(key: str, value: object, allowed: str) -> ExportConfigError:
@@ -78,6 +79,17 @@ class MissionConfig:
         on PX4.  Both ArduPilot patterns were flown on the built-in bridge in
         Copter SITL (every photo taken; approach: within 0.082 m and 1.22 deg with
         a tilt-only gimbal, 0.23 deg pan-tilt; stop: 0.062 m and 1.57 deg).
+    capture : {'stop', 'fly_through'}
+        How a photo is taken. ``'stop'`` (default): at rest at the pose.
+        ``'fly_through'`` (ArduPilot with ``pointing = 'approach'``): while the
+        vehicle flies through the pose without stopping, at the speed the plan
+        gives it (``poses[].speed_m_s``: at most the motion-blur bound
+        ``camera.blur_max_px * GSD / camera.exposure_s`` at the pose's distance
+        to the structure, and at most ``hover_speed_m_s``); a pose that cannot
+        be flown through (several poses at one viewpoint, a near-vertical pose,
+        a corner whose rounding is not provably clear, a turn the approach leg
+        is too short for) is a stop as with ``'stop'``
+        (:mod:`missionplan.planning.fly_through`).
     cruise_speed_m_s : float
         Ground speed on the transit legs, (0, 20] m/s.
     hover_speed_m_s : float
@@ -154,6 +166,7 @@ class MissionConfig:
     firmware: Firmware = "ardupilot"
     gimbal: Gimbal = "tilt"
     pointing: Pointing | None = None
+    capture: Capture = "stop"
     cruise_speed_m_s: float = 3.0
     hover_speed_m_s: float = 1.5
     takeoff_alt_m: float | None = None
@@ -176,7 +189,8 @@ class MissionConfig:
 
     def __post_init__(self) -> None:
         for key, choices in (("firmware", ("ardupilot", "px4")), ("gimbal", ("tilt", "pan_tilt")),
-                             ("alt_mode", ("relative", "amsl")), ("pointing", ("stop", "approach", None))):
+                             ("alt_mode", ("relative", "amsl")), ("pointing", ("stop", "approach", None)),
+                             ("capture", ("stop", "fly_through"))):
             value = getattr(self, key)
             norm = value.lower() if isinstance(value, str) else value
             if norm not in choices:
@@ -203,6 +217,12 @@ class MissionConfig:
             raise ExportConfigError(f"mission.pointing = 'approach' is ArduPilot only (it relies on how ArduCopter "
                                     f"runs DO_SET_ROI_LOCATION); with mission.firmware = {self.firmware!r} "
                                     f"use mission.pointing = 'stop'")
+        if self.capture == "fly_through" and (self.firmware != "ardupilot" or self.pointing == "stop"):
+            raise ExportConfigError(
+                f"mission.capture = 'fly_through' needs mission.firmware = 'ardupilot' with mission.pointing = "
+                f"'approach' (the camera must be pointed while the vehicle flies; fly-through on PX4 is not "
+                f"implemented), got firmware {self.firmware!r}, pointing {self.pointing!r}: set "
+                f"mission.capture = 'stop' or change those")
         if self.pitch_min_deg > self.pitch_max_deg:
             raise ExportConfigError(f"the gimbal pitch range is empty: camera.pitch_min_deg = {self.pitch_min_deg!r} "
                                     f"is above camera.pitch_max_deg = {self.pitch_max_deg!r}")

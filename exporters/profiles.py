@@ -210,6 +210,23 @@ class FirmwareProfile:
                         param2=0.0, param3=1.0, param4=0.0, label=f"{label} photo"),
         ]
 
+    def fly_through_pose_items(self, *, lat_deg: float, lon_deg: float, alt_m: float, frame: int,
+                               speed_m_s: float, cfg: MissionConfig, label: str) -> list[MissionItem]:
+        """A pose photographed in motion (``mission.capture = 'fly_through'``): ``WP(hold 0) -> IMAGE_START_CAPTURE``.
+
+        Without a hold and with a waypoint after it, ArduCopter flies through the
+        waypoint (a fast waypoint) and runs the photo item when it counts the
+        waypoint reached, half way through the blend into the next leg
+        (``SCurve::advance_target_along_track``); the ROI set on the leg into it
+        has pointed the camera (:mod:`missionplan.planning.fly_through`).
+        """
+        return [
+            self.waypoint(lat_deg=lat_deg, lon_deg=lon_deg, alt_m=alt_m, frame=frame, hold_s=0.0,
+                          label=f"{label} fly through at {speed_m_s:.2f} m/s"),
+            MissionItem(command=CMD.IMAGE_START_CAPTURE, frame=FRAME.MISSION, param1=float(cfg.camera_id),
+                        param2=0.0, param3=1.0, param4=0.0, label=f"{label} photo"),
+        ]
+
     def change_speed(self, speed_m_s: float, *, label: str) -> MissionItem:
         """DO_CHANGE_SPEED: p1 1 (ground speed), p2 m/s, p3 -1 (throttle unchanged), frame 2."""
         return MissionItem(command=CMD.DO_CHANGE_SPEED, frame=FRAME.MISSION, param1=1.0,

@@ -6,11 +6,16 @@
     checker.segments_touch_structure(a_m, b_m) -> (n,) bool             # touches / crosses / inside a mesh
     checker.segments_hit_zones(a_m, b_m) -> (n,) bool                   # leg enters a no-fly zone
     checker.points_in_zones(p_m (n, 3)) -> (n,) bool
+    checker.zone_distance_m(p_m (n, 3)) -> (n,) float                   # distance to the nearest zone (inf: none)
     checker.safety_distance_m : float
 
 Flown geometry assumed: NAV_TAKEOFF climbs vertically at the takeoff point;
 waypoints are joined by straight legs; NAV_LAND flies level to its position and
-descends vertically.  The lowest ``safety_distance_m`` of the takeoff climb
+descends vertically.  On ArduPilot a waypoint without a hold that leads to
+another waypoint is flown through on a rounded corner: each one must be
+provably clear (:mod:`exporters.corners`: the corner's distance to the
+structure at least the safety distance plus the blend's radius, and the zones
+farther than that radius), else it needs a hold.  The lowest ``safety_distance_m`` of the takeoff climb
 and of the final descent are not checked for clearance (the ground is there by
 definition); they are still checked for no-fly zones.  Whatever the safety
 distance, no leg may touch, cross or lie inside a mesh
@@ -39,6 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from exporters.config import MissionConfig
+from exporters.corners import unclear_corners
 from exporters.errors import MissionValidationError
 from exporters.mission import Mission, MissionItem
 from exporters.timing import estimated_flight_time_s
@@ -254,6 +260,15 @@ def validate_mission(mission: Mission, frame: LocalFrame, checker: Any, cfg: Mis
             problems.append((seq, f"the leg to {items[seq][1].label or f'mission item {seq}'} enters a no-fly zone"))
     if np.asarray(checker.points_in_zones(takeoff[None]), dtype=bool)[0]:
         problems.append((nav[0][0], "the takeoff point is inside a no-fly zone"))
+    if profile.name == "ardupilot" and cfg.firmware == "ardupilot":
+        # a waypoint flown through (no hold) is a rounded corner, not the checked one (exporters.corners)
+        for j, radius_m, clear_m in unclear_corners([it for _, it in nav], pos, takeoff, checker):
+            seq = nav[j][0]
+            problems.append((seq, f"ArduCopter flies through {items[seq][1].label or f'mission item {seq}'} "
+                                  f"without stopping (no hold) and its rounded corner may stray {radius_m:.2f} m "
+                                  f"from it, but it is {clear_m:.2f} m from the structure (needs safety "
+                                  f"{safety} m + {radius_m:.2f} m) or within {radius_m:.2f} m of a no-fly zone: "
+                                  "give it a hold"))
     problems += _roi_pitch_problems(mission, frame, items, cfg)
     return _report(problems)
 
@@ -375,6 +390,13 @@ def summary_notes(cfg: MissionConfig, *, max_pitch_deg: float | None = None, min
             notes.append("the photo is triggered when the hold at the pose ends and the next pose's ROI follows "
                          "at once: a camera that exposes later than its trigger (shutter lag) may see the gimbal "
                          "already turning; the SITL servo camera exposes at the trigger")
+        if cfg.capture == "fly_through":
+            notes.append("mission.capture = 'fly_through': a pose flown through is a waypoint without a hold and "
+                         "its photo is triggered when ArduCopter counts it reached (mid-way through the blend into "
+                         "the next leg), at the pose's speed (DO_CHANGE_SPEED, from camera.exposure_s and "
+                         "camera.blur_max_px); WPNAV_RADIUS, WPNAV_ACCEL and WPNAV_JERK may keep their defaults "
+                         "(the corner-rounding bound does not depend on them), and the camera must expose within "
+                         "camera.trigger_latency_s of the trigger (the coverage recount assumes it)")
         if cfg.gimbal == "pan_tilt" and cfg.pointing_mode == "approach":
             notes.append("pan-tilt gimbal: the ROI pans the gimbal (MNT1_YAW_MIN/MAX must allow the full circle: "
                          "-180 / 180); the vehicle heading follows WP_YAW_BEHAVIOR")

@@ -23,7 +23,7 @@ from missionplan._kernels import geometry as _geo
 from missionplan.errors import PlannerError
 from missionplan.space.spatial import SolidTester, SpatialHash, build_triangle_hash
 from missionplan.structure.structure import Structure
-from missionplan.space.zones import Zone, points_in_zones, segments_hit_zones
+from missionplan.space.zones import Zone, points_in_zones, segments_hit_zones, zones_distance_m
 
 __all__ = ["SafetyChecker", "Violation"]
 
@@ -160,6 +160,10 @@ class SafetyChecker:
     def segments_hit_zones(self, a_m: NDArray[np.float64], b_m: NDArray[np.float64]) -> NDArray[np.bool_]:
         """(n,) bool: segment a->b touches any no-fly zone."""
         return segments_hit_zones(self.zones, _pts(a_m, "a_m"), _pts(b_m, "b_m"))
+
+    def zone_distance_m(self, points_m: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(n,) float64 exact distance of each point to the nearest no-fly zone (inf without zones)."""
+        return zones_distance_m(self.zones, _pts(points_m, "points_m"))
 
     def points_inside_structure(self, points_m: NDArray[np.float64]) -> NDArray[np.bool_]:
         """(n,) bool: inside a closed part of the target or obstacles (see :class:`SolidTester`)."""

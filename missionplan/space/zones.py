@@ -35,6 +35,7 @@ __all__ = [
     "zone_to_dict",
     "points_in_zones",
     "segments_hit_zones",
+    "zones_distance_m",
 ]
 
 
@@ -118,6 +119,11 @@ class BoxZone:
             t0 = np.maximum(t0, lo)
             t1 = np.minimum(t1, hi)
         return ok & (t0 <= t1)
+
+    def distance_m(self, points_m: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(n,) float64 exact Euclidean distance of each point to the closed box (0 inside or on it)."""
+        loc = self._to_local(points_m)
+        return np.linalg.norm(np.maximum(np.abs(loc) - 0.5 * self.size_m, 0.0), axis=1)
 
 
 def _orient(ax: Any, ay: Any, bx: Any, by: Any, cx: Any, cy: Any) -> Any:
@@ -255,6 +261,23 @@ class PrismZone:
         out[idx] = hit
         return out
 
+    def distance_m(self, points_m: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(n,) float64 exact Euclidean distance of each point to the closed prism (0 inside or on it).
+
+        The prism is the product of its polygon and ``[z_min_m, z_max_m]``, so the distance is
+        ``hypot(d_xy, d_z)``: ``d_xy`` the 2-D distance to the polygon (0 inside it, else to the
+        nearest edge), ``d_z`` the distance to the height interval.
+        """
+        p = np.asarray(points_m, dtype=np.float64)
+        xy = p[:, :2]
+        a = self.polygon_m[None, :, :]
+        ab = np.roll(self.polygon_m, -1, axis=0)[None, :, :] - a
+        t = np.clip(np.sum((xy[:, None, :] - a) * ab, axis=2) / np.sum(ab * ab, axis=2), 0.0, 1.0)
+        d_edge = np.min(np.linalg.norm(xy[:, None, :] - (a + t[..., None] * ab), axis=2), axis=1)
+        d_xy = np.where(_polygon_contains(self.polygon_m, xy), 0.0, d_edge)
+        d_z = np.maximum(np.maximum(self.z_min_m - p[:, 2], p[:, 2] - self.z_max_m), 0.0)
+        return np.hypot(d_xy, d_z)
+
 
 Zone = Union[BoxZone, PrismZone]
 
@@ -339,6 +362,16 @@ def points_in_zones(zones: Sequence[Zone], points_m: NDArray[np.float64]) -> NDA
     for z in zones:
         if p.shape[0]:
             out |= z.contains(p)
+    return out
+
+
+def zones_distance_m(zones: Sequence[Zone], points_m: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(n,) float64: exact distance of each point to the nearest zone (inf without zones, 0 inside one)."""
+    p = _as_points(points_m, "points_m")
+    out = np.full(p.shape[0], np.inf)
+    for z in zones:
+        if p.shape[0]:
+            out = np.minimum(out, z.distance_m(p))
     return out
 
 

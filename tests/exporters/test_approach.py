@@ -122,11 +122,12 @@ def test_approach__shorter_than_stop_and_every_leg_valid() -> None:
 def test_approach__pose_less_points_shortcut_only_where_the_direct_leg_is_clear() -> None:
     plan, frame = tiny_plan(), tiny_frame()
     # path point 7 (5, -1, 6) lies between the pose points 6 (5, -2, 4) and 8 (5, 2, 6). The direct leg from
-    # 6 to 8 passes (5, 0, 5), an edge of the box (x 0..10, y 0..4, z 0..5): not clear, so point 7 stays, with a
-    # stop (1 s hold) so that the S-curve does not round the corner into the safety distance.
+    # 6 to 8 passes (5, 0, 5), an edge of the box (x 0..10, y 0..4, z 0..5): not clear, so point 7 stays. It is
+    # 1.41 m from the box with legs of 2.24 and 3 m (corner radius 1.5 m > 1.41 - 0.5), so it gets a stop (1 s
+    # hold): the S-curve could round the corner into the safety distance (exporters.corners).
     m = build_mission(plan, frame, APPROACH, checker=BoxChecker())
-    pt7 = [it for it in m if it.label == "path point 7"]
-    assert len(pt7) == 1 and pt7[0].param1 == 1.0
+    pt7 = [it for it in m if it.label.startswith("path point 7")]
+    assert len(pt7) == 1 and pt7[0].param1 == 1.0 and "stop: the rounded corner" in pt7[0].label
     # with no structure near that corner the same point is flown past
     far = BoxChecker(boxes_min=[[0.0, 10.0, 0.0]], boxes_max=[[10.0, 14.0, 5.0]])
     m2 = build_mission(plan, frame, APPROACH, checker=far)

@@ -58,6 +58,13 @@ class BoxChecker:
         tmax = np.where(d == 0, np.where(inside, np.inf, -np.inf), np.maximum(t0, t1))
         return np.maximum(tmin.max(axis=1), 0.0) <= np.minimum(tmax.min(axis=1), 1.0)
 
+    def zone_distance_m(self, p):
+        p = np.asarray(p, float).reshape(-1, 3)
+        out = np.full(len(p), np.inf)
+        for lo, hi in zip(self.zmin, self.zmax):
+            out = np.minimum(out, self._point_box(p, lo, hi))
+        return out
+
     def segment_clearance_m(self, a, b):
         a, b = np.asarray(a, float).reshape(-1, 3), np.asarray(b, float).reshape(-1, 3)
         out = np.full(len(a), np.inf)
@@ -185,7 +192,7 @@ def test_build__poses_in_path_order_and_same_index_at_same_viewpoint():
 
 def test_build__collinear_connectors_merged_only_when_asked():
     plan, frame = tiny_plan(), tiny_frame()
-    merged = build_mission(plan, frame, MissionConfig(pointing="stop"))
+    merged = build_mission(plan, frame, MissionConfig(pointing="stop"), checker=BoxChecker())
     plain = build_mission(plan, frame, MissionConfig(pointing="stop", merge_collinear=False))
     labels = [it.label for it in plain]
     assert "path point 2" in labels and "outbound 0" in labels     # (-2.5, -3.5, 3) is on the straight run
@@ -201,7 +208,7 @@ def test_build__merge_refused_when_checker_rejects_the_merged_leg():
         def segment_clearance_m(self, a, b):
             return np.zeros(len(np.atleast_2d(a)))
     m = build_mission(tiny_plan(), tiny_frame(), MissionConfig(pointing="stop"), checker=Rejecting())
-    assert "path point 2" in [it.label for it in m]
+    assert any(it.label.startswith("path point 2") for it in m)
 
 
 def test_build__hold_and_settle_sized_from_heading_change():

@@ -18,7 +18,7 @@ TAKEOFF = [-5.0, -5.0, 0.0]
 
 
 def _mission(**cfg):
-    return build_mission(tiny_plan(), tiny_frame(), MissionConfig(**{"pointing": "stop", **cfg}))
+    return build_mission(tiny_plan(), tiny_frame(), MissionConfig(**{"pointing": "stop", **cfg}), checker=BoxChecker())
 
 
 def _validate(m, **cfg):
@@ -148,7 +148,7 @@ def test_min_rtl_alt_and_summary_notes():
 # --- what is written is what was checked -----------------------------------------------------
 
 def _hand_mission(point_local, *, firmware="ardupilot"):
-    """takeoff (climb to 6 m) -> WP at ``point_local`` -> WP back over the takeoff point -> land."""
+    """takeoff (climb to 6 m) -> WP at ``point_local`` (hold 1 s) -> WP back over the takeoff point -> land."""
     from exporters.mission import Mission
 
     frame = tiny_frame()
@@ -163,7 +163,7 @@ def _hand_mission(point_local, *, firmware="ardupilot"):
     items = (
         MissionItem(command=22, frame=3, x_lat_deg=home_lat, y_lon_deg=home_lon, z_alt_m=top[2] - home_amsl,
                     label="takeoff"),
-        MissionItem(command=16, frame=3, x_lat_deg=lat, y_lon_deg=lon, z_alt_m=rel, label="the point"),
+        MissionItem(command=16, frame=3, x_lat_deg=lat, y_lon_deg=lon, z_alt_m=rel, param1=1.0, label="the point"),
         MissionItem(command=16, frame=3, x_lat_deg=top[0], y_lon_deg=top[1], z_alt_m=top[2] - home_amsl,
                     label="back"),
         MissionItem(command=21, frame=3, x_lat_deg=home_lat, y_lon_deg=home_lon, z_alt_m=0.0, label="land"),

@@ -111,3 +111,36 @@ def test_zone_from_dict__round_trip() -> None:
 def test_zone_from_dict__bad_tables_name_the_key(d: dict, match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         zone_from_dict(d, "no_fly_zones[2]")
+
+
+def test_zone_distance__hand_worked_box_and_l_shape() -> None:
+    box = BoxZone(center_m=[1.0, 2.0, 3.0], size_m=[4.0, 2.0, 2.0], yaw_deg=90.0)   # x 0..2, y 0..4, z 2..4
+    pts = np.array([[1.0, 2.0, 3.0], [5.0, 2.0, 3.0], [5.0, 8.0, 3.0], [1.0, 2.0, 7.0], [2.0, 4.0, 4.0]])
+    assert box.distance_m(pts) == pytest.approx([0.0, 3.0, 5.0, 3.0, 0.0])
+    lz = PrismZone(polygon_m=L_SHAPE, z_min_m=0.0, z_max_m=2.0)
+    # (2, 2): in the L's notch, 1 m from the edge x = 1 and from y = 1; (2, 2, 5): hypot(1, 3)
+    pts = np.array([[2.0, 2.0, 1.0], [2.0, 2.0, 5.0], [0.5, 0.5, 1.0], [6.0, 0.5, -1.0], [0.5, 2.5, 3.0]])
+    assert lz.distance_m(pts) == pytest.approx([1.0, np.hypot(1.0, 3.0), 0.0, np.hypot(2.0, 1.0), 1.0])
+
+
+@pytest.mark.parametrize("winding", [1, -1])
+def test_zone_distance__agrees_with_dense_boundary_sampling(rng: np.random.Generator, winding: int) -> None:
+    from missionplan.space.zones import zones_distance_m
+
+    poly = np.array(L_SHAPE, float)[::winding]
+    lz = PrismZone(polygon_m=poly, z_min_m=0.5, z_max_m=2.0)
+    box = BoxZone(center_m=[8.0, 1.0, 1.0], size_m=[2.0, 1.0, 1.0], yaw_deg=30.0)
+    # points of the prism: a fine grid inside its footprint and height (closed)
+    g = np.linspace(0.0, 4.0, 161)
+    xy = np.array([[x, y] for x in g for y in np.linspace(0.0, 3.0, 121)])
+    xy = xy[lz.contains(np.column_stack([xy, np.full(len(xy), 1.0)]))]
+    zs = np.linspace(0.5, 2.0, 16)
+    solid = np.array([[x, y, z] for x, y in xy for z in zs])
+    q = rng.uniform([-2, -2, -1], [6, 5, 4], size=(40, 3))
+    brute = np.min(np.linalg.norm(q[:, None, :] - solid[None, :, :], axis=2), axis=1)
+    exact = lz.distance_m(q)
+    assert np.all(exact <= brute + 1e-9)                     # exact is the infimum over the solid
+    assert np.all(brute - exact <= 0.06)                     # half the grid cell diagonal (0.025, 0.025, 0.1 m)
+    both = zones_distance_m([lz, box], q)
+    assert both == pytest.approx(np.minimum(exact, box.distance_m(q)))
+    assert np.all(np.isinf(zones_distance_m([], q)))
