@@ -441,17 +441,19 @@ class _Emitter:
         :mod:`missionplan.planning.fly_through`) is flown through when it is the only
         pose at its viewpoint, an ROI points it, the vehicle comes from and goes on
         to other positions, its corner is provably clear (:mod:`exporters.corners`,
-        with a checker only), and the leg since the previous pose, flown at the
-        inspection speed (the fastest it can be), leaves time for the turn and the
-        settle (:meth:`MissionConfig.approach_hold_s`'s terms); otherwise it is a stop.
+        with a checker only), the path turns less than 90 deg there, the leg since
+        the previous pose, flown at the inspection speed (the fastest it can be),
+        leaves time for the turn (of the vehicle, or of a pan-tilt gimbal at the
+        same rate) and the settle (:meth:`MissionConfig.approach_hold_s`'s terms),
+        and it is quicker than a stop (:meth:`_faster_in_motion`); otherwise it is
+        a stop.
         """
-        from exporters.corners import SAME_POSITION_M, corner_radius_m
+        from exporters.corners import SAME_POSITION_M, corners_clear
 
         cfg = self.cfg
         if cfg.capture != "fly_through" or self.checker is None:
             return {}
         out: dict[int, float] = {}
-        safety = float(self.checker.safety_distance_m)
         pos = {k: j for j, (k, _, _) in enumerate(order)}
         since_m, last = 0.0, prev
         for k, q in enumerate(flight):
@@ -471,14 +473,14 @@ class _Emitter:
             if k + 1 >= len(flight) or min(np.linalg.norm(q.p - a), np.linalg.norm(flight[k + 1].p - q.p)) \
                     < SAME_POSITION_M:
                 continue
-            radius = corner_radius_m(a, q.p, flight[k + 1].p)
-            clear = float(np.asarray(self.checker.segment_clearance_m(q.p[None], q.p[None]))[0])
-            zone = float(np.asarray(self.checker.zone_distance_m(q.p[None]))[0])
-            if clear < safety + radius + ROUNDING_MARGIN_M or zone <= radius + ROUNDING_MARGIN_M:
+            if not corners_clear(a[None], q.p[None], flight[k + 1].p[None], self.checker,
+                                 margin_m=ROUNDING_MARGIN_M)[0][0]:
                 continue
             need = float(cfg.settle_s)
             turn = cfg._turn_deg(180.0 if before is None else yaw - before)
-            if cfg.gimbal == "tilt" and turn > 0.0:
+            if turn > 0.0:
+                # tilt-only: the vehicle turns; pan-tilt: the gimbal pans, no faster than the vehicle turns (in
+                # SITL a pan-tilt photo in motion after a short leg was up to 44 deg of pan short of its yaw)
                 need += 0.5 + turn / cfg.yaw_rate_deg_s + (cfg.settle_for_turn_s(turn) - cfg.settle_s)
             if self._approach_s(approach_m) < need:
                 continue
@@ -490,8 +492,31 @@ class _Emitter:
             if not (math.isfinite(speed) and speed > 0.0):
                 raise ExportError(f"pose {order[j][1]} has speed_m_s = {speed!r}; a pose flown through needs a "
                                   "positive speed")
-            out[k] = min(speed, float(cfg.hover_speed_m_s))
+            speed = min(speed, float(cfg.hover_speed_m_s))
+            vin, vout = q.p - a, flight[k + 1].p - q.p
+            bend = float(vin @ vout) / float(np.linalg.norm(vin) * np.linalg.norm(vout))   # cos of the path's turn
+            if bend <= 0.0 or not self._faster_in_motion(float(np.linalg.norm(vin)), float(np.linalg.norm(vout)),
+                                                         speed * 0.5 * (1.0 + bend), turn, approach_m):
+                continue                       # a turn of 90 deg or more stops the vehicle anyway
+            out[k] = speed
         return out
+
+    def _faster_in_motion(self, leg_in_m: float, leg_out_m: float, speed_m_s: float, turn_deg: float,
+                          approach_m: float) -> bool:
+        """Whether flying through a pose at ``speed_m_s`` beats stopping there (halves of both legs and the hold).
+
+        A photo in motion is slow where the blur bound is low: a stop-and-go leg at the inspection speed with
+        the hold at the pose (:meth:`MissionConfig.approach_hold_s`) can be quicker than the legs at the
+        blur-bound speed, and then the pose is a stop (no time gained, no position error).
+        """
+        from exporters.timing import DEFAULT_TIME_MODEL as m, leg_time_s
+
+        hover = float(self.cfg.hover_speed_m_s)
+        t_stop = (0.5 * (leg_time_s(leg_in_m, hover, m.accel_m_s2, jerk_m_s3=m.jerk_m_s3)
+                         + leg_time_s(leg_out_m, hover, m.accel_m_s2, jerk_m_s3=m.jerk_m_s3))
+                  + self.cfg.approach_hold_s(turn_deg, self._approach_s(approach_m)) + m.stop_overhead_s)
+        t_fly = 0.5 * (leg_in_m + leg_out_m) / speed_m_s + m.pass_overhead_s
+        return t_fly < t_stop
 
     def _roi(self, p: NDArray[np.float64], pose: Mapping[str, Any], label: str) -> MissionItem | None:
         """The DO_SET_ROI_LOCATION that points the camera of ``pose`` from ``p``; None for a near-vertical pose."""

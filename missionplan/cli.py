@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 from pathlib import Path
 from typing import Any, Sequence
@@ -364,6 +365,14 @@ def _print_plan_summary(plan: Any, written: list[Path], timings: dict[str, float
         ("battery", f"{sm.battery_time_s / 60:g} min, {sm.battery_reserve * 100:g} % reserve: at most "
                     f"{sm.sortie_time_limit_s / 60:.1f} min and {sm.sortie_item_limit} items per sortie"),
     ]
+    ft = sm.fly_through
+    if ft:
+        v = ft.get("speed_m_s_p10_p50_p90") or [math.nan] * 3
+        rows.append(("fly-through", f"{ft['poses_flown_through']} of {sm.n_poses} poses photographed in motion "
+                                    f"(speed p10/p50/p90 {v[0]:.2f}/{v[1]:.2f}/{v[2]:.2f} m/s, modelled error at "
+                                    f"most {ft['error_m_max']:.2f} m); coverage by poses as flown "
+                                    f"{ft['coverage_as_flown'] * 100:.2f} % (at rest "
+                                    f"{ft['coverage_at_rest'] * 100:.2f} %)"))
     several = len(plan.launches_m) > 1
     if several:
         rows.append(("launch points", f"{len(plan.launches_m)} ([[takeoff]]); {sm.relocations} move(s) between them "
@@ -374,7 +383,6 @@ def _print_plan_summary(plan: Any, written: list[Path], timings: dict[str, float
         rows.append((f"sortie {so.index} of {so.of}",
                      f"{so.time_s / 60:.1f} min ({so.battery_share * 100:.0f} % of a battery), {Ls.total:.1f} m "
                      f"(transits {Ls.outbound:.1f} + {Ls.return_:.1f} m), {so.items} items, {so.photos} photos{where}"))
-    import math
 
     if exported and math.isfinite(sm.min_rtl_alt_m):
         rows.append(("min RTL altitude", f"{sm.min_rtl_alt_m:.1f} m above home (the mission itself never uses RTL)"))

@@ -151,6 +151,11 @@ class PlanPoses:
         The sortie (1-based) that takes each pose.
     faces_indptr : (p + 1,) int64, faces : (q,) int32
         CSR lists of the faces each pose sees.
+    capture : (p,) object (str)
+        ``"stop"``, or ``"fly_through"`` for a photo in motion (``mission.capture``).
+    speed_m_s, position_error_m : (p,) float64
+        For a pose flown through: its speed and the modelled bound of the photo's
+        distance from the pose (NaN otherwise; :mod:`missionplan.planning.fly_through`).
     """
 
     path_index: NDArray[np.int32]
@@ -164,6 +169,17 @@ class PlanPoses:
     sortie: NDArray[np.int32]
     faces_indptr: NDArray[np.int64]
     faces: NDArray[np.int32]
+    capture: tuple[str, ...] = ()
+    speed_m_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    position_error_m: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self) -> None:
+        p = int(self.path_index.shape[0])
+        if len(self.capture) != p:
+            object.__setattr__(self, "capture", ("stop",) * p)
+        for name in ("speed_m_s", "position_error_m"):
+            if np.asarray(getattr(self, name)).shape != (p,):
+                object.__setattr__(self, name, readonly(np.full(p, np.nan)))
 
     def __len__(self) -> int:
         return int(self.path_index.shape[0])
@@ -192,6 +208,10 @@ class PlanPoses:
                 sortie=_arr([r.get("sortie", 0) for r in rows], np.int32, (), "poses[].sortie"),
                 faces_indptr=readonly(indptr),
                 faces=readonly(np.concatenate(lists) if p else np.zeros(0, np.int32)),
+                capture=tuple(_capture(r.get("capture", "stop"), k) for k, r in enumerate(rows)),
+                speed_m_s=_arr([_f(r.get("speed_m_s")) for r in rows], np.float64, (), "poses[].speed_m_s"),
+                position_error_m=_arr([_f(r.get("position_error_m")) for r in rows], np.float64, (),
+                                      "poses[].position_error_m"),
             )
         except (KeyError, TypeError) as exc:
             raise PlanFileError(f"plan.json poses are malformed: {exc!r}") from None
@@ -202,7 +222,21 @@ class PlanPoses:
                  "local_m": self.position_m[k].tolist(), "wgs84": self.wgs84[k].tolist(),
                  "direction": self.direction[k].tolist(), "pitch_deg": float(self.pitch_deg[k]),
                  "yaw_local_deg": float(self.yaw_local_deg[k]), "yaw_north_deg": float(self.yaw_north_deg[k]),
-                 "faces": self.faces_of(k).tolist(), "sortie": int(self.sortie[k])} for k in range(len(self))]
+                 "faces": self.faces_of(k).tolist(), "sortie": int(self.sortie[k]), **self._motion(k)}
+                for k in range(len(self))]
+
+    def _motion(self, k: int) -> dict[str, Any]:
+        """A pose flown through: its capture, speed and modelled error (nothing for a stop, as before)."""
+        if self.capture[k] != "fly_through":
+            return {}
+        return {"capture": "fly_through", "speed_m_s": float(self.speed_m_s[k]),
+                "position_error_m": float(self.position_error_m[k])}
+
+
+def _capture(value: Any, k: int) -> str:
+    if value not in ("stop", "fly_through"):
+        raise PlanFileError(f"plan.json poses[{k}].capture = {value!r} is not 'stop' or 'fly_through'")
+    return str(value)
 
 
 @dataclass(frozen=True)
@@ -391,6 +425,7 @@ class PlanSummary:
     min_rtl_alt_m: float = math.nan
     notes: tuple[str, ...] = ()
     relocations: int = 0
+    fly_through: Mapping[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -401,6 +436,8 @@ class PlanSummary:
             "sortie_item_limit": self.sortie_item_limit, "relocations": self.relocations, "notes": list(self.notes)}
         if math.isfinite(self.min_rtl_alt_m):
             out["min_rtl_alt_m"] = self.min_rtl_alt_m
+        if self.fly_through is not None:
+            out["fly_through"] = dict(self.fly_through)
         return out
 
     @classmethod
@@ -411,7 +448,8 @@ class PlanSummary:
                    mission_items=int(d.get("mission_items", 0)), battery_time_s=_f(d.get("battery_time_s")),
                    battery_reserve=_f(d.get("battery_reserve")), sortie_time_limit_s=_f(d.get("sortie_time_limit_s")),
                    sortie_item_limit=int(d.get("sortie_item_limit", 0)), min_rtl_alt_m=_f(d.get("min_rtl_alt_m")),
-                   notes=tuple(str(n) for n in d.get("notes") or ()), relocations=int(d.get("relocations", 0)))
+                   notes=tuple(str(n) for n in d.get("notes") or ()), relocations=int(d.get("relocations", 0)),
+                   fly_through=dict(d["fly_through"]) if isinstance(d.get("fly_through"), Mapping) else None)
 
 
 @dataclass(frozen=True, eq=False)

@@ -278,6 +278,9 @@ def _plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]
             "yaw_local_deg": float(poses.yaw_local_deg[k]), "yaw_north_deg": float(yaw_north[k]),
             "faces": faces,
         })
+    fly_summary = None
+    if mcfg.capture == "fly_through" and pose_list:
+        fly_summary = _annotate_fly_through(prep, poses, pose_list, pitch_flown, yaw_north, frame, checker)
     t0 = time.perf_counter()
     _tick(progress, "sorties", 0.0)
     launches = prep.space.launch_points()
@@ -359,7 +362,33 @@ def _plan_dict(prep, outcome: OptimiserOutcome, frame, timings: dict[str, float]
                     "sortie_time_limit_s": float(sp.time_limit_s), "sortie_item_limit": int(sp.item_limit),
                     "relocations": int(sp.relocations), "notes": notes},
     }
+    if fly_summary is not None:
+        plan["summary"]["fly_through"] = fly_summary
     return clean_for_json(plan)
+
+
+def _annotate_fly_through(prep, poses, pose_list: list[dict[str, Any]], pitch_flown: np.ndarray,  # type: ignore[no-untyped-def]
+                          yaw_north: np.ndarray, frame, checker) -> dict[str, Any]:
+    """``mission.capture = "fly_through"``: each pose's capture, speed and modelled error (plan.json poses)."""
+    from missionplan.planning.fly_through import plan_fly_through
+    from missionplan.planning.pipeline import visibility_config
+    from missionplan.visibility.camera import half_vertical_fov_deg
+
+    site = prep.site
+    dirs = frame.yaw_pitch_to_direction(np.asarray(yaw_north, float), np.asarray(pitch_flown, float))
+    ft = plan_fly_through(prep.structure, np.asarray(poses.position_m, float), dirs, np.asarray(poses.node),
+                          np.asarray(poses.path_index), [np.asarray(pose["faces"], np.int32) for pose in pose_list],
+                          np.asarray(pitch_flown, float), checker, site.camera, site.mission,
+                          visibility_config(site), fov_half_vertical_deg=half_vertical_fov_deg(site.camera),
+                          target=float(prep.problem.coverage_target))
+    for k, pose in enumerate(pose_list):
+        pose["capture"] = ft.capture[k]
+        pose["blur_speed_m_s"] = float(ft.blur_speed_m_s[k])
+        pose["clearance_m"] = float(ft.clearance_m[k])
+        if ft.capture[k] == "fly_through":
+            pose["speed_m_s"] = float(ft.speed_m_s[k])
+            pose["position_error_m"] = float(ft.error_m[k])
+    return ft.summary()
 
 
 def _scene_of(structure) -> Scene:  # type: ignore[no-untyped-def]

@@ -93,6 +93,24 @@ class CameraConfig:
         Gimbal pitch limits (+ up), degrees, in [-90, 90], min <= max.
         Defaults -90 / 90: any direction, as in the paper. ArduPilot's mount
         default is -90 / +20 (MNT1_PITCH_MAX), which forbids upward shots.
+    image_width_px : int
+        Image width, pixels, [16, 100000]; default 5472 (a 20 MP 1-inch
+        inspection camera). With the horizontal angle (``fov_deg`` for the
+        cone, ``fov_h_deg`` for the rect) it gives the ground sample distance
+        ``GSD = d * 2 tan(fov_h / 2) / image_width_px`` at distance ``d``.
+    exposure_s : float
+        Shutter (exposure) time, s, (0, 1]; default 0.001 (1/1000 s, a daylight
+        inspection setting). Only ``mission.capture = "fly_through"`` uses it.
+    blur_max_px : float
+        Largest motion blur a photo taken in motion may have, pixels, (0, 10];
+        default 0.5. A photo taken at speed ``v`` from distance ``d`` smears
+        ``v * exposure_s / GSD(d)`` pixels, so the speed at a pose is at most
+        ``blur_max_px * GSD(d) / exposure_s`` (:meth:`blur_speed_m_s`).
+    trigger_latency_s : float
+        Time from the autopilot's trigger to the exposure, s, [0, 2]; default
+        0.05 (a camera triggered by MAVLink or a hot-shoe line without
+        autofocus). In motion the photo is taken this much later, that is
+        ``v * trigger_latency_s`` metres past the trigger point.
 
     Raises
     ------
@@ -107,6 +125,10 @@ class CameraConfig:
     fov_v_deg: float = 62.0
     pitch_min_deg: float = -90.0
     pitch_max_deg: float = 90.0
+    image_width_px: int = 5472
+    exposure_s: float = 0.001
+    blur_max_px: float = 0.5
+    trigger_latency_s: float = 0.05
 
     def __post_init__(self) -> None:
         if not isinstance(self.model, str) or self.model.lower() not in _MODELS:
@@ -133,6 +155,34 @@ class CameraConfig:
                 f"camera.pitch_min_deg = {self.pitch_min_deg!r} is above camera.pitch_max_deg = "
                 f"{self.pitch_max_deg!r}: the minimum pitch must be <= the maximum"
             )
+        w = self.image_width_px
+        if isinstance(w, bool) or not isinstance(w, (int, np.integer)) or not 16 <= int(w) <= 100000:
+            raise ConfigError(f"camera.image_width_px = {w!r} is out of range: an image width in pixels, an "
+                              "integer in [16, 100000]")
+        object.__setattr__(self, "image_width_px", int(w))
+        for key, lo, hi, lo_open, what in (("exposure_s", 0.0, 1.0, True, "an exposure time in seconds"),
+                                           ("blur_max_px", 0.0, 10.0, True, "a blur in pixels"),
+                                           ("trigger_latency_s", 0.0, 2.0, False, "a latency in seconds")):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                    or not math.isfinite(float(value)) or (value <= lo if lo_open else value < lo) or value > hi:
+                raise ConfigError(f"camera.{key} = {value!r} is out of range: {what} in "
+                                  f"{'(' if lo_open else '['}{lo:g}, {hi:g}]")
+            object.__setattr__(self, key, float(value))
+
+    @property
+    def horizontal_fov_deg(self) -> float:
+        """Full horizontal image angle, degrees: ``fov_deg`` (cone) or ``fov_h_deg`` (rect)."""
+        return self.fov_deg if self.model == "cone" else self.fov_h_deg
+
+    def gsd_m(self, distance_m: "float | NDArray[np.float64]") -> "float | NDArray[np.float64]":
+        """Ground sample distance (metres a pixel) at ``distance_m`` along the axis, (n,) or scalar."""
+        return np.asarray(distance_m, np.float64) * 2.0 * math.tan(math.radians(0.5 * self.horizontal_fov_deg)) \
+            / self.image_width_px
+
+    def blur_speed_m_s(self, distance_m: "float | NDArray[np.float64]") -> "float | NDArray[np.float64]":
+        """Highest speed whose motion blur at ``distance_m`` is ``blur_max_px``: ``blur_max_px * GSD / exposure_s``."""
+        return self.blur_max_px * self.gsd_m(distance_m) / self.exposure_s
 
 
 def half_vertical_fov_deg(camera: CameraConfig) -> float:

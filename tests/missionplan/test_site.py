@@ -149,7 +149,8 @@ def test_load_site__out_of_range_value_named(key: str, value: Any, pattern: str)
 
 def test_load_site__every_table_sampled() -> None:
     sampled = {k.split(".")[0] for k, _, _ in BAD_VALUES} | {"obstacles", "focus_zones", "no_fly_zones"}
-    keys = {f.name for f in dataclasses.fields(SiteConfig) if f.init} - {"base_dir", "source_path"}
+    # more_takeoffs: the later [[takeoff]] tables (their bad values: tests/missionplan/planning/test_launch_points.py)
+    keys = {f.name for f in dataclasses.fields(SiteConfig) if f.init} - {"base_dir", "source_path", "more_takeoffs"}
     assert sampled >= keys, f"no out-of-range sample for: {sorted(keys - sampled)}"
 
 

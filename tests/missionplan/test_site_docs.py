@@ -38,8 +38,9 @@ DERIVED = {
     "mission.pitch_min_deg": "camera.pitch_min_deg",
     "mission.pitch_max_deg": "camera.pitch_max_deg",
 }
-#: SiteConfig fields that load_site fills in (where the file is), not keys of the file.
-NOT_KEYS = {"base_dir", "source_path"}
+#: SiteConfig fields that load_site fills in (where the file is), not keys of the file; ``more_takeoffs`` holds
+#: the second and later ``[[takeoff]]`` tables, whose keys are the [takeoff] keys documented once.
+NOT_KEYS = {"base_dir", "source_path", "more_takeoffs"}
 #: Arrays of tables whose element type is not a dataclass: the zone kinds of zones.zone_from_dict.
 ZONE_KINDS = {"box": BoxZone, "prism": PrismZone}
 
