@@ -79,6 +79,8 @@ ROI_DISTANCE_M = 200.0
 #: a pose steeper than this (|pitch|, deg) cannot get its yaw from an ROI (the ROI is almost straight above or
 #: below: at 85 deg, 0.1 m of position error turns the yaw by 0.3 deg) and is flown with ``pointing = 'stop'``.
 ROI_MAX_ABS_PITCH_DEG = 85.0
+#: ArduCopter ignores a DO_CHANGE_SPEED below this (AC_WPNav WPNAV_WP_SPEED_MIN_CMS, 4.7), m/s
+ARDUCOPTER_MIN_SPEED_M_S = 0.1
 #: hold at every transit corner, s: a whole second (Copter stores holds as integer seconds),
 #: the shortest hold that makes ArduCopter stop there instead of cutting the corner.
 TRANSIT_CORNER_HOLD_S = 1.0
@@ -493,6 +495,8 @@ class _Emitter:
                 raise ExportError(f"pose {order[j][1]} has speed_m_s = {speed!r}; a pose flown through needs a "
                                   "positive speed")
             speed = min(speed, float(cfg.hover_speed_m_s))
+            if speed < ARDUCOPTER_MIN_SPEED_M_S:
+                continue                       # ArduCopter would ignore the DO_CHANGE_SPEED and fly faster
             vin, vout = q.p - a, flight[k + 1].p - q.p
             bend = float(vin @ vout) / float(np.linalg.norm(vin) * np.linalg.norm(vout))   # cos of the path's turn
             if bend <= 0.0 or not self._faster_in_motion(float(np.linalg.norm(vin)), float(np.linalg.norm(vout)),

@@ -61,7 +61,7 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["AXIS_ERROR_DEG", "FlyThrough", "MAX_ABS_PITCH_DEG", "TRACK_ERROR_M", "TRACK_LAG_S", "narrowed_camera",
+__all__ = ["AXIS_ERROR_DEG", "FlyThrough", "MAX_ABS_PITCH_DEG", "MIN_SPEED_M_S", "TRACK_ERROR_M", "TRACK_LAG_S", "narrowed_camera",
            "plan_fly_through", "position_error_m"]
 
 log = logging.getLogger(__name__)
@@ -74,6 +74,9 @@ TRACK_LAG_S = 0.35
 #: poses steeper than this (|pitch|, deg) are never flown through: in SITL a tilt-only photo in motion at -84 deg
 #: was 4.7-5.9 deg off its axis (the vehicle's tilt and yaw at the blend), every other one within 4.44 deg
 MAX_ABS_PITCH_DEG = 80.0
+#: ArduCopter ignores a DO_CHANGE_SPEED below this (AC_WPNav WPNAV_WP_SPEED_MIN_CMS = 10 cm/s, 4.7): it would
+#: keep flying faster, so a pose whose blur bound is lower stops, m/s
+MIN_SPEED_M_S = 0.1
 #: camera-axis error of a photo in motion, degrees (the gimbal lags the vehicle's turn at the blend): the recount
 #: narrows the field of view by this much on every side
 AXIS_ERROR_DEG = 5.0
@@ -236,9 +239,21 @@ def plan_fly_through(structure: Any, positions_m: NDArray[np.float64], direction
             why = f"steeper than {ROI_MAX_ABS_PITCH_DEG:g} deg (no ROI)"
         elif abs(float(pitch_deg[k])) > MAX_ABS_PITCH_DEG:
             why = f"steeper than {MAX_ABS_PITCH_DEG:g} deg (the camera axis strays in motion)"
+        elif speed[k] < MIN_SPEED_M_S:
+            why = f"its blur bound is below ArduCopter's slowest speed {MIN_SPEED_M_S:g} m/s"
         if why is not None:
             fly[k] = False
             reasons[why] = reasons.get(why, 0) + 1
+    slow = [k for k in range(n) if speed[k] < MIN_SPEED_M_S]
+    if n and len(slow) == n:
+        from missionplan.errors import ConfigError
+
+        raise ConfigError(
+            f"mission.capture = 'fly_through': camera.exposure_s = {camera.exposure_s:g} s with camera.blur_max_px = "
+            f"{camera.blur_max_px:g} allows at most {float(np.max(speed)):.3f} m/s at any pose (GSD "
+            f"{float(np.max(camera.gsd_m(near))) * 1000:.2f} mm at the farthest), below ArduCopter's slowest "
+            f"waypoint speed {MIN_SPEED_M_S:g} m/s, so no photo can be taken in motion: shorten the exposure, "
+            f"accept more blur, or set mission.capture = 'stop'")
     err = np.where(fly, position_error_m(speed, camera.trigger_latency_s), 0.0)
     robust = list(faces)
     cand = np.flatnonzero(fly)

@@ -291,10 +291,18 @@ def _pointing(seed: int) -> str:
     return "approach" if seed % 2 == 0 else "stop"
 
 
+def _capture_sets(seed: int) -> list[str]:
+    """Every fourth seed (all 'approach') takes photos in motion, with a short exposure so that many poses fly through."""
+    if seed % 4:
+        return []
+    return ["--set", 'mission.capture="fly_through"', "--set", "camera.exposure_s=0.00025",
+            "--set", "camera.trigger_latency_s=0.0"]
+
+
 def _plan_args(method: str, seed: int) -> list[str]:
     sets = list(GA_SETS) if method == "ga" else list(FAST_PLAN_SETS)
     return ["plan", "site.toml", "--out", "out", "-q", "--no-report", *sets,
-            "--set", f"mission.pointing={_pointing(seed)}"]
+            "--set", f"mission.pointing={_pointing(seed)}", *_capture_sets(seed)]
 
 
 @pytest.fixture(scope="module")
@@ -318,9 +326,10 @@ def random_runs(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPat
         pool.close()
 
 
-@pytest.mark.parametrize("seed", [pytest.param(s, id=f"{s}-{m}-{_pointing(s)}") for s, m in DEFAULT_SEEDS]
-                         + [pytest.param(s, id=f"{s}-{m}-{_pointing(s)}", marks=pytest.mark.slow)
-                            for s, m in SLOW_SEEDS])
+@pytest.mark.parametrize("seed", [pytest.param(s, id=f"{s}-{m}-{_pointing(s)}{'-fly' if s % 4 == 0 else ''}")
+                                  for s, m in DEFAULT_SEEDS]
+                         + [pytest.param(s, id=f"{s}-{m}-{_pointing(s)}{'-fly' if s % 4 == 0 else ''}",
+                                         marks=pytest.mark.slow) for s, m in SLOW_SEEDS])
 def test_safety__random_structure(seed: int, random_runs: dict[int, Any]) -> None:
     scene, run = random_runs[seed]
     assert run.proc.returncode == 0, f"plan failed on random scene {seed}" + describe(run.proc)

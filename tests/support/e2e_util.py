@@ -786,6 +786,7 @@ class FlownMission:
     frames: tuple[int, ...]
     takeoff_latlon: tuple[float, float]
     land_latlon: tuple[float, float]
+    pass_through: tuple[int, ...] = ()      # polyline vertices of hold-free waypoints a waypoint follows
 
 
 def read_flown_mission(path: Path, frame: Any) -> FlownMission:
@@ -810,6 +811,7 @@ def read_flown_mission(path: Path, frame: Any) -> FlownMission:
     cmds: list[int] = []
     frames: list[int] = []
     take_ll = land_ll = (math.nan, math.nan)
+    wp_hold: dict[int, float] = {}          # polyline index -> hold of the NAV_WAYPOINT that put it there
 
     def amsl(it: Any) -> float:
         if it.frame in (3, 6):   # GLOBAL_RELATIVE_ALT(_INT)
@@ -832,6 +834,8 @@ def read_flown_mission(path: Path, frame: Any) -> FlownMission:
             if lat == 0.0 and lon == 0.0:
                 lat, lon = cur_geo[0], cur_geo[1]
             poly.append(frame.from_wgs84(np.array([[lat, lon, amsl(it)]]))[0])
+            if it.command == 16:
+                wp_hold[len(poly) - 1] = float(it.param1)
         elif it.command == NAV_LAND:
             land_ll = (float(it.x), float(it.y))
             lat, lon = land_ll
@@ -846,8 +850,11 @@ def read_flown_mission(path: Path, frame: Any) -> FlownMission:
         elif 16 <= it.command < 80 or it.command in (82, 83, 84, 85, 92, 94, 95):
             raise AssertionError(f"item {it.seq}: unexpected NAV command {it.command}")
         # DO_ / CONDITION_ / IMAGE_ items do not move the vehicle
-    return FlownMission(home_m=home_m, polyline_m=np.array(poly), commands=tuple(cmds), frames=tuple(frames),
-                        takeoff_latlon=take_ll, land_latlon=land_ll)
+    P = np.array(poly)
+    passing = tuple(i for i, h in wp_hold.items() if h <= 0.0 and (i + 1) in wp_hold
+                    and np.linalg.norm(P[i + 1] - P[i]) >= 0.05 and np.linalg.norm(P[i] - P[i - 1]) >= 0.05)
+    return FlownMission(home_m=home_m, polyline_m=P, commands=tuple(cmds), frames=tuple(frames),
+                        takeoff_latlon=take_ll, land_latlon=land_ll, pass_through=passing)
 
 
 def frame_of_plan(plan: Mapping[str, Any]) -> Any:
@@ -1007,6 +1014,14 @@ def check_flown_mission(wp: Path, plan: Mapping[str, Any], truth: "Truth", path_
             bad.append(f"mission leg {k} at the takeoff point is not vertical")
     bad += violations_points(truth, poly[1:-1], "mission position", slack_m=FILE_SLACK_M)
     bad += violations_legs(truth, poly[:-1], poly[1:], "mission leg", slack_m=FILE_SLACK_M, ground_exempt=[0, last])
+    # a waypoint flown through is a rounded corner: ArduCopter's blended target stays in the parallelogram
+    # C - r d_in + q d_out (r, q up to half of each leg, exporters/corners.py); 9 segments across it, 1/8 apart,
+    # must keep the safety distance too (a sampled check, by this file's exact segment distance)
+    for i in fm.pass_through:
+        vin, vout = 0.5 * (poly[i] - poly[i - 1]), 0.5 * (poly[i + 1] - poly[i])
+        f = np.linspace(0.0, 1.0, 9)[:, None]
+        sa = poly[i] - f * vin
+        bad += violations_legs(truth, sa, sa + vout, f"rounded corner at mission position {i}", slack_m=FILE_SLACK_M)
     # the mission passes through every inspection path point (merged points lie on the merged legs); with
     # mission.pointing = 'approach' (the ArduPilot default) through every pose-bearing one: pose-less points
     # are flown past where the straight leg is clear, and those legs are checked above like every other

@@ -771,3 +771,11 @@ def test_coverage__unreachable_absolute_target_states_the_maximum(tmp_path: Path
     fracs = [float(x) for x in re.findall(r"(?<![\d.])(0\.\d+)(?![\d%])", line)]
     assert any(abs(x - achievable) < 1e-4 for x in shares + fracs), \
         f"the message does not state the achievable maximum {achievable:.4f}: {line}"
+
+
+def test_plan__fly_through_with_an_exposure_no_photo_can_meet_is_refused_and_writes_nothing(tmp_path: Path) -> None:
+    proc = run_cli(["plan", "--out", "out", "-q", "--no-report", *FAST_PLAN_SETS,
+                    "--set", 'mission.capture="fly_through"', "--set", "camera.exposure_s=0.5"], cwd=tmp_path)
+    assert_user_error(proc, r"camera\.exposure_s = 0\.5 s", r"no photo can be taken in motion",
+                      r"mission\.capture = 'stop'")
+    assert not (tmp_path / "out").exists()

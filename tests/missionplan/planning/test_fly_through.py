@@ -77,3 +77,13 @@ def test_plan_fly_through__a_larger_error_only_ever_loses_coverage(box_bridge):
     large, _ = _plan(box_bridge, target=0.0, trigger_latency_s=2.0)
     assert large.coverage <= small.coverage + 1e-12 <= small.coverage_at_rest + 2e-12
     assert large.summary()["error_m_max"] > small.summary()["error_m_max"]
+
+
+def test_plan_fly_through__an_exposure_no_pose_can_meet_is_one_clear_error(box_bridge):
+    # 1/10 s at 2.5 m: 0.5 px of a 0.9 mm GSD in 0.1 s is 4.6 mm/s, far below ArduCopter's slowest 0.1 m/s
+    with pytest.raises(ConfigError, match=r"camera.exposure_s = 0.1 s .* below ArduCopter's slowest waypoint speed "
+                                          r"0.1 m/s, so no photo can be taken in motion"):
+        _plan(box_bridge, target=0.5, exposure_s=0.1)
+    # 1/50 s: 23 mm/s, still too slow; the poses would all stop, which is what the error says
+    with pytest.raises(ConfigError, match="shorten the exposure"):
+        _plan(box_bridge, target=0.5, exposure_s=0.02)
