@@ -91,9 +91,10 @@ class MissionConfig:
         is too short for) is a stop as with ``'stop'``
         (:mod:`missionplan.planning.fly_through`).
     cruise_speed_m_s : float
-        Ground speed on the transit legs, (0, 20] m/s.
+        Ground speed on the transit legs, [0.1, 20] m/s (ArduCopter ignores a
+        DO_CHANGE_SPEED below 0.1 m/s and keeps flying at the last speed).
     hover_speed_m_s : float
-        Ground speed along the inspection path (QGC's multirotor "hoverSpeed"), (0, 20] m/s.
+        Ground speed along the inspection path (QGC's multirotor "hoverSpeed"), [0.1, 20] m/s.
     takeoff_alt_m : float or None
         NAV_TAKEOFF climb height above the takeoff point.  None: the top of the
         plan's checked vertical climb.  A lower value adds a waypoint at the climb
@@ -197,7 +198,8 @@ class MissionConfig:
                 raise _bad(key, value, " | ".join(repr(c) for c in choices if c is not None)
                            + (" (or unset)" if None in choices else ""))
             object.__setattr__(self, key, norm)
-        for key, lo, hi, lo_open in (("cruise_speed_m_s", 0.0, 20.0, True), ("hover_speed_m_s", 0.0, 20.0, True),
+        # ArduCopter ignores a speed below 0.1 m/s (AC_WPNav WPNAV_WP_SPEED_MIN_CMS): it would keep the last one
+        for key, lo, hi, lo_open in (("cruise_speed_m_s", 0.1, 20.0, False), ("hover_speed_m_s", 0.1, 20.0, False),
                                      ("settle_s", 0.0, 30.0, False), ("turn_settle_factor", 0.0, 10.0, False),
                                      ("yaw_rate_deg_s", 0.0, 360.0, True),
                                      ("min_height_m", 0.0, 500.0, False), ("pitch_min_deg", -90.0, 90.0, False),

@@ -352,7 +352,7 @@ def test_config__bad_values_name_the_key():
     from exporters.errors import ExportConfigError
     with pytest.raises(ExportConfigError, match=r"mission.firmware = 'inav' is out of range"):
         MissionConfig(pointing="stop", firmware="inav")
-    with pytest.raises(ExportConfigError, match=r"mission.cruise_speed_m_s = 0.0 is out of range: allowed \(0.0, 20.0\]"):
+    with pytest.raises(ExportConfigError, match=r"mission.cruise_speed_m_s = 0.0 is out of range: allowed \[0.1, 20.0\]"):
         MissionConfig(pointing="stop", cruise_speed_m_s=0.0)
     with pytest.raises(ExportConfigError, match=r"camera.pitch_min_deg = 10.0 is above camera.pitch_max_deg = 0.0"):
         MissionConfig(pointing="stop", pitch_min_deg=10.0, pitch_max_deg=0.0)

@@ -129,7 +129,7 @@ BAD_VALUES: list[tuple[str, Any, str]] = [
     ("optimizer.cover_tour.time_limit_s", 0.0, r"optimizer.cover_tour.time_limit_s = 0.0 is out of range"),
     ("optimizer.cover_tour.ilp_max_nodes", 0, r"optimizer.cover_tour.ilp_max_nodes = 0 is out of range"),
     ("optimizer.cover_tour.ilp", "yes", r"optimizer.cover_tour.ilp: expected true or false"),
-    ("mission.cruise_speed_m_s", -1.0, r"mission.cruise_speed_m_s = -1.0 is out of range: allowed \(0.0, 20.0\]"),
+    ("mission.cruise_speed_m_s", -1.0, r"mission.cruise_speed_m_s = -1.0 is out of range: allowed \[0.1, 20.0\]"),
     ("mission.hover_speed_m_s", 25.0, r"mission.hover_speed_m_s = 25.0 is out of range"),
     ("mission.takeoff_alt_m", 0.1, r"mission.takeoff_alt_m = 0.1 is out of range"),
     ("mission.hold_s", 200.0, r"mission.hold_s = 200.0 is out of range"),
