@@ -87,3 +87,19 @@ def test_plan_fly_through__an_exposure_no_pose_can_meet_is_one_clear_error(box_b
     # 1/50 s: 23 mm/s, still too slow; the poses would all stop, which is what the error says
     with pytest.raises(ConfigError, match="shorten the exposure"):
         _plan(box_bridge, target=0.5, exposure_s=0.02)
+
+
+def test_plan_poses__capture_fields_round_trip_and_a_stop_plan_is_unchanged():
+    from missionplan.errors import PlanFileError
+    from missionplan.planning.result import PlanPoses
+
+    base = {"path_index": 0, "node": 3, "local_m": [0, 0, 1], "direction": [1, 0, 0], "pitch_deg": 0.0,
+            "yaw_local_deg": 0.0, "yaw_north_deg": 90.0, "faces": [1, 2], "sortie": 1}
+    rows = [dict(base), dict(base, path_index=1, capture="fly_through", speed_m_s=0.45, position_error_m=0.27)]
+    poses = PlanPoses.from_rows(rows)
+    assert poses.capture == ("stop", "fly_through")
+    back = poses.rows()
+    assert "capture" not in back[0] and "speed_m_s" not in back[0]          # stop plans: plan.json as before
+    assert (back[1]["capture"], back[1]["speed_m_s"], back[1]["position_error_m"]) == ("fly_through", 0.45, 0.27)
+    with pytest.raises(PlanFileError, match=r"poses\[0\].capture = 'drift'"):
+        PlanPoses.from_rows([dict(base, capture="drift")])
