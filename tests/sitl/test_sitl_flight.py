@@ -103,3 +103,58 @@ def test_sitl_flight__sorties_from_a_second_launch_point(tmp_path: Path) -> None
         assert r["photos"] == r["expected"] > 0 and not r["missing_items"] and not r["extra_photos"], s
         assert r["pos_err_max_m"] <= POS_MAX_M and r["axis_err_max_deg"] <= AXIS_MAX_DEG, s
         assert r["landing_m"] <= LANDING_MAX_M and abs(r["time_ratio"] - 1.0) <= TIME_TOL, s
+
+
+def test_sitl_flight__photos_in_motion_within_their_modelled_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                                                                   ) -> None:
+    """The error model of mission.capture = 'fly_through', flown: the plan is made with the model switched off (so
+    that the recount keeps poses in motion although the poses have no slack for it), then every photo in motion
+    must land within the model's bound for its speed (0.10 m + 0.35 s * v, the SITL camera exposes at the
+    trigger) and axis error, every stop within the stop limits, the flight within 10 % of its estimate."""
+    import numpy as np
+
+    import missionplan
+    from exporters.readers import read_mission_file
+    from missionplan.planning import fly_through as F
+
+    axis_max_deg = F.AXIS_ERROR_DEG
+    e0, lag = F.TRACK_ERROR_M, F.TRACK_LAG_S     # the model's constants, before the plan switches them off
+    write_boxes_mesh(tmp_path / "table.obj", TABLE)
+    data = {"name": "table", "seed": 5,
+            "model": {"source": "table.obj", "units": "m", "remesh_max_edge_m": 0.7, "segments": 1},
+            "takeoff": {"position_m": [-8.0, 0.0, 0.0]}, "grid": {"interval_m": 1.0, "min_height_m": 0.5},
+            "coverage": {"target": 0.6}, "optimizer": {"method": "cover_tour"},
+            "camera": {"exposure_s": 0.00025, "trigger_latency_s": 0.0},
+            "mission": {"pointing": "approach", "gimbal": "tilt", "capture": "fly_through"}}
+    (tmp_path / "site.toml").write_text(to_toml(data), encoding="utf-8")
+    monkeypatch.setattr(F, "TRACK_ERROR_M", 0.0)
+    monkeypatch.setattr(F, "TRACK_LAG_S", 0.0)
+    monkeypatch.setattr(F, "AXIS_ERROR_DEG", 0.0)
+    plan = missionplan.plan(missionplan.load_site(tmp_path / "site.toml"))
+    monkeypatch.undo()
+    out = tmp_path / "out"
+    plan.save(out, missions=True)
+    speeds = {tuple(np.round(plan.poses.position_m[k], 3)): float(plan.poses.speed_m_s[k])
+              for k in range(len(plan.poses)) if plan.poses.capture[k] == "fly_through"}
+    assert speeds, "no pose was planned in motion"
+    results = sitl.fly_output_folder(out, binary=BINARY, gimbal="tilt", speedup=SPEEDUP)
+    moving = 0
+    for r in results:
+        s = _summary(r)
+        assert r["ok"] and r["photos"] == r["expected"] > 0 and not r["missing_items"], s
+        m = read_mission_file(out / f"mission_sortie{r['sortie']}of{r['of']}.plan")
+        seqs = {seq: it for seq, it in m.enumerated()}
+        for ph in r["per_photo"]:
+            nav = next(seqs[k] for k in range(ph["seq"] - 1, -1, -1) if seqs[k].command in (16, 22))
+            want = np.asarray(ph["at_local_m"]) - np.asarray(ph["pos_err_local_m"])
+            if nav.command == 16 and nav.param1 == 0.0 and ph["speed_m_s"] > 0.05:
+                moving += 1
+                near = min(speeds, key=lambda p: float(np.linalg.norm(np.subtract(p, want))))
+                bound = e0 + speeds[near] * lag
+                print(f"photo in motion: {ph['pos_err_m']:.3f} m (bound {bound:.3f} at {speeds[near]:.2f} m/s), "
+                      f"axis {ph['axis_err_deg']:.2f} deg")
+                assert ph["pos_err_m"] <= bound and ph["axis_err_deg"] <= axis_max_deg, (ph, s)
+            else:
+                assert ph["pos_err_m"] <= POS_MAX_M and ph["axis_err_deg"] <= AXIS_MAX_DEG, (ph, s)
+        assert r["landing_m"] <= LANDING_MAX_M and abs(r["time_ratio"] - 1.0) <= TIME_TOL, s
+    assert moving > 0, "no photo was taken in motion"
