@@ -478,12 +478,10 @@ class _Emitter:
             if not corners_clear(a[None], q.p[None], flight[k + 1].p[None], self.checker,
                                  margin_m=ROUNDING_MARGIN_M)[0][0]:
                 continue
-            need = float(cfg.settle_s)
+            # tilt-only: the vehicle turns; pan-tilt: the gimbal pans, no faster than the vehicle turns (in SITL a
+            # pan-tilt photo in motion after a short leg was up to 44 deg of pan short of its yaw)
             turn = cfg._turn_deg(180.0 if before is None else yaw - before)
-            if turn > 0.0:
-                # tilt-only: the vehicle turns; pan-tilt: the gimbal pans, no faster than the vehicle turns (in
-                # SITL a pan-tilt photo in motion after a short leg was up to 44 deg of pan short of its yaw)
-                need += 0.5 + turn / cfg.yaw_rate_deg_s + (cfg.settle_for_turn_s(turn) - cfg.settle_s)
+            need = float(cfg.settle_s) + cfg.turning_s(turn)
             if self._approach_s(approach_m) < need:
                 continue
             try:
@@ -588,12 +586,12 @@ class _Emitter:
         if self.checker is None or self.profile.name != "ardupilot":
             return items
         from exporters.corners import unclear_corners
-        from exporters.validate import _position_local
+        from exporters.validate import stored_positions_local
 
         nav = [(k, it) for k, it in enumerate(items) if it.command in NAV_COMMANDS]
         if len(nav) < 2:
             return items
-        pos = _position_local(self.mission(items), self.frame, nav)
+        pos = stored_positions_local(self.mission(items), self.frame, nav)
         out = list(items)
         for j, radius_m, clear_m in unclear_corners([it for _, it in nav], pos, start_m, self.checker):
             k, it = nav[j]

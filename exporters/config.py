@@ -366,6 +366,17 @@ class MissionConfig:
             return self.pointing
         return "approach" if self.firmware == "ardupilot" else "stop"
 
+    def turning_s(self, heading_change_deg: float) -> float:
+        """Seconds a turn of ``heading_change_deg`` takes before the camera settles, beyond ``settle_s``.
+
+        ``0.5 + |dheading| / yaw_rate_deg_s + (settle_for_turn_s(dheading) - settle_s)``, 0 without a turn: the
+        part of :meth:`approach_hold_s` an approach leg can absorb (and, for a pose flown through, must).
+        """
+        turn = self._turn_deg(heading_change_deg)
+        if turn <= 0.0:
+            return 0.0
+        return 0.5 + turn / self.yaw_rate_deg_s + (self.settle_for_turn_s(turn) - self.settle_s)
+
     def approach_hold_s(self, heading_change_deg: float, approach_s: float, arrival_speed_m_s: float = 0.0) -> float:
         """Hold at a pose flown with ``pointing = 'approach'`` (the ROI was set ``approach_s`` before arrival).
 
@@ -405,8 +416,7 @@ class MissionConfig:
         turn = self._turn_deg(heading_change_deg)
         need = float(self.settle_s)
         if self.gimbal == "tilt" and turn > 0.0:
-            turning = 0.5 + turn / self.yaw_rate_deg_s + (self.settle_for_turn_s(turn) - self.settle_s)
-            need += max(0.0, turning - max(0.0, float(approach_s)))
+            need += max(0.0, self.turning_s(turn) - max(0.0, float(approach_s)))
         if arrival_speed_m_s > FAST_ARRIVAL_M_S:
             need += FAST_ARRIVAL_EXTRA_S
         return float(max(1.0, math.ceil(need - 1e-9)))

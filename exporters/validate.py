@@ -87,8 +87,8 @@ class ValidationReport:
         return "\n".join(f"item {i}: {r}" if i >= 0 else f"mission: {r}" for i, r in self.problems)
 
 
-def _position_local(mission: Mission, frame: LocalFrame, items: Sequence[tuple[int, MissionItem]], *,
-                    stored: bool = True) -> NDArray[np.float64]:
+def stored_positions_local(mission: Mission, frame: LocalFrame, items: Sequence[tuple[int, MissionItem]], *,
+                           stored: bool = True) -> NDArray[np.float64]:
     """Local positions of ``items``: as the vehicle stores them (:func:`exporters.raw.stored_position`)
     or, with ``stored=False``, as written."""
     raw = np.array([[it.x_lat_deg, it.y_lon_deg, it.z_alt_m] for _, it in items], dtype=np.float64).reshape(-1, 3)
@@ -187,8 +187,8 @@ def validate_mission(mission: Mission, frame: LocalFrame, checker: Any, cfg: Mis
     if not nav:
         problems.append((0, "the mission has no takeoff, waypoint or landing"))
         return _report(problems)
-    pos = _position_local(mission, frame, nav)
-    written = _position_local(mission, frame, nav, stored=False)
+    pos = stored_positions_local(mission, frame, nav)
+    written = stored_positions_local(mission, frame, nav, stored=False)
     first_nav = next(seq for seq, it in items if it.command in NAV_COMMANDS or it.command == CMD.NAV_RETURN_TO_LAUNCH)
     if nav[0][1].command != CMD.NAV_TAKEOFF or nav[0][0] != first_nav:
         problems.append((first_nav, "the mission must start with NAV_TAKEOFF at the takeoff point"))
@@ -287,7 +287,7 @@ def _roi_pitch_problems(mission: Mission, frame: LocalFrame, items: list[tuple[i
             and abs(it.x_lat_deg) <= 90.0]
     if not any(it.command == CMD.DO_SET_ROI_LOCATION for _, it in rows):
         return []
-    local = dict(zip((seq for seq, _ in rows), _position_local(mission, frame, rows)))
+    local = dict(zip((seq for seq, _ in rows), stored_positions_local(mission, frame, rows)))
     out: list[tuple[int, str]] = []
     pos = roi = None
     for seq, it in items:

@@ -136,13 +136,18 @@ class FlyThrough:
                 "coverage_as_flown": self.coverage, "coverage_at_rest": self.coverage_at_rest}
 
 
-def _counts(n_faces: int, node: Sequence[int], faces: Sequence[NDArray[np.int32]]) -> NDArray[np.int32]:
-    """Distinct nodes whose pose sees each face (the coverage rule of missionplan.poses.coverage)."""
-    pairs = {(int(i), int(j)) for i, fa in zip(node, faces) for j in fa.tolist()}
-    out = np.zeros(n_faces, np.int32)
-    for _, j in pairs:
-        out[j] += 1
-    return out
+def _pair_counts(n_faces: int, node: Sequence[int], faces: Sequence[NDArray[np.int32]]
+                 ) -> tuple[dict[tuple[int, int], int], NDArray[np.int32]]:
+    """(node, face) -> poses at that node that see the face, and per face its distinct nodes (the coverage rule of
+    missionplan.poses.coverage)."""
+    pair: dict[tuple[int, int], int] = {}
+    for i, fa in zip(node, faces):
+        for j in fa.tolist():
+            pair[(int(i), j)] = pair.get((int(i), j), 0) + 1
+    counts = np.zeros(n_faces, np.int32)
+    for (_, j) in pair:
+        counts[j] += 1
+    return pair, counts
 
 
 def _share(area: NDArray[np.float64], weight: NDArray[np.int64], counts: NDArray[np.int32]) -> float:
@@ -222,8 +227,7 @@ def plan_fly_through(structure: Any, positions_m: NDArray[np.float64], direction
     weight = np.asarray(structure.face_weight, np.int64)
     f = area.shape[0]
     faces = [np.asarray(x, np.int32) for x in pose_faces]
-    rest_counts = _counts(f, node.tolist(), faces)
-    at_rest = _share(area, weight, rest_counts)
+    at_rest = _share(area, weight, _pair_counts(f, node.tolist(), faces)[1])
     clear = np.asarray(checker.point_clearance_m(p), np.float64) if n else np.zeros(0)
     near = _nearest_face_m(structure, p, faces, clear)
     blur_v = np.asarray(camera.blur_speed_m_s(near), np.float64).reshape(-1)
@@ -271,22 +275,17 @@ def plan_fly_through(structure: Any, positions_m: NDArray[np.float64], direction
             robust[k] = keep.astype(np.int32)
 
     goal = min(float(target), at_rest)
-    # (node, face) -> poses at that node whose photo as flown sees the face; a face's count is its distinct nodes
-    pair: dict[tuple[int, int], int] = {}
-    for k in range(n):
-        for j in (robust[k] if fly[k] else faces[k]).tolist():
-            pair[(int(node[k]), j)] = pair.get((int(node[k]), j), 0) + 1
-    counts = np.zeros(f, np.int32)
-    for (_, j) in pair:
-        counts[j] += 1
+    # the photos as flown; a stop brings back what its pose lost, the one that gives back the most first
+    pair, counts = _pair_counts(f, node.tolist(), [robust[k] if fly[k] else faces[k] for k in range(n)])
     cov = _share(area, weight, counts)
     lost = {k: np.setdiff1d(faces[k], robust[k], assume_unique=True) for k in np.flatnonzero(fly).tolist()}
-    total = float(np.sum(area))
     switched = 0
+
+    def gain(k: int) -> float:
+        back = [j for j in lost[k].tolist() if pair.get((int(node[k]), j), 0) == 0 and counts[j] == weight[j] - 1]
+        return float(np.sum(area[back])) if back else 0.0
+
     while cov < goal - 1e-12 and lost:
-        def gain(k: int) -> float:
-            new = [j for j in lost[k].tolist() if pair.get((int(node[k]), j), 0) == 0 and counts[j] == weight[j] - 1]
-            return float(np.sum(area[new])) if new else 0.0
         best = max(lost, key=lambda k: (gain(k), -k))
         if gain(best) <= 0.0:
             break                                          # no single stop helps (weights above 1 need two)
@@ -296,7 +295,7 @@ def plan_fly_through(structure: Any, positions_m: NDArray[np.float64], direction
                 counts[j] += 1
             pair[key] = pair.get(key, 0) + 1
         fly[best] = False
-        cov = float(np.sum(area[counts >= weight])) / total if total > 0 else 0.0
+        cov = _share(area, weight, counts)
         switched += 1
     if switched:
         reasons["its photo in motion would lose coverage the target needs"] = switched
